@@ -1,0 +1,1 @@
+"""Jerk-limited trajectory planning and streaming for the three sliders (no ROS)."""
