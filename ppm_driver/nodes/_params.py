@@ -1,0 +1,209 @@
+"""Parameters of the ppm_driver nodes: declared with descriptors, validated, refused by name.
+
+Every node declares each of its parameters through a :class:`ParamSpec` (description with the
+unit, range, read-only flag), and :func:`declare_parameters` turns any bad value into a
+:class:`ParameterError` that names the parameter, so a node with a bad configuration refuses to
+start instead of running with a guess. Nodes are created with :data:`NODE_OPTIONS`: no
+parameter exists that was not declared, and overrides never declare parameters by themselves.
+
+Array parameters get the checks rclpy does not do for them (length, element range, finite).
+"""
+
+import math
+import pathlib
+from dataclasses import dataclass
+from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
+
+import yaml
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from ppm_driver.config_paths import find_config
+from ppm_driver.nodes.errors import ParameterError
+
+#: Keyword arguments for every node of the package (no undeclared or auto-declared parameters).
+NODE_OPTIONS: Dict[str, bool] = {
+    'allow_undeclared_parameters': False,
+    'automatically_declare_parameters_from_overrides': False,
+}
+
+#: The parameter file shipped with the package, relative to the config directory.
+PARAMETER_FILE = 'ppm_driver.yaml'
+
+_TYPES = {
+    bool: Parameter.Type.BOOL,
+    int: Parameter.Type.INTEGER,
+    float: Parameter.Type.DOUBLE,
+    str: Parameter.Type.STRING,
+}
+_ARRAY_TYPES = {
+    float: Parameter.Type.DOUBLE_ARRAY,
+    int: Parameter.Type.INTEGER_ARRAY,
+    str: Parameter.Type.STRING_ARRAY,
+}
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One declared parameter.
+
+    ``default`` fixes the type (``1.0`` is a double, ``1`` an integer; a tuple/list is an
+    array of its elements' type). ``value_range`` is inclusive and applies to a scalar or to
+    every element of an array; ``length`` is the required array length; ``choices`` restricts
+    a string. ``description`` must state the unit.
+    """
+
+    name: str
+    default: Any
+    description: str
+    value_range: Optional[Tuple[float, float]] = None
+    length: Optional[int] = None
+    choices: Optional[Tuple[str, ...]] = None
+    read_only: bool = True
+
+    @property
+    def is_array(self) -> bool:
+        """Whether the parameter is an array."""
+        return isinstance(self.default, (list, tuple))
+
+    @property
+    def element_type(self) -> type:
+        """Python type of the value (of each element for an array)."""
+        if self.is_array:
+            return type(self.default[0])
+        return type(self.default)
+
+    @property
+    def parameter_type(self) -> Parameter.Type:
+        """ROS parameter type."""
+        table = _ARRAY_TYPES if self.is_array else _TYPES
+        return table[self.element_type]
+
+    def descriptor(self) -> ParameterDescriptor:
+        """ParameterDescriptor with description, constraints, range and read-only flag."""
+        constraints = []
+        if self.length is not None:
+            constraints.append(f'exactly {self.length} values')
+        if self.choices is not None:
+            constraints.append('one of ' + ', '.join(self.choices))
+        if self.value_range is not None:
+            low, high = self.value_range
+            constraints.append(f'each in [{low}, {high}]' if self.is_array
+                               else f'in [{low}, {high}]')
+        descriptor = ParameterDescriptor(
+            name=self.name, type=self.parameter_type.value, description=self.description,
+            additional_constraints='; '.join(constraints), read_only=self.read_only)
+        if self.value_range is not None and not self.is_array:
+            low, high = self.value_range
+            if self.element_type is int:
+                descriptor.integer_range = [IntegerRange(
+                    from_value=int(low), to_value=int(high), step=1)]
+            elif self.element_type is float:
+                descriptor.floating_point_range = [FloatingPointRange(
+                    from_value=float(low), to_value=float(high), step=0.0)]
+        return descriptor
+
+    def validate(self, value: Any) -> Any:
+        """Return ``value`` (arrays as tuples) or raise ParameterError naming the parameter."""
+        values = tuple(value) if self.is_array else (value,)
+        if self.length is not None and len(values) != self.length:
+            raise ParameterError(
+                f'parameter {self.name!r}: needs {self.length} values, got {len(values)}')
+        for element in values:
+            if isinstance(element, float) and not math.isfinite(element):
+                raise ParameterError(f'parameter {self.name!r}: {element} is not finite')
+            if self.value_range is not None:
+                low, high = self.value_range
+                if not low <= element <= high:
+                    raise ParameterError(
+                        f'parameter {self.name!r}: {element} outside [{low}, {high}]')
+            if self.choices is not None and element not in self.choices:
+                raise ParameterError(
+                    f'parameter {self.name!r}: {element!r} is not one of '
+                    + ', '.join(self.choices))
+        return values if self.is_array else value
+
+
+def declare_parameters(node: Node, specs: Iterable[ParamSpec]) -> Dict[str, Any]:
+    """Declare ``specs`` on ``node`` and return their validated values by name.
+
+    Raises ParameterError naming the first parameter whose value (from an override, the
+    parameter file or the default) has the wrong type or is out of range.
+    """
+    values = {}
+    for spec in specs:
+        try:
+            parameter = node.declare_parameter(
+                spec.name, Parameter(spec.name, spec.parameter_type, spec.default).value,
+                spec.descriptor())
+        except (InvalidParameterTypeException, InvalidParameterValueException,
+                ParameterException, TypeError, ValueError) as error:
+            raise ParameterError(f'parameter {spec.name!r}: {error}') from error
+        if parameter.type_ != spec.parameter_type:
+            raise ParameterError(
+                f'parameter {spec.name!r}: expected {spec.parameter_type.name}, '
+                f'got {parameter.type_.name}')
+        values[spec.name] = spec.validate(parameter.value)
+    return values
+
+
+def shipped_parameter_file() -> Optional[pathlib.Path]:
+    """Return the shipped ``config/ppm_driver.yaml`` (None when not installed)."""
+    return find_config(PARAMETER_FILE)
+
+
+def parameter_file_names(path: pathlib.Path) -> List[str]:
+    """Return every parameter name set in a ROS 2 parameter file (nested keys joined by '.').
+
+    Raises ParameterError when the file is not a ROS 2 parameter file.
+    """
+    try:
+        document = yaml.safe_load(pathlib.Path(path).read_text())
+    except (OSError, yaml.YAMLError) as error:
+        raise ParameterError(f'parameter file {path}: {error}') from error
+    if not isinstance(document, Mapping):
+        raise ParameterError(f'parameter file {path}: expected a mapping of node names')
+    names = []
+    for node_name, section in document.items():
+        if not isinstance(section, Mapping) or not isinstance(
+                section.get('ros__parameters'), Mapping):
+            raise ParameterError(
+                f'parameter file {path}: {node_name!r} has no ros__parameters mapping')
+        names.extend(_flatten(section['ros__parameters']))
+    return names
+
+
+def check_parameter_file(path: pathlib.Path, known: Iterable[str],
+                         known_prefixes: Sequence[str] = ()) -> None:
+    """Refuse a parameter file that sets a parameter no node declares (e.g. a typo).
+
+    ``known_prefixes`` admits dynamically declared families such as ``named_poses.``.
+    """
+    known = set(known)
+    unknown = [name for name in parameter_file_names(path)
+               if name not in known and not name.startswith(tuple(known_prefixes))]
+    if unknown:
+        raise ParameterError(
+            f'parameter file {path}: unknown parameter(s) ' + ', '.join(map(repr, unknown)))
+
+
+def _flatten(mapping: Mapping, prefix: str = '') -> List[str]:
+    names = []
+    for key, value in mapping.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping):
+            names.extend(_flatten(value, name + '.'))
+        else:
+            names.append(name)
+    return names
+
+
+# Parameters shared by several nodes --------------------------------------------------------
+
+GEOMETRY = ParamSpec(
+    'geometry', 'sorting_cell',
+    'Mechanism geometry: a shipped name (config/geometry/<name>.yaml, e.g. sorting_cell, '
+    'paper_example) or the path of a geometry YAML file (lengths in m unless length_unit: mm).')

@@ -1,0 +1,23 @@
+"""Exceptions of the ROS 2 node layer.
+
+::
+
+    NodeError                      base of the layer
+      ParameterError (ValueError)  a parameter (or parameter file) is invalid; message names it
+      DrivesUnavailableError       no drive system to talk to yet (bus not open, no feedback)
+
+Errors of the libraries below (kinematics, motion, servo) are not wrapped: a node catches the
+library's own base exception where a request may fail and answers with its message.
+"""
+
+
+class NodeError(Exception):
+    """Base of the errors raised by ppm_driver.nodes."""
+
+
+class ParameterError(NodeError, ValueError):
+    """A parameter value or parameter file is invalid; the message names the parameter."""
+
+
+class DrivesUnavailableError(NodeError):
+    """The drives cannot be reached (servo_interface not configured, no feedback received)."""

@@ -1,0 +1,102 @@
+"""Node ``kinematics``: services ``solve_ik`` and ``solve_fk`` over ppm_driver.kinematics.
+
+A request that has no answer (non-finite input, unreachable in the configured mode, too close to
+a singularity) is answered with ``success: false`` and a message naming the reason; the joints or
+pose and the margins are still filled in where they exist, so a client can see how close it was.
+"""
+
+from typing import List, Optional
+
+from ppm_interfaces.srv import SolveFK, SolveIK
+from rclpy.node import Node
+
+from ppm_driver import kinematics
+from ppm_driver.nodes import _convert
+from ppm_driver.nodes._params import GEOMETRY, NODE_OPTIONS, declare_parameters
+from ppm_driver.nodes._runner import run_nodes
+
+NODE_NAME = 'kinematics'
+PARAMETERS = (GEOMETRY,)
+
+
+def singularity_reason(margins_message) -> Optional[str]:
+    """Return why a configuration is refused as singular, or None when it is not."""
+    if margins_message.level != 'reject':
+        return None
+    nearest = margins_message.nearest
+    return (f'too close to a singularity: margin {nearest} = '
+            f'{getattr(margins_message, nearest):.6g} is below its reject threshold')
+
+
+class KinematicsNode(Node):
+    """Inverse and forward kinematics as ROS services (SI units)."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **NODE_OPTIONS, **kwargs)
+        values = declare_parameters(self, PARAMETERS)
+        self.geometry = kinematics.load_geometry(values['geometry'])
+        self.create_service(SolveIK, 'solve_ik', self.on_solve_ik)
+        self.create_service(SolveFK, 'solve_fk', self.on_solve_fk)
+        self.get_logger().info(f'geometry {self.geometry.name!r}: serving solve_ik, solve_fk')
+
+    def on_solve_ik(self, request: SolveIK.Request,
+                    response: SolveIK.Response) -> SolveIK.Response:
+        """Answer an IK request in the configured working mode (all 8 on request)."""
+        response.working_mode = _convert.working_mode_msg(self.geometry.working_mode)
+        response.joints = _convert.joints_list(None)
+        try:
+            pose = kinematics.Pose(request.y, request.z, request.beta)
+            if request.all_modes:
+                response.solutions = _convert.working_mode_solutions(
+                    kinematics.solve_inverse_all(self.geometry, pose))
+            joints = kinematics.solve_inverse(self.geometry, pose)
+            response.joints = _convert.joints_list(joints)
+            response.margins = _convert.margins_msg(
+                kinematics.singularity_margins(self.geometry, joints, pose),
+                self.geometry.thresholds)
+        except kinematics.KinematicsError as error:
+            return self._refuse(response, 'solve_ik', request, str(error))
+        reason = singularity_reason(response.margins)
+        if reason is not None:
+            return self._refuse(response, 'solve_ik', request, reason)
+        response.success = True
+        return response
+
+    def on_solve_fk(self, request: SolveFK.Request,
+                    response: SolveFK.Response) -> SolveFK.Response:
+        """Answer an FK request in the configured assembly mode (all 8 on request)."""
+        response.assembly_mode = _convert.assembly_mode_msg(self.geometry.assembly_mode)
+        response.y = response.z = response.beta = _convert.NAN
+        try:
+            joints = kinematics.Joints(request.y1, request.y2, request.y3)
+            if request.all_modes:
+                response.solutions = _convert.assembly_mode_solutions(
+                    kinematics.solve_forward_all(self.geometry, joints))
+            pose = kinematics.solve_forward(self.geometry, joints)
+            response.y, response.z, response.beta = (
+                float(pose.y), float(pose.z), float(pose.beta))
+            response.margins = _convert.margins_msg(
+                kinematics.singularity_margins(self.geometry, joints, pose),
+                self.geometry.thresholds)
+        except kinematics.KinematicsError as error:
+            return self._refuse(response, 'solve_fk', request, str(error))
+        reason = singularity_reason(response.margins)
+        if reason is not None:
+            return self._refuse(response, 'solve_fk', request, reason)
+        response.success = True
+        return response
+
+    def _refuse(self, response, service: str, request, reason: str):
+        response.success = False
+        response.message = reason
+        self.get_logger().debug(f'{service} refused {request}: {reason}')
+        return response
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the kinematics node until Ctrl-C."""
+    return run_nodes(lambda: [KinematicsNode()], args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,230 @@
+"""End-to-end harness: node processes under test, and a supervisor rclpy node in the test process.
+
+The nodes run as subprocesses (``sys.executable -m ppm_driver.nodes.<module>``) and inherit
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and this run's ROS_DOMAIN_ID from test/conftest.py. The
+test process talks to them through real DDS with one rclpy context and ONE persistent executor
+spinning in a background thread (building an executor per call costs ~20 ms here).
+"""
+
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from typing import Any, Callable, Dict, List, Optional
+
+import pytest
+import rclpy
+from rclpy.action import ActionClient
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+#: How long a node process may take to offer its services (DDS discovery + imports) [s].
+STARTUP_TIMEOUT = 40.0
+#: How long a process gets to exit after SIGINT before it is killed [s].
+SHUTDOWN_TIMEOUT = 15.0
+#: Default timeout of one service call [s].
+CALL_TIMEOUT = 10.0
+
+
+def require_local_ros_environment() -> Dict[str, str]:
+    """Return the environment for a node subprocess; refuse one that could leave loopback."""
+    environment = dict(os.environ)
+    if environment.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST' \
+            or not environment.get('ROS_DOMAIN_ID'):
+        raise RuntimeError('ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and ROS_DOMAIN_ID must be '
+                           'set (test/conftest.py does) before a node process starts')
+    environment['PYTHONUNBUFFERED'] = '1'
+    return environment
+
+
+class NodeProcess:
+    """A node console script run as a subprocess; its output goes to a log file."""
+
+    def __init__(self, module: str, args: List[str], log_path: pathlib.Path) -> None:
+        self.log_path = log_path
+        self._log = open(log_path, 'w')
+        self.command = [sys.executable, '-m', f'ppm_driver.nodes.{module}', *args]
+        self.process = subprocess.Popen(
+            self.command, stdout=self._log, stderr=subprocess.STDOUT,
+            env=require_local_ros_environment(), start_new_session=True)
+
+    def log(self) -> str:
+        """Return everything the process printed so far."""
+        self._log.flush()
+        return self.log_path.read_text()
+
+    def running(self) -> bool:
+        """Whether the process is still alive."""
+        return self.process.poll() is None
+
+    def wait_for_log(self, text: str, timeout: float) -> bool:
+        """Wait until ``text`` appears in the log (False on timeout or exit)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.log():
+                return True
+            if not self.running():
+                return text in self.log()
+            time.sleep(0.1)
+        return False
+
+    def stop(self) -> Optional[int]:
+        """SIGINT, then kill after SHUTDOWN_TIMEOUT; returns the exit code (None if killed)."""
+        code = None
+        if self.running():
+            self.process.send_signal(signal.SIGINT)
+            try:
+                code = self.process.wait(SHUTDOWN_TIMEOUT)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait()
+        else:
+            code = self.process.returncode
+        self._log.close()
+        return code
+
+
+class Recorder:
+    """Keeps the messages received on one topic (thread-safe)."""
+
+    def __init__(self) -> None:
+        self.messages: List[Any] = []
+        self._condition = threading.Condition()
+
+    def __call__(self, message: Any) -> None:
+        with self._condition:
+            self.messages.append(message)
+            self._condition.notify_all()
+
+    def clear(self) -> None:
+        """Forget what was received."""
+        with self._condition:
+            self.messages.clear()
+
+    def latest(self) -> Any:
+        """Return the last message (None before the first)."""
+        with self._condition:
+            return self.messages[-1] if self.messages else None
+
+    def wait_for(self, predicate: Callable[[Any], bool], timeout: float) -> Any:
+        """Return the first message (old or new) satisfying ``predicate``; None on timeout."""
+        deadline = time.monotonic() + timeout
+        checked = 0
+        with self._condition:
+            while True:
+                for message in self.messages[checked:]:
+                    if predicate(message):
+                        return message
+                checked = len(self.messages)
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return None
+                self._condition.wait(remaining)
+
+
+def wait_future(future, timeout: float):
+    """Block until an rclpy future is done (the background executor completes it)."""
+    done = threading.Event()
+    future.add_done_callback(lambda _: done.set())
+    if not done.wait(timeout):
+        raise TimeoutError(f'no answer within {timeout} s')
+    return future.result()
+
+
+class Supervisor:
+    """A client node in the test process: service calls, action goals, topic recorders."""
+
+    def __init__(self, executor: MultiThreadedExecutor, namespace: str) -> None:
+        self.namespace = namespace
+        self.node = rclpy.create_node(f'supervisor_{uuid.uuid4().hex[:8]}', namespace=namespace)
+        self._executor = executor
+        self._clients: Dict[str, Any] = {}
+        self._actions: Dict[str, ActionClient] = {}
+        executor.add_node(self.node)
+
+    def client(self, service_type, name: str):
+        """Return a (cached) service client."""
+        if name not in self._clients:
+            self._clients[name] = self.node.create_client(service_type, name)
+        return self._clients[name]
+
+    def wait_for_service(self, service_type, name: str, timeout: float = STARTUP_TIMEOUT):
+        """Wait until ``name`` is offered; fail the test otherwise."""
+        if not self.client(service_type, name).wait_for_service(timeout_sec=timeout):
+            pytest.fail(f'service {name} not offered within {timeout} s')
+
+    def call(self, service_type, name: str, request=None, timeout: float = CALL_TIMEOUT):
+        """Call a service and return its response."""
+        client = self.client(service_type, name)
+        return wait_future(client.call_async(request or service_type.Request()), timeout)
+
+    def action(self, action_type, name: str) -> ActionClient:
+        """Return a (cached) action client, after its server is there."""
+        if name not in self._actions:
+            self._actions[name] = ActionClient(self.node, action_type, name)
+        client = self._actions[name]
+        if not client.wait_for_server(timeout_sec=STARTUP_TIMEOUT):
+            pytest.fail(f'action {name} not offered within {STARTUP_TIMEOUT} s')
+        return client
+
+    def record(self, message_type, topic: str, depth: int = 100) -> Recorder:
+        """Subscribe to ``topic`` and return the recorder of what arrives."""
+        recorder = Recorder()
+        qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+        self.node.create_subscription(message_type, topic, recorder, qos)
+        return recorder
+
+    def close(self) -> None:
+        """Remove the node from the executor and destroy it."""
+        for client in self._actions.values():
+            client.destroy()
+        self._executor.remove_node(self.node)
+        self.node.destroy_node()
+
+
+@pytest.fixture(scope='session')
+def ros_executor():
+    """The one rclpy context and executor of the test process, spinning in a thread."""
+    rclpy.init()
+    executor = MultiThreadedExecutor(num_threads=4)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    yield executor
+    executor.shutdown()
+    rclpy.try_shutdown()
+    thread.join(5.0)
+
+
+@pytest.fixture(scope='session')
+def start_node_process(tmp_path_factory):
+    """Return a function starting a node module as a subprocess; stops all of them at the end."""
+    started: List[NodeProcess] = []
+
+    def start(module: str, *args: str) -> NodeProcess:
+        log = tmp_path_factory.mktemp('node_logs') / f'{module}_{len(started)}.log'
+        process = NodeProcess(module, list(args), log)
+        started.append(process)
+        return process
+
+    yield start
+    for process in started:
+        process.stop()
+
+
+@pytest.fixture(scope='session')
+def make_supervisor(ros_executor):
+    """Return a function making a Supervisor in a namespace; closes them at the end."""
+    made: List[Supervisor] = []
+
+    def make(namespace: str) -> Supervisor:
+        supervisor = Supervisor(ros_executor, namespace)
+        made.append(supervisor)
+        return supervisor
+
+    yield make
+    for supervisor in made:
+        supervisor.close()
