@@ -1,0 +1,27 @@
+"""Kinematics of the 3-DOF 2T1R parallel mechanism (Shen, Du, Chablat, Li, Wu), numpy only.
+
+Closed-form direct kinematics (Eqs. (9)-(12), 8 assembly modes) and inverse kinematics
+(Eqs. (14)-(17), 8 working modes), Jacobians of Eq. (18), singularity margins (Section 5,
+Section 6) and vectorised batch versions. SI units throughout: metres and radians.
+"""
+
+from ppm_driver.kinematics.errors import (GeometryError, InvalidInputError, KinematicsError,
+                                          UnreachableError)
+from ppm_driver.kinematics.geometry import Geometry, load_geometry
+from ppm_driver.kinematics.singularities import (classify, DEFAULT_THRESHOLDS,
+                                                 singularity_margins,
+                                                 singularity_margins_batch)
+from ppm_driver.kinematics.solvers import (identify_modes, solve_forward, solve_forward_all,
+                                           solve_inverse, solve_inverse_all)
+from ppm_driver.kinematics.types import (AssemblyMode, ForwardSolution, InverseSolution, Joints,
+                                         MARGIN_FIELDS, Pose, SingularityMargins,
+                                         SingularityReport, SingularityThresholds, WorkingMode)
+
+__all__ = [
+    'AssemblyMode', 'DEFAULT_THRESHOLDS', 'ForwardSolution', 'Geometry', 'GeometryError',
+    'InvalidInputError', 'InverseSolution', 'Joints', 'KinematicsError', 'MARGIN_FIELDS',
+    'Pose', 'SingularityMargins', 'SingularityReport', 'SingularityThresholds',
+    'UnreachableError', 'WorkingMode', 'classify', 'identify_modes', 'load_geometry',
+    'singularity_margins', 'singularity_margins_batch', 'solve_forward', 'solve_forward_all',
+    'solve_inverse', 'solve_inverse_all',
+]

@@ -1,0 +1,39 @@
+"""Exceptions of the kinematics layer.
+
+One small tree, like python-can's ``can/exceptions.py``::
+
+    KinematicsError                      base of every error raised by ppm_driver.kinematics
+     +-- GeometryError                   bad geometry config (also a ValueError); names the key
+     +-- InvalidInputError               NaN/inf, wrong type or shape (also a ValueError)
+     +-- UnreachableError                no real solution in the requested mode; names the equation
+"""
+
+from typing import Optional
+
+
+class KinematicsError(Exception):
+    """Base class of every error raised by ppm_driver.kinematics."""
+
+
+class GeometryError(KinematicsError, ValueError):
+    """A geometry configuration is invalid.
+
+    ``key`` is the offending key (dotted path in the YAML, e.g. ``links.l4``) and ``source``
+    the file or mapping it came from; both appear in the message.
+    """
+
+    def __init__(self, message: str, key: Optional[str] = None,
+                 source: Optional[str] = None) -> None:
+        self.reason = message
+        self.key = key
+        self.source = source
+        parts = [part for part in (source, key) if part]
+        super().__init__(': '.join(parts + [message]))
+
+
+class InvalidInputError(KinematicsError, ValueError):
+    """An input is not finite, has the wrong type or shape, or is inconsistent."""
+
+
+class UnreachableError(KinematicsError):
+    """No real solution exists in the requested mode; the message names the equation."""

@@ -1,0 +1,414 @@
+"""Geometry of the mechanism (Section 4's parameters), loaded from YAML and validated.
+
+File layout (lengths in metres, or millimetres with top-level ``length_unit: mm``; the unit
+applies to every length in the file: links, strokes, pose coordinates and length thresholds;
+angles are always radians)::
+
+    name: sorting_cell            # optional, default: the file name without .yaml
+    description: free text        # optional
+    length_unit: mm               # optional, 'm' (default) or 'mm'
+    links: {a: .., l0: .., l1: .., ..., l7: .., l8: ..}   # l0, l8 optional (Table 3)
+    derived: {l7: 2 * a * sqrt(2)}  # optional: relations computed if absent, checked if given
+    joint_limits: {y1: [lower, upper], y2: [..], y3: [..]}
+    assembly_mode: {m: 1, n: 1, q: -1}
+    working_mode: {u: 1, w: -1, v: -1}
+    named_poses: {home: {y: .., z: .., beta: ..}, pick: .., chute_left: .., chute_right: ..}
+    singularity_thresholds: {warn: {field: value, ...}, reject: {...}}  # missing: defaults
+
+``l0`` (Table 3) implies ``l1 = l0 + l6``; ``l8`` only changes the stiffness and is ignored by
+the kinematics. Every rule below raises GeometryError naming the key and the file.
+
+* links: positive finite numbers; ``l6 < 2a + l7`` (Eq. (12) then has ``B + C < 0``, which
+  keeps beta finite and the meaning of ``q`` fixed); derived relations hold to 1 um.
+* joint_limits: finite, lower < upper.  Modes: each sign +1 or -1.
+* named_poses: home, pick, chute_left and chute_right present; each reachable in the working
+  mode, mapped back onto itself by the assembly mode (the two modes describe the same
+  configuration) and not below any reject threshold (strokes included).
+* singularity_thresholds: known fields, 0 < reject <= warn < inf.
+"""
+
+import ast
+import dataclasses
+import math
+import operator
+import pathlib
+import types
+from typing import Any, Callable, Dict, Mapping, Tuple
+
+from ppm_driver.kinematics.errors import GeometryError, InvalidInputError, KinematicsError
+from ppm_driver.kinematics.singularities import (classify, DEFAULT_THRESHOLDS,
+                                                 singularity_margins)
+from ppm_driver.kinematics.solvers import solve_forward, solve_inverse
+from ppm_driver.kinematics.types import (ANGLE_FIELDS, AssemblyMode, MARGIN_FIELDS, Pose,
+                                         SingularityMargins, SingularityThresholds,
+                                         WorkingMode)
+
+LINK_NAMES = ('a', 'l1', 'l2', 'l3', 'l4', 'l5', 'l6', 'l7')
+OPTIONAL_LINK_NAMES = ('l0', 'l8')
+JOINT_NAMES = ('y1', 'y2', 'y3')
+REQUIRED_POSES = ('home', 'pick', 'chute_left', 'chute_right')
+LENGTH_UNITS = {'m': 1.0, 'mm': 1e-3}
+TOP_LEVEL_KEYS = frozenset({'name', 'description', 'length_unit', 'links', 'derived',
+                            'joint_limits', 'assembly_mode', 'working_mode', 'named_poses',
+                            'singularity_thresholds'})
+
+#: [m] largest disagreement accepted between a given length and its derived relation.
+DERIVED_TOLERANCE = 1e-6
+
+#: [m] a named pose must map back onto itself through IK then FK to this accuracy.
+ROUND_TRIP_TOLERANCE = 1e-9
+
+
+class _Constants:
+    """Precomputed constants of a geometry for the solvers (SI)."""
+
+    __slots__ = ('a', 'l1', 'l2', 'l3', 'l4', 'l5', 'l6', 'l7', 'two_a', 'two_l2',
+                 'two_l2_sq', 'two_l3', 'l4sq', 'l5sq', 'l6sq', 'fk_b', 'fk_b_sq', 'fk_c0',
+                 'm', 'n', 'q', 'u', 'w', 'v', 'lower', 'upper')
+
+    def __init__(self, geometry: 'Geometry') -> None:
+        for name in LINK_NAMES:
+            setattr(self, name, float(getattr(geometry, name)))
+        self.two_a = 2.0 * self.a
+        self.two_l2 = 2.0 * self.l2
+        self.two_l2_sq = self.two_l2 * self.two_l2
+        self.two_l3 = 2.0 * self.l3
+        self.l4sq = self.l4 * self.l4
+        self.l5sq = self.l5 * self.l5
+        self.l6sq = self.l6 * self.l6
+        self.fk_b = -4.0 * self.a * self.l7                                      # Eq. (12): B
+        self.fk_b_sq = self.fk_b * self.fk_b
+        self.fk_c0 = self.l6sq - 4.0 * self.a * self.a - self.l7 * self.l7  # C + (z - zc3)^2
+        self.m, self.n, self.q = (geometry.assembly_mode.m, geometry.assembly_mode.n,
+                                  geometry.assembly_mode.q)
+        self.u, self.w, self.v = (geometry.working_mode.u, geometry.working_mode.w,
+                                  geometry.working_mode.v)
+        self.lower = tuple(float(lower) for lower, _ in geometry.joint_limits)
+        self.upper = tuple(float(upper) for _, upper in geometry.joint_limits)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class Geometry:
+    """Link lengths [m], slider strokes [m], default modes, named poses and thresholds.
+
+    Parameters follow Section 4: rails 2a apart; ``A_i B_i = l1``; ``B1C1 = C1D = l2``;
+    ``DE = EC2 = l3``; ``B2C2 = l4``; ``B3C3 = l5``; ``C3F = l6``; ``EF = l7``.
+    ``joint_limits`` holds the (lower, upper) stroke of y1, y2, y3. Construction validates
+    everything (see the module docstring) and raises GeometryError.
+    """
+
+    a: float
+    l1: float
+    l2: float
+    l3: float
+    l4: float
+    l5: float
+    l6: float
+    l7: float
+    joint_limits: Tuple[Tuple[float, float], Tuple[float, float], Tuple[float, float]]
+    assembly_mode: AssemblyMode
+    working_mode: WorkingMode
+    named_poses: Mapping[str, Pose] = dataclasses.field(hash=False)
+    thresholds: SingularityThresholds = DEFAULT_THRESHOLDS
+    name: str = 'custom'
+    _k: _Constants = dataclasses.field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        for name in LINK_NAMES:
+            value = getattr(self, name)
+            if not (_is_number(value) and math.isfinite(value) and value > 0.0):
+                raise GeometryError(f'must be a positive finite length, got {value!r}',
+                                    key=f'links.{name}')
+        if not self.l6 < 2.0 * self.a + self.l7:
+            raise GeometryError(
+                f'l6 = {self.l6!r} must be shorter than 2a + l7 = {2 * self.a + self.l7!r} '
+                '(Eq. (12))', key='links.l6')
+        self._check_limits()
+        if not isinstance(self.assembly_mode, AssemblyMode):
+            raise GeometryError(f'must be an AssemblyMode, got {self.assembly_mode!r}',
+                                key='assembly_mode')
+        if not isinstance(self.working_mode, WorkingMode):
+            raise GeometryError(f'must be a WorkingMode, got {self.working_mode!r}',
+                                key='working_mode')
+        if not isinstance(self.thresholds, SingularityThresholds):
+            raise GeometryError(f'must be SingularityThresholds, got {self.thresholds!r}',
+                                key='singularity_thresholds')
+        object.__setattr__(self, 'named_poses', types.MappingProxyType(dict(self.named_poses)))
+        object.__setattr__(self, 'joint_limits',
+                           tuple((float(lo), float(hi)) for lo, hi in self.joint_limits))
+        object.__setattr__(self, '_k', _Constants(self))
+        self._check_named_poses()
+
+    def _check_limits(self) -> None:
+        limits = self.joint_limits
+        if not isinstance(limits, (tuple, list)) or len(limits) != 3:
+            raise GeometryError(f'needs 3 (lower, upper) pairs, got {limits!r}',
+                                key='joint_limits')
+        for joint, pair in zip(JOINT_NAMES, limits):
+            key = f'joint_limits.{joint}'
+            if not isinstance(pair, (tuple, list)) or len(pair) != 2:
+                raise GeometryError(f'must be [lower, upper], got {pair!r}', key=key)
+            lower, upper = pair
+            if not all(_is_number(x) and math.isfinite(x) for x in pair):
+                raise GeometryError(f'must be two finite numbers, got {list(pair)!r}', key=key)
+            if not lower < upper:
+                raise GeometryError(f'lower {lower!r} must be below upper {upper!r}', key=key)
+
+    def _check_named_poses(self) -> None:
+        for name in REQUIRED_POSES:
+            if name not in self.named_poses:
+                raise GeometryError(f'required pose {name!r} is missing', key='named_poses')
+        for name, pose in self.named_poses.items():
+            key = f'named_poses.{name}'
+            if not isinstance(pose, Pose):
+                raise GeometryError(f'must be a Pose, got {pose!r}', key=key)
+            try:
+                joints = solve_inverse(self, pose)
+                back = solve_forward(self, joints)
+            except KinematicsError as error:
+                raise GeometryError(f'{pose} is not reachable: {error}', key=key) from None
+            error = max(abs(back.y - pose.y), abs(back.z - pose.z),
+                        self.l7 * abs(math.remainder(back.beta - pose.beta, 2 * math.pi)))
+            if error > ROUND_TRIP_TOLERANCE:
+                raise GeometryError(
+                    f'{pose} in working mode {self.working_mode} is not in assembly mode '
+                    f'{self.assembly_mode} (that mode gives {back})', key=key)
+            report = classify(singularity_margins(self, joints, pose), self.thresholds)
+            if report.level == 'reject':
+                raise GeometryError(
+                    f'{pose} (joints {joints}) is too close to a singularity: '
+                    f'{", ".join(report.violations)} below the reject threshold '
+                    f'(nearest {report.nearest}, ratio {report.ratio:.3g})', key=key)
+
+    @property
+    def modes(self) -> Tuple[AssemblyMode, WorkingMode]:
+        """Return the configured (assembly_mode, working_mode)."""
+        return self.assembly_mode, self.working_mode
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], source: str = '<mapping>') -> 'Geometry':
+        """Build and validate a geometry from a mapping (the parsed YAML, see module doc)."""
+        try:
+            return _from_mapping(cls, data, source)
+        except GeometryError as error:
+            if error.source:
+                raise
+            raise GeometryError(error.reason, key=error.key, source=source) from None
+
+
+# ---------------------------------------------------------------------------------------------
+# Parsing
+# ---------------------------------------------------------------------------------------------
+
+def _mapping(value: Any, key: str) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise GeometryError(f'must be a mapping, got {value!r}', key=key)
+    return value
+
+
+def _number(value: Any, key: str) -> float:
+    if not (_is_number(value) and math.isfinite(value)):
+        raise GeometryError(f'must be a finite number, got {value!r}', key=key)
+    return float(value)
+
+
+def _unknown_keys(mapping: Mapping[str, Any], allowed, key: str) -> None:
+    unknown = sorted(str(name) for name in set(mapping) - set(allowed))
+    if unknown:
+        raise GeometryError(f'unknown key(s) {", ".join(unknown)} (allowed: '
+                            f'{", ".join(sorted(allowed))})', key=key)
+
+
+_OPERATORS: Dict[type, Callable] = {ast.Add: operator.add, ast.Sub: operator.sub,
+                                    ast.Mult: operator.mul, ast.Div: operator.truediv,
+                                    ast.Pow: operator.pow, ast.USub: operator.neg,
+                                    ast.UAdd: operator.pos}
+_FUNCTIONS = {'sqrt': math.sqrt, 'sin': math.sin, 'cos': math.cos, 'tan': math.tan}
+
+
+def evaluate_relation(expression: str, values: Mapping[str, float]) -> float:
+    """Evaluate an arithmetic relation such as ``'2 * a * sqrt(2)'`` over link values.
+
+    Allowed: numbers, link names, ``pi``, + - * / **, parentheses and sqrt/sin/cos/tan.
+    Raises ValueError for anything else (the caller turns it into a GeometryError).
+    """
+    names = dict(values, pi=math.pi)
+
+    def walk(node: ast.AST) -> float:
+        if isinstance(node, ast.Expression):
+            return walk(node.body)
+        if isinstance(node, ast.Constant) and _is_number(node.value):
+            return float(node.value)
+        if isinstance(node, ast.Name):
+            if node.id not in names:
+                raise ValueError(f'unknown name {node.id!r}')
+            return names[node.id]
+        if isinstance(node, ast.BinOp) and type(node.op) in _OPERATORS:
+            return _OPERATORS[type(node.op)](walk(node.left), walk(node.right))
+        if isinstance(node, ast.UnaryOp) and type(node.op) in _OPERATORS:
+            return _OPERATORS[type(node.op)](walk(node.operand))
+        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+                and node.func.id in _FUNCTIONS and len(node.args) == 1 and not node.keywords):
+            return _FUNCTIONS[node.func.id](walk(node.args[0]))
+        raise ValueError(f'unsupported expression element {ast.dump(node)}')
+
+    try:
+        tree = ast.parse(str(expression), mode='eval')
+        result = walk(tree)
+    except (SyntaxError, ZeroDivisionError, OverflowError, TypeError) as error:
+        raise ValueError(str(error)) from None
+    if not math.isfinite(result):
+        raise ValueError(f'{expression!r} is not finite')
+    return result
+
+
+def _parse_links(data: Mapping[str, Any]) -> Dict[str, float]:
+    """Return the link lengths in file units, derived relations applied and checked."""
+    links = _mapping(data.get('links'), 'links')
+    allowed = LINK_NAMES + OPTIONAL_LINK_NAMES
+    _unknown_keys(links, allowed, 'links')
+    values = {}
+    for name, value in links.items():
+        if not (_is_number(value) and math.isfinite(value) and value > 0.0):
+            raise GeometryError(f'must be a positive finite length, got {value!r}',
+                                key=f'links.{name}')
+        values[name] = float(value)
+    given_relations = _mapping(data.get('derived', {}), 'derived')
+    _unknown_keys(given_relations, allowed, 'derived')
+    relations = {name: (str(expression), f'derived.{name}')
+                 for name, expression in given_relations.items()}
+    if 'l0' in values and 'l1' not in relations:
+        relations['l1'] = ('l0 + l6', 'links.l0')   # Table 3's definition of l0
+    pending = dict(relations)
+    while pending:
+        ready = [name for name, (expression, _) in pending.items()
+                 if not (_names_in(expression) & set(pending))]
+        if not ready:
+            raise GeometryError(f'circular relations: {", ".join(sorted(pending))}',
+                                key='derived')
+        for name in ready:
+            expression, key = pending.pop(name)
+            try:
+                result = evaluate_relation(expression, values)
+            except ValueError as error:
+                raise GeometryError(f'cannot evaluate {expression!r}: {error}',
+                                    key=key) from None
+            if name in values and abs(values[name] - result) > _derived_tolerance(data):
+                raise GeometryError(
+                    f'{name} = {values[name]!r} contradicts {name} = {expression} = '
+                    f'{result!r}', key=key)
+            if not result > 0.0:
+                raise GeometryError(f'{name} = {expression} = {result!r} is not a positive '
+                                    'length', key=key)
+            values[name] = result
+    for name in LINK_NAMES:
+        if name not in values:
+            raise GeometryError(f'required link length {name} is missing', key=f'links.{name}')
+    return values
+
+
+def _names_in(expression: str) -> set:
+    """Return the names an expression refers to (empty if it does not parse)."""
+    try:
+        tree = ast.parse(expression, mode='eval')
+    except SyntaxError:
+        return set()
+    return {node.id for node in ast.walk(tree)
+            if isinstance(node, ast.Name) and node.id not in _FUNCTIONS}
+
+
+def _derived_tolerance(data: Mapping[str, Any]) -> float:
+    return DERIVED_TOLERANCE / LENGTH_UNITS.get(data.get('length_unit', 'm'), 1.0)
+
+
+def _parse_mode(data: Mapping[str, Any], key: str, names: Tuple[str, ...], cls):
+    mapping = _mapping(data.get(key), key)
+    _unknown_keys(mapping, names, key)
+    signs = []
+    for name in names:
+        value = mapping.get(name)
+        if isinstance(value, bool) or value not in (1, -1):
+            raise GeometryError(f'must be +1 or -1, got {value!r}', key=f'{key}.{name}')
+        signs.append(int(value))
+    return cls(*signs)
+
+
+def _parse_thresholds(data: Mapping[str, Any], scale: float) -> SingularityThresholds:
+    key = 'singularity_thresholds'
+    section = _mapping(data.get(key, {}), key)
+    _unknown_keys(section, ('warn', 'reject'), key)
+    levels = {}
+    for level in ('warn', 'reject'):
+        given = _mapping(section.get(level, {}), f'{key}.{level}')
+        _unknown_keys(given, MARGIN_FIELDS, f'{key}.{level}')
+        values = getattr(DEFAULT_THRESHOLDS, level).as_dict()
+        for name, value in given.items():
+            number = _number(value, f'{key}.{level}.{name}')
+            if not number > 0.0:
+                raise GeometryError(f'must be > 0, got {value!r}', key=f'{key}.{level}.{name}')
+            values[name] = number if name in ANGLE_FIELDS else number * scale
+        levels[level] = SingularityMargins(**values)
+    try:
+        return SingularityThresholds(**levels)
+    except InvalidInputError as error:
+        field = str(error).split(':')[0].split('.')[-1]
+        raise GeometryError(str(error).split(': ', 1)[-1],
+                            key=f'{key}.{field}') from None
+
+
+def _from_mapping(cls, data: Mapping[str, Any], source: str) -> Geometry:
+    data = _mapping(data, '(top level)')
+    _unknown_keys(data, TOP_LEVEL_KEYS, '(top level)')
+    unit = data.get('length_unit', 'm')
+    if unit not in LENGTH_UNITS:
+        raise GeometryError(f"must be 'm' or 'mm', got {unit!r}", key='length_unit')
+    scale = LENGTH_UNITS[unit]
+    links = _parse_links(data)
+    limits_section = _mapping(data.get('joint_limits'), 'joint_limits')
+    _unknown_keys(limits_section, JOINT_NAMES, 'joint_limits')
+    limits = []
+    for joint in JOINT_NAMES:
+        pair = limits_section.get(joint)
+        key = f'joint_limits.{joint}'
+        if not isinstance(pair, (list, tuple)) or len(pair) != 2:
+            raise GeometryError(f'must be [lower, upper], got {pair!r}', key=key)
+        limits.append(tuple(_number(x, key) * scale for x in pair))
+    poses_section = _mapping(data.get('named_poses'), 'named_poses')
+    poses = {}
+    for name, entry in poses_section.items():
+        key = f'named_poses.{name}'
+        entry = _mapping(entry, key)
+        _unknown_keys(entry, ('y', 'z', 'beta'), key)
+        values = [_number(entry.get(axis), f'{key}.{axis}') for axis in ('y', 'z', 'beta')]
+        poses[str(name)] = Pose(values[0] * scale, values[1] * scale, values[2])
+    name = data.get('name', pathlib.Path(source).stem if source != '<mapping>' else 'custom')
+    if not isinstance(name, str) or not name:
+        raise GeometryError(f'must be a non-empty string, got {name!r}', key='name')
+    return cls(**{link: links[link] * scale for link in LINK_NAMES},
+               joint_limits=tuple(limits),
+               assembly_mode=_parse_mode(data, 'assembly_mode', ('m', 'n', 'q'), AssemblyMode),
+               working_mode=_parse_mode(data, 'working_mode', ('u', 'w', 'v'), WorkingMode),
+               named_poses=poses,
+               thresholds=_parse_thresholds(data, scale),
+               name=name)
+
+
+def load_geometry(name_or_path: str) -> Geometry:
+    """Load a geometry: a shipped name ('paper_example', 'sorting_cell') or a YAML path."""
+    import yaml   # only the loader needs it; the solvers stay numpy-only
+
+    from ppm_driver.config_paths import resolve_named_or_path
+    try:
+        path = resolve_named_or_path(str(name_or_path), 'geometry')
+    except FileNotFoundError as error:
+        raise GeometryError(str(error), source=str(name_or_path)) from None
+    try:
+        with open(path, encoding='utf-8') as stream:
+            data = yaml.safe_load(stream)
+    except (OSError, yaml.YAMLError) as error:
+        raise GeometryError(f'cannot read YAML: {error}', source=str(path)) from None
+    return Geometry.from_mapping(data, source=str(path))
