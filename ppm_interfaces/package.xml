@@ -1,0 +1,27 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>ppm_interfaces</name>
+  <version>0.1.0</version>
+  <description>
+    Messages, services and actions of the ppm_driver for the 3-DOF 2T1R parallel sorting
+    mechanism: platform state, assembly and working modes, singularity margins, IK/FK
+    services and the MoveTo action. All quantities in SI units.
+  </description>
+  <maintainer email="dev@ppm-robotics.invalid">ppm_driver developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <buildtool_depend>ament_cmake</buildtool_depend>
+  <buildtool_depend>rosidl_default_generators</buildtool_depend>
+
+  <depend>builtin_interfaces</depend>
+  <depend>std_msgs</depend>
+
+  <exec_depend>rosidl_default_runtime</exec_depend>
+
+  <member_of_group>rosidl_interface_packages</member_of_group>
+
+  <export>
+    <build_type>ament_cmake</build_type>
+  </export>
+</package>
