@@ -5,11 +5,15 @@ Closed-form direct kinematics (Eqs. (9)-(12), 8 assembly modes) and inverse kine
 Section 6) and vectorised batch versions. SI units throughout: metres and radians.
 """
 
+from ppm_driver.kinematics.batch import (solve_forward_batch, solve_forward_batch_all,
+                                         solve_inverse_batch, solve_inverse_batch_all)
 from ppm_driver.kinematics.errors import (GeometryError, InvalidInputError, KinematicsError,
-                                          UnreachableError)
+                                          SingularityError, UnreachableError)
 from ppm_driver.kinematics.geometry import Geometry, load_geometry
+from ppm_driver.kinematics.jacobians import (conditioning, jacobians, joint_velocities,
+                                             platform_twist)
 from ppm_driver.kinematics.singularities import (classify, DEFAULT_THRESHOLDS,
-                                                 singularity_margins,
+                                                 classify_batch, singularity_margins,
                                                  singularity_margins_batch)
 from ppm_driver.kinematics.solvers import (identify_modes, solve_forward, solve_forward_all,
                                            solve_inverse, solve_inverse_all)
@@ -20,8 +24,10 @@ from ppm_driver.kinematics.types import (AssemblyMode, ForwardSolution, InverseS
 __all__ = [
     'AssemblyMode', 'DEFAULT_THRESHOLDS', 'ForwardSolution', 'Geometry', 'GeometryError',
     'InvalidInputError', 'InverseSolution', 'Joints', 'KinematicsError', 'MARGIN_FIELDS',
-    'Pose', 'SingularityMargins', 'SingularityReport', 'SingularityThresholds',
-    'UnreachableError', 'WorkingMode', 'classify', 'identify_modes', 'load_geometry',
-    'singularity_margins', 'singularity_margins_batch', 'solve_forward', 'solve_forward_all',
-    'solve_inverse', 'solve_inverse_all',
+    'Pose', 'SingularityError', 'SingularityMargins', 'SingularityReport',
+    'SingularityThresholds', 'UnreachableError', 'WorkingMode', 'classify', 'classify_batch',
+    'conditioning', 'identify_modes', 'jacobians', 'joint_velocities', 'load_geometry',
+    'platform_twist', 'singularity_margins', 'singularity_margins_batch', 'solve_forward',
+    'solve_forward_all', 'solve_forward_batch', 'solve_forward_batch_all', 'solve_inverse',
+    'solve_inverse_all', 'solve_inverse_batch', 'solve_inverse_batch_all',
 ]

@@ -6,6 +6,7 @@ One small tree, like python-can's ``can/exceptions.py``::
      +-- GeometryError                   bad geometry config (also a ValueError); names the key
      +-- InvalidInputError               NaN/inf, wrong type or shape (also a ValueError)
      +-- UnreachableError                no real solution in the requested mode; names the equation
+     +-- SingularityError                singular configuration: a velocity map does not exist
 """
 
 from typing import Optional
@@ -37,3 +38,7 @@ class InvalidInputError(KinematicsError, ValueError):
 
 class UnreachableError(KinematicsError):
     """No real solution exists in the requested mode; the message names the equation."""
+
+
+class SingularityError(KinematicsError):
+    """The configuration is singular, so a velocity map (B^-1 or A^-1 of Eq. (18)) is undefined."""

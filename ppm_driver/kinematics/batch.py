@@ -1,0 +1,209 @@
+"""Vectorised direct and inverse kinematics over numpy arrays (same equations as solvers.py).
+
+Inputs are float arrays of shape (N, 3) in SI units: poses ``[y, z, beta]``, joints
+``[y1, y2, y3]``. Every function returns the solutions and a boolean ``valid`` mask; rows
+without a real solution in a mode are NaN. Non-finite inputs raise InvalidInputError (naming
+the first bad row), so NaN in an output always means "no real solution".
+"""
+
+from typing import TYPE_CHECKING, Optional, Tuple
+
+import numpy as np
+
+from ppm_driver.kinematics.errors import InvalidInputError
+from ppm_driver.kinematics.types import AssemblyMode, WorkingMode
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ppm_driver.kinematics.geometry import Geometry
+
+
+def _rows(name: str, values) -> np.ndarray:
+    """Return ``values`` as a C-contiguous float64 array (N, 3), all finite."""
+    try:
+        array = np.ascontiguousarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f'{name} must be a numeric array of shape (N, 3)') from None
+    if array.ndim != 2 or array.shape[1] != 3:
+        raise InvalidInputError(f'{name} must have shape (N, 3), got {array.shape}')
+    finite = np.isfinite(array)
+    if not finite.all():
+        row = int(np.flatnonzero(~finite.all(axis=1))[0])
+        raise InvalidInputError(f'{name} row {row} is not finite: {array[row].tolist()}')
+    return array
+
+
+def _signs(mode, names: Tuple[str, str, str], default) -> Tuple[float, float, float]:
+    chosen = default if mode is None else mode
+    try:
+        return tuple(float(getattr(chosen, name)) for name in names)
+    except AttributeError:
+        raise InvalidInputError(f'mode must be a {type(default).__name__}, '
+                                f'got {mode!r}') from None
+
+
+def solve_inverse_batch(geometry: 'Geometry', poses,
+                        mode: Optional[WorkingMode] = None) -> Tuple[np.ndarray, np.ndarray]:
+    """Eqs. (14)-(17) for every row of ``poses`` (N, 3) in one working mode (None: configured).
+
+    Returns ``(joints (N, 3), valid (N,))``; invalid rows are NaN.
+    """
+    poses = _rows('poses', poses)
+    k = geometry._k
+    u, w, v = _signs(mode, ('u', 'w', 'v'), geometry.working_mode)
+    y, z, beta = poses[:, 0], poses[:, 1], poses[:, 2]
+    joints = np.empty_like(poses)
+    with np.errstate(invalid='ignore'):
+        dz = z - k.l1
+        np.multiply(dz, dz, out=dz)                                  # (z - l1)^2
+        valid = dz <= min(k.l4sq, k.two_l2_sq)
+        root2 = np.subtract(k.l4sq, dz, out=dz)
+        np.sqrt(root2, out=root2)
+        h = np.cos(beta)
+        h *= -k.l7
+        h += k.two_a                                                 # 2a - l7 cos(beta)
+        np.multiply(h, h, out=h)
+        root6 = np.subtract(k.l6sq, h, out=h)
+        valid &= root6 >= 0.0
+        np.sqrt(root6, out=root6)
+        if w < 0:
+            np.negative(root6, out=root6)
+        z_c3 = np.sin(beta)
+        z_c3 *= k.l7
+        z_c3 += z
+        z_c3 += root6                                                # Eq. (17), minus l1 below
+        z_c3 -= k.l1
+        np.multiply(z_c3, z_c3, out=z_c3)
+        root5 = np.subtract(k.l5sq, z_c3, out=z_c3)
+        valid &= root5 >= 0.0
+        np.sqrt(root5, out=root5)
+        np.subtract(y, k.l3, out=joints[:, 0])                       # Eq. (14)
+        root2 *= u
+        root2 += k.l3
+        np.add(y, root2, out=joints[:, 1])                           # Eq. (15)
+        root5 *= v
+        np.add(y, root5, out=joints[:, 2])                           # Eq. (16)
+    joints[~valid] = np.nan
+    return joints, valid
+
+
+def solve_inverse_batch_all(geometry: 'Geometry', poses) -> Tuple[np.ndarray, np.ndarray]:
+    """All 8 working modes for every row of ``poses`` (N, 3).
+
+    Returns ``(joints (N, 8, 3), valid (N, 8))``, modes in WorkingMode.all() order (Table 2).
+    """
+    poses = _rows('poses', poses)
+    k = geometry._k
+    y, z, beta = poses[:, 0], poses[:, 1], poses[:, 2]
+    count = len(poses)
+    joints = np.empty((count, 8, 3))
+    valid = np.empty((count, 8), dtype=bool)
+    with np.errstate(invalid='ignore'):
+        dz = z - k.l1
+        dz2 = dz * dz
+        ok2 = dz2 <= min(k.l4sq, k.two_l2_sq)
+        root2 = np.sqrt(k.l4sq - dz2)
+        h = k.two_a - k.l7 * np.cos(beta)
+        root6 = k.l6sq - h * h
+        ok6 = root6 >= 0.0
+        root6 = np.sqrt(root6)
+        z_f = z + k.l7 * np.sin(beta)
+        y1 = y - k.l3
+        y2 = {1: y + k.l3 + root2, -1: y + k.l3 - root2}
+        y3 = {}
+        ok5 = {}
+        for w in (1, -1):
+            dc = z_f + w * root6 - k.l1
+            root5 = k.l5sq - dc * dc
+            ok5[w] = root5 >= 0.0
+            root5 = np.sqrt(root5)
+            y3[w, 1], y3[w, -1] = y + root5, y - root5
+    for index, mode in enumerate(WorkingMode.all()):
+        joints[:, index, 0] = y1
+        joints[:, index, 1] = y2[mode.u]
+        joints[:, index, 2] = y3[mode.w, mode.v]
+        valid[:, index] = ok2 & ok6 & ok5[mode.w]
+    joints[~valid] = np.nan
+    return joints, valid
+
+
+def _beta(k, dz: np.ndarray, q: float) -> Tuple[np.ndarray, np.ndarray]:
+    """Eq. (12) for ``dz = z - zc3``: return ``(beta, discriminant >= 0)``."""
+    a_coef = (2.0 * k.l7) * dz
+    c_coef = k.fk_c0 - dz * dz
+    discriminant = a_coef * a_coef + k.fk_b_sq - c_coef * c_coef
+    ok = discriminant >= 0.0
+    with np.errstate(invalid='ignore'):
+        root = np.sqrt(discriminant)
+    root *= q
+    root += a_coef
+    root /= c_coef + k.fk_b
+    np.arctan(root, out=root)
+    root *= 2.0
+    return root, ok
+
+
+def solve_forward_batch(geometry: 'Geometry', joints,
+                        mode: Optional[AssemblyMode] = None) -> Tuple[np.ndarray, np.ndarray]:
+    """Eqs. (9)-(12) for every row of ``joints`` (N, 3) in one assembly mode (None: configured).
+
+    Returns ``(poses (N, 3), valid (N,))``; invalid rows are NaN.
+    """
+    joints = _rows('joints', joints)
+    k = geometry._k
+    m, n, q = _signs(mode, ('m', 'n', 'q'), geometry.assembly_mode)
+    y1, y2, y3 = joints[:, 0], joints[:, 1], joints[:, 2]
+    poses = np.empty_like(joints)
+    with np.errstate(invalid='ignore'):
+        y = np.add(y1, k.l3, out=poses[:, 0])                        # Eq. (9)
+        e2 = y1 + k.two_l3 - y2
+        root2 = k.l4sq - e2 * e2
+        valid = (root2 >= 0.0) & (root2 <= k.two_l2_sq)
+        z = k.l1 + m * np.sqrt(root2)                                # Eq. (10)
+        e3 = y - y3
+        root5 = k.l5sq - e3 * e3
+        valid &= root5 >= 0.0
+        z_c3 = k.l1 + n * np.sqrt(root5)                             # Eq. (11)
+        beta, ok = _beta(k, z - z_c3, q)                             # Eq. (12)
+    valid &= ok
+    poses[:, 1] = z
+    poses[:, 2] = beta
+    poses[~valid] = np.nan
+    return poses, valid
+
+
+def solve_forward_batch_all(geometry: 'Geometry', joints) -> Tuple[np.ndarray, np.ndarray]:
+    """All 8 assembly modes for every row of ``joints`` (N, 3).
+
+    Returns ``(poses (N, 8, 3), valid (N, 8))``, modes in AssemblyMode.all() order (Table 1).
+    """
+    joints = _rows('joints', joints)
+    k = geometry._k
+    y1, y2, y3 = joints[:, 0], joints[:, 1], joints[:, 2]
+    count = len(joints)
+    poses = np.empty((count, 8, 3))
+    valid = np.empty((count, 8), dtype=bool)
+    with np.errstate(invalid='ignore'):
+        y = y1 + k.l3
+        e2 = y1 + k.two_l3 - y2
+        root2 = k.l4sq - e2 * e2
+        ok2 = (root2 >= 0.0) & (root2 <= k.two_l2_sq)
+        root2 = np.sqrt(root2)
+        e3 = y - y3
+        root5 = k.l5sq - e3 * e3
+        ok5 = root5 >= 0.0
+        root5 = np.sqrt(root5)
+        results = {}
+        for m in (1, -1):
+            for n in (1, -1):
+                z = k.l1 + m * root2
+                dz = z - (k.l1 + n * root5)
+                for q in (1, -1):
+                    results[m, n, q] = (z,) + _beta(k, dz, q)
+    for index, mode in enumerate(AssemblyMode.all()):
+        z, beta, ok = results[mode.m, mode.n, mode.q]
+        poses[:, index, 0] = y
+        poses[:, index, 1] = z
+        poses[:, index, 2] = beta
+        valid[:, index] = ok2 & ok5 & ok
+    poses[~valid] = np.nan
+    return poses, valid
