@@ -26,6 +26,16 @@ from ppm_driver.motion.errors import InvalidTargetError, RuckigError
 
 DOFS = 3
 
+#: Ruckig 0.19 can fail to find a profile when an input sits exactly on the boundary between
+#: two profile types (e.g. a distance of exactly 2 a^3 / j^2 plus one rounding error). The
+#: generator then retries with the jerk limits lowered by these relative amounts; the result
+#: is deterministic, so the streamer gets the trajectory the planner checked.
+JERK_NUDGES = (1e-9, 1e-6)
+
+# The Python binding raises instead of returning these results; its messages name the step.
+_MESSAGE_RESULTS = (('error in step 1', ruckig.Result.ErrorExecutionTimeCalculation),
+                    ('error in step 2', ruckig.Result.ErrorSynchronizationCalculation))
+
 
 @dataclasses.dataclass(frozen=True)
 class MotionState:
@@ -90,6 +100,7 @@ class JerkLimitedGenerator:
         self._input.target_velocity = [float(v) for v in velocity]
         self._input.target_acceleration = [0.0] * DOFS
         self._input.minimum_duration = minimum_duration
+        self._settle_profile(limits)
 
     def set_stop(self, start: MotionState, limits: Limits) -> None:
         """Prepare a time-synchronised, jerk-limited stop from ``start`` (velocity interface)."""
@@ -99,6 +110,7 @@ class JerkLimitedGenerator:
         self._input.target_velocity = [0.0] * DOFS
         self._input.target_acceleration = [0.0] * DOFS
         self._input.minimum_duration = None
+        self._settle_profile(limits)
 
     def calculate(self) -> ruckig.Trajectory:
         """Return the whole trajectory of the prepared move (offline; the input is unchanged)."""
@@ -132,6 +144,18 @@ class JerkLimitedGenerator:
         """Duration [s] of the current move (known after its first update)."""
         return self._cycles_total * self.cycle_time
 
+    def _settle_profile(self, limits: Limits) -> None:
+        """Check the prepared input once; on a boundary failure retry with nudged jerk."""
+        for nudge in (0.0,) + JERK_NUDGES:
+            self._input.max_jerk = [j * (1.0 - nudge) for j in limits.max_jerk]
+            try:
+                self.calculate()
+                return
+            except RuckigError as error:
+                if error.result_name == ruckig.Result.ErrorInvalidInput.name:
+                    break
+        self._input.max_jerk = list(limits.max_jerk)  # update() reports the error by name
+
     def _set_start(self, start: MotionState, limits: Limits) -> None:
         self._input.current_position = [float(v) for v in start.position]
         self._input.current_velocity = [float(v) for v in start.velocity]
@@ -145,9 +169,10 @@ class JerkLimitedGenerator:
         try:
             return function()
         except ruckig.RuckigError as error:
-            # Ruckig's Python binding raises on input it cannot accept.
-            raise RuckigError(ruckig.Result.ErrorInvalidInput.name,
-                              str(error).strip()) from None
+            message = str(error).strip()
+            result = next((r for text, r in _MESSAGE_RESULTS if text in message),
+                          ruckig.Result.ErrorInvalidInput)
+            raise RuckigError(result.name, message.splitlines()[0]) from None
 
 
 def sample(trajectory: ruckig.Trajectory, cycle_time: float,

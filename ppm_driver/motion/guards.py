@@ -1,0 +1,429 @@
+"""Guards: what a trajectory must satisfy before it moves, and every setpoint while it moves.
+
+A planned trajectory is sampled once per control cycle (the setpoints the drives will get) and
+each sample is checked for, in this order of kinds:
+
+* ``WORKSPACE``: the configured working mode's inverse kinematics (Cartesian motion) or the
+  configured assembly mode's forward kinematics (joint motion) has no real solution;
+* ``JOINT_POSITION``: a slider outside the geometry's ``joint_limits``;
+* ``JOINT_VELOCITY`` / ``JOINT_ACCELERATION`` / ``JOINT_JERK``: first, second and third
+  differences of consecutive setpoints over the cycle time beyond the drive limits;
+* ``SINGULARITY``: a singularity margin below its reject threshold (serial legs, parallel
+  E-B2 and theta, the chain A knee, the stroke ends; see ``SingularityMargins``);
+* ``ASSEMBLY_MODE`` / ``WORKING_MODE``: the sample is not in the configured modes (the
+  round trip through the other kinematics does not come back, i.e. ``identify_modes`` would
+  name other modes);
+* ``DISCONTINUITY``: the forward kinematics of joint motion jumps (platform faster than
+  ``max_platform_speed_factor`` times its velocity limit between two samples).
+
+Samples between the warn and the reject thresholds are not violations; the planner slows the
+segment down there (or rejects it with ``SINGULARITY_WARN`` if configured so).
+"""
+
+import dataclasses
+import enum
+import math
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from ppm_driver.kinematics import (
+    classify, Geometry, identify_modes, Joints, KinematicsError, Pose, singularity_margins,
+    singularity_margins_batch, SingularityMargins, solve_forward, solve_inverse)
+from ppm_driver.motion._kinematics_batch import solve_forward_batch, solve_inverse_batch
+from ppm_driver.motion.config import MotionConfig
+from ppm_driver.motion.spaces import MotionSpace
+
+ROUND_TRIP_TOLERANCE = 1e-6   # m or rad: a kinematics round trip must come back this close
+LIMIT_TOLERANCE = 1e-6        # relative slack on drive limits (sampling and rounding)
+POSITION_TOLERANCE = 1e-9     # m of slack on the joint position limits
+MARGIN_FIELDS = tuple(field.name for field in dataclasses.fields(SingularityMargins))
+
+
+class ViolationKind(enum.Enum):
+    """Why a sample is not acceptable."""
+
+    WORKSPACE = 'outside the workspace'
+    JOINT_POSITION = 'joint position limit'
+    JOINT_VELOCITY = 'joint velocity limit'
+    JOINT_ACCELERATION = 'joint acceleration limit'
+    JOINT_JERK = 'joint jerk limit'
+    SINGULARITY = 'singularity margin'
+    SINGULARITY_WARN = 'singularity warning band (slow-down disabled)'
+    ASSEMBLY_MODE = 'assembly mode change'
+    WORKING_MODE = 'working mode change'
+    DISCONTINUITY = 'forward kinematics jump'
+
+
+@dataclasses.dataclass(frozen=True)
+class Violation:
+    """The first sample of one kind of violation: time [s] from the plan start and details."""
+
+    kind: ViolationKind
+    time: float
+    detail: str
+
+    def describe(self) -> str:
+        """Return 'kind: detail'."""
+        return f'{self.kind.value}: {self.detail}'
+
+
+@dataclasses.dataclass(frozen=True)
+class GuardReport:
+    """Outcome of checking a sampled trajectory.
+
+    ``violations`` holds the first violation of each kind, earliest first. ``min_margins``
+    are the smallest singularity margins over the samples that have a solution (m or rad).
+    ``peak_ratios`` are peak value / limit of the joint velocity, acceleration and jerk and of
+    the platform velocity. ``warn_time`` is the first time [s] inside a warning band.
+    """
+
+    violations: Tuple[Violation, ...]
+    min_margins: Dict[str, float]
+    peak_ratios: Dict[str, float]
+    warn_time: Optional[float]
+    duration: float
+
+    @property
+    def ok(self) -> bool:
+        """Return True if no sample violates anything."""
+        return not self.violations
+
+    @property
+    def reason(self) -> Optional[str]:
+        """Return the description of the earliest violation, or None."""
+        if not self.violations:
+            return None
+        first = self.violations[0]
+        same_time = [v.describe() for v in self.violations if v.time == first.time]
+        return '; '.join(same_time)
+
+    @property
+    def first_violation_time(self) -> Optional[float]:
+        """Return the time [s] of the earliest violation, or None."""
+        return self.violations[0].time if self.violations else None
+
+    def shifted(self, offset: float) -> 'GuardReport':
+        """Return the report with every time moved by ``offset`` [s]."""
+        return dataclasses.replace(
+            self,
+            violations=tuple(dataclasses.replace(v, time=v.time + offset)
+                             for v in self.violations),
+            warn_time=None if self.warn_time is None else self.warn_time + offset)
+
+    @staticmethod
+    def merge(reports: Sequence['GuardReport']) -> 'GuardReport':
+        """Combine the reports of consecutive segments (already shifted to plan time)."""
+        first: Dict[ViolationKind, Violation] = {}
+        for report in reports:
+            for violation in report.violations:
+                if violation.kind not in first or violation.time < first[violation.kind].time:
+                    first[violation.kind] = violation
+        margins: Dict[str, float] = {}
+        ratios: Dict[str, float] = {}
+        for report in reports:
+            for name, value in report.min_margins.items():
+                margins[name] = min(value, margins.get(name, math.inf))
+            for name, value in report.peak_ratios.items():
+                ratios[name] = max(value, ratios.get(name, 0.0))
+        warn = [r.warn_time for r in reports if r.warn_time is not None]
+        return GuardReport(tuple(sorted(first.values(), key=lambda v: v.time)), margins, ratios,
+                           min(warn) if warn else None, sum(r.duration for r in reports))
+
+
+@dataclasses.dataclass
+class SampledPath:
+    """One sample per control cycle of a segment in both spaces.
+
+    ``times`` [s] from the segment start (N,), ``joints`` [m] (N, 3), ``poses`` (N, 3) with
+    beta unwrapped, ``valid`` (N,) True where the kinematics has a real solution,
+    ``margins`` field name -> (N,) (NaN where not valid). The commanded space keeps its
+    values where ``valid`` is False; the derived space holds NaN there.
+    """
+
+    space: MotionSpace
+    times: np.ndarray
+    joints: np.ndarray
+    poses: np.ndarray
+    valid: np.ndarray
+    margins: Dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+
+
+def threshold_values(level: Any) -> Dict[str, float]:
+    """Return one threshold level (warn or reject) as field name -> value."""
+    if isinstance(level, Mapping):
+        return {name: float(level[name]) for name in MARGIN_FIELDS if name in level}
+    return {name: float(getattr(level, name)) for name in MARGIN_FIELDS
+            if hasattr(level, name)}
+
+
+def sample_path(geometry: Geometry, space: MotionSpace, times: np.ndarray,
+                positions: np.ndarray) -> SampledPath:
+    """Complete samples of ``space`` with the other space and the singularity margins."""
+    positions = np.asarray(positions, dtype=float)
+    if space is MotionSpace.JOINT:
+        joints = positions
+        poses, valid = solve_forward_batch(geometry, joints)
+        poses = np.array(poses, dtype=float)
+    else:
+        poses = positions
+        joints, valid = solve_inverse_batch(geometry, poses)
+        joints = np.array(joints, dtype=float)
+    valid = np.asarray(valid, dtype=bool) & np.all(np.isfinite(joints), axis=1) \
+        & np.all(np.isfinite(poses), axis=1)
+    derived = poses if space is MotionSpace.JOINT else joints
+    derived[~valid] = np.nan
+    poses[:, 2] = _unwrap(poses[:, 2])
+    margins = {name: np.full(len(times), np.nan) for name in MARGIN_FIELDS}
+    if np.any(valid):
+        computed = singularity_margins_batch(geometry, joints[valid], poses[valid])
+        for name in MARGIN_FIELDS:
+            margins[name][valid] = np.asarray(computed[name], dtype=float)
+    return SampledPath(space, np.asarray(times, dtype=float), joints, poses, valid, margins)
+
+
+def check_path(geometry: Geometry, config: MotionConfig, space: MotionSpace,
+               path: SampledPath, history: np.ndarray, allow_warn_band: bool = True,
+               ) -> GuardReport:
+    """Check every sample of ``path``; ``history`` holds >= 3 previous joint setpoints [m].
+
+    Finite differences start from ``history`` so that the junction with what was already
+    sent is checked too.
+    """
+    dt = config.cycle_time
+    found: List[Violation] = []
+
+    def first(kind: ViolationKind, mask: np.ndarray, describe) -> None:
+        if np.any(mask):
+            index = int(np.argmax(mask))
+            found.append(Violation(kind, float(path.times[index]), describe(index)))
+
+    first(ViolationKind.WORKSPACE, ~path.valid,
+          lambda i: _workspace_detail(geometry, space, path, i))
+    lower = np.array([limit[0] for limit in geometry.joint_limits])
+    upper = np.array([limit[1] for limit in geometry.joint_limits])
+    with np.errstate(invalid='ignore'):
+        outside = (path.joints < lower - POSITION_TOLERANCE) \
+            | (path.joints > upper + POSITION_TOLERANCE)
+    first(ViolationKind.JOINT_POSITION, np.any(outside, axis=1),
+          lambda i: _limit_detail(path.joints[i], lower, upper))
+
+    derivatives = joint_differences(history, path.joints, dt)
+    limits = config.joint_limits
+    ratios: Dict[str, float] = {}
+    for order, (name, limit, kind) in enumerate((
+            ('joint_velocity', limits.max_velocity, ViolationKind.JOINT_VELOCITY),
+            ('joint_acceleration', limits.max_acceleration, ViolationKind.JOINT_ACCELERATION),
+            ('joint_jerk', limits.max_jerk, ViolationKind.JOINT_JERK))):
+        ratio = np.abs(derivatives[order]) / np.asarray(limit)
+        ratios[name] = _nanmax(ratio)
+        with np.errstate(invalid='ignore'):
+            over = np.any(ratio > 1.0 + LIMIT_TOLERANCE, axis=1)
+        first(kind, over, lambda i, r=ratio, n=name: _ratio_detail(n, r[i]))
+
+    reject = threshold_values(geometry.thresholds.reject)
+    warn = threshold_values(geometry.thresholds.warn)
+    below_reject = np.zeros(len(path.times), dtype=bool)
+    below_warn = np.zeros(len(path.times), dtype=bool)
+    with np.errstate(invalid='ignore'):
+        for name in MARGIN_FIELDS:
+            if name in reject:
+                below_reject |= path.margins[name] < reject[name]
+            if name in warn:
+                below_warn |= path.margins[name] < warn[name]
+    first(ViolationKind.SINGULARITY, below_reject,
+          lambda i: _margin_detail(path, i, reject, 'reject'))
+    in_warn = below_warn & ~below_reject
+    if not allow_warn_band:
+        first(ViolationKind.SINGULARITY_WARN, in_warn,
+              lambda i: _margin_detail(path, i, warn, 'warn'))
+
+    _check_modes(geometry, space, path, first)
+    platform = np.diff(np.vstack([_pose_before(path), path.poses]), axis=0) / dt
+    platform_ratio = np.abs(platform) / np.asarray(config.task_limits.max_velocity)
+    ratios['platform_velocity'] = _nanmax(platform_ratio)
+    ratios['platform_velocity_warn_band'] = _nanmax(platform_ratio[in_warn]) \
+        if np.any(in_warn) else 0.0
+    if space is MotionSpace.JOINT:
+        with np.errstate(invalid='ignore'):
+            jump = np.any(platform_ratio > config.max_platform_speed_factor, axis=1)
+        first(ViolationKind.DISCONTINUITY, jump,
+              lambda i: f'platform step {np.round(platform[i] * dt, 6).tolist()} in one cycle')
+
+    min_margins = {name: _nanmin(path.margins[name]) for name in MARGIN_FIELDS}
+    warn_time = float(path.times[int(np.argmax(in_warn))]) if np.any(in_warn) else None
+    duration = float(path.times[-1]) if len(path.times) else 0.0
+    return GuardReport(tuple(sorted(found, key=lambda v: v.time)), min_margins, ratios,
+                       warn_time, duration)
+
+
+def joint_differences(history: np.ndarray, joints: np.ndarray,
+                      dt: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return velocity, acceleration and jerk of each sample from backward differences.
+
+    ``history`` (>= 3, 3) are the setpoints sent before ``joints`` (N, 3); the result arrays
+    are (N, 3), the derivatives the drives see when they get one setpoint per ``dt``.
+    """
+    stacked = np.vstack([np.asarray(history, dtype=float)[-3:], joints])
+    velocity = np.diff(stacked, axis=0) / dt
+    acceleration = np.diff(velocity, axis=0) / dt
+    jerk = np.diff(acceleration, axis=0) / dt
+    count = len(joints)
+    return velocity[-count:], acceleration[-count:], jerk[-count:]
+
+
+@dataclasses.dataclass(frozen=True)
+class CycleCheck:
+    """Per-cycle guard outcome: both spaces of the setpoint, its margins and any violation.
+
+    ``joints`` is None only if a Cartesian setpoint has no inverse solution (nothing to send).
+    ``level`` is classify()'s 'ok', 'warn' or 'reject'.
+    """
+
+    joints: Optional[np.ndarray]
+    pose: Optional[np.ndarray]
+    margins: Optional[SingularityMargins]
+    level: str
+    violation: Optional[str]
+
+
+class CycleGuard:
+    """Per-cycle re-check of one setpoint while moving (the rules of :func:`check_path`).
+
+    Rate limits are not re-checked: they hold by construction of the checked plan.
+    """
+
+    def __init__(self, geometry: Geometry):
+        self._geometry = geometry
+        self._lower = np.array([limit[0] for limit in geometry.joint_limits])
+        self._upper = np.array([limit[1] for limit in geometry.joint_limits])
+
+    def evaluate(self, space: MotionSpace, position: np.ndarray) -> CycleCheck:
+        """Complete ``position`` of ``space`` with the other space and check it."""
+        geometry = self._geometry
+        joints = pose = None
+        try:
+            if space is MotionSpace.JOINT:
+                joints = np.asarray(position, dtype=float)
+                pose = solve_forward(geometry, Joints(*map(float, joints))).as_array()
+                back = solve_inverse(geometry, Pose(*map(float, pose))).as_array()
+                mode_error = float(np.max(np.abs(back - joints)))
+                mode_kind = ViolationKind.WORKING_MODE
+            else:
+                pose = np.asarray(position, dtype=float)
+                joints = solve_inverse(geometry, Pose(*map(float, pose))).as_array()
+                back = solve_forward(geometry, Joints(*map(float, joints))).as_array()
+                mode_error = float(np.max(np.abs(_wrapped(back - pose))))
+                mode_kind = ViolationKind.ASSEMBLY_MODE
+        except KinematicsError as error:
+            return CycleCheck(joints, None if space is MotionSpace.JOINT else pose, None,
+                              'reject', f'{ViolationKind.WORKSPACE.value}: {error}')
+        if np.any(joints < self._lower - POSITION_TOLERANCE) \
+                or np.any(joints > self._upper + POSITION_TOLERANCE):
+            return CycleCheck(joints, pose, None, 'reject',
+                              f'{ViolationKind.JOINT_POSITION.value}: '
+                              f'{_limit_detail(joints, self._lower, self._upper)}')
+        margins = singularity_margins(geometry, Joints(*map(float, joints)),
+                                      Pose(*map(float, pose)))
+        report = classify(margins, geometry.thresholds)
+        if report.level == 'reject':
+            names = ', '.join(report.violations) or report.nearest
+            return CycleCheck(joints, pose, margins, report.level,
+                              f'{ViolationKind.SINGULARITY.value}: {names} below reject')
+        if not mode_error <= ROUND_TRIP_TOLERANCE:
+            return CycleCheck(joints, pose, margins, 'reject',
+                              f'{mode_kind.value} (round trip off by {mode_error:.3g})')
+        return CycleCheck(joints, pose, margins, report.level, None)
+
+
+def _wrapped(difference: np.ndarray) -> np.ndarray:
+    result = np.array(difference, dtype=float)
+    result[..., 2] = np.remainder(result[..., 2] + np.pi, 2 * np.pi) - np.pi
+    return result
+
+
+def _check_modes(geometry: Geometry, space: MotionSpace, path: SampledPath, first) -> None:
+    if not np.any(path.valid):
+        return
+    index = np.flatnonzero(path.valid)
+    if space is MotionSpace.JOINT:
+        back, ok = solve_inverse_batch(geometry, path.poses[index])
+        error = np.max(np.abs(np.asarray(back) - path.joints[index]), axis=1)
+        kind = ViolationKind.WORKING_MODE
+    else:
+        back, ok = solve_forward_batch(geometry, path.joints[index])
+        error = np.max(np.abs(_wrapped(np.asarray(back, dtype=float) - path.poses[index])),
+                       axis=1)
+        kind = ViolationKind.ASSEMBLY_MODE
+    with np.errstate(invalid='ignore'):
+        bad_local = ~np.asarray(ok, dtype=bool) | ~(error <= ROUND_TRIP_TOLERANCE)
+    mask = np.zeros(len(path.times), dtype=bool)
+    mask[index[bad_local]] = True
+    first(kind, mask, lambda i: _mode_detail(geometry, path, i))
+
+
+def _mode_detail(geometry: Geometry, path: SampledPath, index: int) -> str:
+    joints = Joints(*map(float, path.joints[index]))
+    pose = Pose(*map(float, path.poses[index]))
+    try:
+        assembly, working = identify_modes(geometry, joints, pose)
+    except KinematicsError as error:
+        return f'modes of {joints} / {pose} not identified: {error}'
+    return (f'{joints} / {pose} is in assembly mode {assembly} and working mode {working}; '
+            f'configured {geometry.assembly_mode} and {geometry.working_mode}')
+
+
+def _workspace_detail(geometry: Geometry, space: MotionSpace, path: SampledPath,
+                      index: int) -> str:
+    try:
+        if space is MotionSpace.JOINT:
+            joints = Joints(*map(float, path.joints[index]))
+            solve_forward(geometry, joints)
+            where = joints
+        else:
+            where = Pose(*map(float, path.poses[index]))
+            solve_inverse(geometry, where)
+    except KinematicsError as error:
+        return str(error)
+    return f'no real solution at {where}'
+
+
+def _limit_detail(joints: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> str:
+    parts = [f'y{i + 1}={joints[i]:.6f} m outside [{lower[i]:.6f}, {upper[i]:.6f}]'
+             for i in range(3) if not lower[i] - POSITION_TOLERANCE <= joints[i]
+             <= upper[i] + POSITION_TOLERANCE]
+    return ', '.join(parts)
+
+
+def _ratio_detail(name: str, ratio: np.ndarray) -> str:
+    axis = int(np.nanargmax(ratio))
+    return f'y{axis + 1} at {ratio[axis]:.3f} x its {name.replace("joint_", "")} limit'
+
+
+def _margin_detail(path: SampledPath, index: int, thresholds: Dict[str, float],
+                   level: str) -> str:
+    parts = [f'{name} {path.margins[name][index]:.6g} < {level} {limit:.6g}'
+             for name, limit in thresholds.items() if path.margins[name][index] < limit]
+    return ', '.join(parts)
+
+
+def _pose_before(path: SampledPath) -> np.ndarray:
+    return path.poses[:1] if len(path.poses) else np.zeros((0, 3))
+
+
+def _unwrap(beta: np.ndarray) -> np.ndarray:
+    result = beta.copy()
+    finite = np.isfinite(result)
+    if np.count_nonzero(finite) > 1:
+        result[finite] = np.unwrap(result[finite])
+    return result
+
+
+def _nanmax(values: np.ndarray) -> float:
+    values = np.asarray(values, dtype=float)
+    return float(np.nanmax(values)) if np.any(np.isfinite(values)) else 0.0
+
+
+def _nanmin(values: np.ndarray) -> float:
+    values = np.asarray(values, dtype=float)
+    return float(np.nanmin(values)) if np.any(np.isfinite(values)) else math.nan

@@ -1,0 +1,292 @@
+"""Plan multi-point motions as chained Ruckig segments and check them with the guards.
+
+A plan is a sequence of segments, one per waypoint, each a time-synchronised, jerk-limited
+Ruckig move from the end state of the previous one (never Ruckig's intermediate waypoints).
+Each segment is sampled at the control rate exactly as the streamer will execute it and
+checked by :func:`~ppm_driver.motion.guards.check_path`.
+
+Slowing down instead of rejecting (time scaling with factor ``s``: velocity * s,
+acceleration * s^2, jerk * s^3, so the joint rates of the same path scale the same way):
+
+* Cartesian motion: where small platform motions need large slider motions (the Jacobian's
+  gain, ``conditioning``, is large near serial singularities) the sampled slider velocity,
+  acceleration or jerk may exceed the drive limits. The segment is replanned with
+  ``s = safety * min(1 / r_v, r_a^(-1/2), r_j^(-1/3))`` from the peak ratios r.
+* Joint motion between the warn and the reject margins: near parallel singularities small
+  slider motions give large platform motions; the segment is replanned so that the platform
+  velocity inside the warning band stays within ``task_limits`` (``s = safety / r``).
+
+The scale is uniform over a segment; a segment is slowed down as a whole.
+
+A plan that starts while moving (preemption) first tries to go straight to the new target;
+if that fails a guard it tries again with a jerk-limited stop of the sliders first (Ruckig's
+velocity interface in joint space, which keeps the drive limits by construction), then the
+move from rest. Either way the plan starts from the
+current position, velocity and acceleration.
+"""
+
+import dataclasses
+from typing import List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from ppm_driver.kinematics import Geometry, Joints, Pose
+from ppm_driver.motion.config import check_speed_scaling, Limits, MotionConfig
+from ppm_driver.motion.errors import InvalidTargetError, PlanRejectedError
+from ppm_driver.motion.generator import JerkLimitedGenerator, MotionState, sample
+from ppm_driver.motion.guards import (
+    check_path, GuardReport, MARGIN_FIELDS, sample_path, SampledPath, ViolationKind)
+from ppm_driver.motion.spaces import (
+    as_position, convert_state, MotionSpace, resolve_target, Target)
+
+MAX_SLOWDOWN_ITERATIONS = 6
+RATE_KINDS = frozenset({ViolationKind.JOINT_VELOCITY, ViolationKind.JOINT_ACCELERATION,
+                        ViolationKind.JOINT_JERK})
+
+
+@dataclasses.dataclass(frozen=True)
+class Waypoint:
+    """One point of a multi-point motion.
+
+    :param target: :class:`Joints`, :class:`Pose` or the name of a pose of the geometry.
+    :param velocity: velocity at the point in the motion's space (m/s, rad/s); default rest.
+        It is time-scaled with the segment.
+    :param time_from_start: earliest arrival [s] after the previous point (a JointTrajectory
+        point's time_from_start difference); the segment is stretched to last that long.
+    """
+
+    target: Target
+    velocity: Optional[Sequence[float]] = None
+    time_from_start: Optional[float] = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Segment:
+    """One planned Ruckig move; everything the streamer needs to execute it again.
+
+    ``start``, ``target_position`` and ``target_velocity`` are in the segment's ``space``;
+    ``limits`` are already scaled by ``scale`` (speed scaling times ``slowdown``). A segment
+    with ``is_stop`` brakes to rest (velocity interface) before the waypoint's own segment.
+    ``start_time`` and ``duration`` [s] are whole multiples of the cycle time.
+    """
+
+    waypoint_index: int
+    space: MotionSpace
+    start: MotionState
+    target_position: np.ndarray
+    target_velocity: np.ndarray
+    minimum_duration: Optional[float]
+    limits: Limits
+    scale: float
+    slowdown: float
+    start_time: float
+    duration: float
+    end_state: MotionState
+    goal_joints: np.ndarray
+    path: SampledPath
+    report: GuardReport
+    is_stop: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """A checked (or rejected) multi-segment motion. Times [s] from the start of the plan."""
+
+    segments: Tuple[Segment, ...]
+    report: GuardReport
+    speed_scaling: float
+    cycle_time: float
+
+    @property
+    def ok(self) -> bool:
+        """Return True if every segment passed every guard."""
+        return self.report.ok
+
+    @property
+    def duration(self) -> float:
+        """Return the planned duration [s]."""
+        return sum(segment.duration for segment in self.segments)
+
+    @property
+    def goal_joints(self) -> np.ndarray:
+        """Return the slider positions [m] at the end of the plan."""
+        return self.segments[-1].goal_joints
+
+    def raise_if_rejected(self) -> 'Plan':
+        """Return the plan, or raise :class:`PlanRejectedError` with the first violation."""
+        if not self.report.ok:
+            raise PlanRejectedError(self.report.reason, self.report.first_violation_time,
+                                    self.report)
+        return self
+
+    def samples(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+        """Return (times, joints, poses, margins) of every cycle, concatenated."""
+        times = np.concatenate([s.path.times + s.start_time for s in self.segments])
+        joints = np.vstack([s.path.joints for s in self.segments])
+        poses = np.vstack([s.path.poses for s in self.segments])
+        margins = {name: np.concatenate([s.path.margins[name] for s in self.segments])
+                   for name in MARGIN_FIELDS}
+        return times, joints, poses, margins
+
+
+class Planner:
+    """Plans and checks motions of one geometry with one motion config."""
+
+    def __init__(self, geometry: Geometry, config: MotionConfig):
+        self.geometry = geometry
+        self.config = config
+        self._generator = JerkLimitedGenerator(config.cycle_time)
+
+    def plan(self, start: Union[MotionState, Joints, Sequence[float]],
+             waypoints: Sequence[Union[Waypoint, Target]],
+             space: Union[MotionSpace, str] = MotionSpace.JOINT,
+             speed_scaling: Optional[float] = None,
+             start_space: MotionSpace = MotionSpace.JOINT,
+             history: Optional[np.ndarray] = None) -> Plan:
+        """Plan from ``start`` through ``waypoints`` and check every cycle of the result.
+
+        A guard violation does not raise: see :attr:`Plan.ok` and
+        :meth:`Plan.raise_if_rejected`.
+
+        :param start: kinematic state in ``start_space`` or slider positions at rest [m].
+        :param waypoints: targets (Joints, Pose, pose names) or :class:`Waypoint` objects.
+        :param space: where Ruckig interpolates (``'joint'`` or ``'cartesian'``).
+        :param speed_scaling: time scaling in (0, 1]; default the config's.
+        :param history: >= 3 previous joint setpoints [m], for the rate checks at the junction.
+        :raises InvalidTargetError: malformed waypoints or a target outside the workspace.
+        :raises RuckigError: Ruckig refused a segment (e.g. a waypoint velocity above limits).
+        """
+        space = MotionSpace.parse(space)
+        scaling = check_speed_scaling(
+            self.config.speed_scaling if speed_scaling is None else speed_scaling)
+        points = [w if isinstance(w, Waypoint) else Waypoint(w) for w in waypoints]
+        if not points:
+            raise InvalidTargetError('a motion needs at least one waypoint')
+        state = self._start_state(start, start_space)
+        state = convert_state(self.geometry, state, start_space, space)
+        start_joints = convert_state(self.geometry, state, space, MotionSpace.JOINT).position
+        history = (np.tile(start_joints, (3, 1)) if history is None
+                   else np.asarray(history, dtype=float).reshape(-1, 3))
+        if len(history) < 3:
+            history = np.vstack([np.tile(history[0], (3 - len(history), 1)), history])
+        segments = self._plan_points(points, space, state, scaling, history, brake=False)
+        report = GuardReport.merge([s.report.shifted(s.start_time) for s in segments])
+        if not report.ok and not state.is_at_rest():
+            braked = self._plan_points(points, space, state, scaling, history, brake=True)
+            braked_report = GuardReport.merge([s.report.shifted(s.start_time) for s in braked])
+            if braked_report.ok:
+                segments, report = braked, braked_report
+        return Plan(tuple(segments), report, scaling, self.config.cycle_time)
+
+    def _plan_points(self, points: List[Waypoint], space: MotionSpace, state: MotionState,
+                     scaling: float, history: np.ndarray, brake: bool) -> List[Segment]:
+        """Chain one segment per waypoint; with ``brake`` first a stop from ``state``."""
+        segments: List[Segment] = []
+        elapsed = 0.0
+        if brake:
+            joint_state = convert_state(self.geometry, state, space, MotionSpace.JOINT)
+            segment = self._plan_segment(0, MotionSpace.JOINT, joint_state, None, None, None,
+                                         scaling, history, elapsed)
+            segments.append(segment)
+            elapsed += segment.duration
+            state = convert_state(self.geometry, segment.end_state, MotionSpace.JOINT, space)
+            history = np.vstack([history, segment.path.joints])[-3:]
+        for index, point in enumerate(points):
+            target = resolve_target(self.geometry, point.target, space)
+            velocity = as_position(point.velocity, f'velocity of waypoint {index}')
+            minimum = point.time_from_start
+            if minimum is not None and not (np.isfinite(minimum) and minimum >= 0.0):
+                raise InvalidTargetError(
+                    f'time_from_start of waypoint {index} must be >= 0, got {minimum!r}')
+            segment = self._plan_segment(index, space, state, target, velocity, minimum,
+                                         scaling, history, elapsed)
+            segments.append(segment)
+            elapsed += segment.duration
+            state = segment.end_state
+            history = np.vstack([history, segment.path.joints])[-3:]
+        return segments
+
+    def _start_state(self, start, start_space: MotionSpace) -> MotionState:
+        if isinstance(start, MotionState):
+            return start
+        if isinstance(start, (Joints, Pose)):
+            wanted = Joints if start_space is MotionSpace.JOINT else Pose
+            if not isinstance(start, wanted):
+                raise InvalidTargetError(f'start {start} is not a {wanted.__name__}')
+            start = start.as_array()
+        return MotionState.at_rest(as_position(start, 'start'))
+
+    def _limits(self, space: MotionSpace) -> Limits:
+        return self.config.joint_limits if space is MotionSpace.JOINT \
+            else self.config.task_limits
+
+    def _plan_segment(self, index: int, space: MotionSpace, start: MotionState,
+                      target: Optional[np.ndarray], velocity: Optional[np.ndarray],
+                      minimum: Optional[float], scaling: float, history: np.ndarray,
+                      start_time: float) -> Segment:
+        """Plan one segment (a stop if ``target`` is None), slowing it down where needed."""
+        policy = self.config.singularity
+        slowdown = 1.0
+        for _ in range(MAX_SLOWDOWN_ITERATIONS):
+            scale = scaling * slowdown
+            limits = _covering(self._limits(space).time_scaled(scale), start)
+            target_velocity = np.zeros(3) if velocity is None else velocity * scale
+            if target is None:
+                self._generator.set_stop(start, limits)
+            else:
+                self._generator.set_position_target(start, target, limits, target_velocity,
+                                                    minimum)
+            trajectory = self._generator.calculate()
+            times, positions, _, _ = sample(trajectory, self.config.cycle_time)
+            path = sample_path(self.geometry, space, times, positions)
+            report = check_path(self.geometry, self.config, space, path, history,
+                                allow_warn_band=policy.slow_down_in_warn_band)
+            factor = 1.0 if target is None else self._slowdown_factor(space, report)
+            if factor >= 1.0:
+                break
+            slowdown *= factor
+        end_position, end_velocity, end_acceleration = trajectory.at_time(trajectory.duration)
+        end_state = MotionState(np.array(end_position), np.array(end_velocity),
+                                np.array(end_acceleration), np.zeros(3))
+        if target is None:
+            end_state = MotionState.at_rest(end_state.position)
+        goal_joints = path.joints[-1]
+        duration = len(times) * self.config.cycle_time
+        return Segment(index, space, start, end_state.position if target is None
+                       else np.asarray(target, dtype=float), target_velocity, minimum, limits,
+                       scale, slowdown, start_time, duration, end_state, goal_joints, path,
+                       report, is_stop=target is None)
+
+    def _slowdown_factor(self, space: MotionSpace, report: GuardReport) -> float:
+        """Return the time scaling that would bring the sampled rates within limits (1 = none).
+
+        Only rate violations (and the platform speed inside a warning band) can be fixed by
+        slowing down; with any other violation the segment is rejected as it is.
+        """
+        if any(v.kind not in RATE_KINDS for v in report.violations):
+            return 1.0
+        ratios = report.peak_ratios
+        if space is MotionSpace.CARTESIAN:
+            needed = max(ratios['joint_velocity'], ratios['joint_acceleration'] ** 0.5,
+                         ratios['joint_jerk'] ** (1.0 / 3.0))
+        elif report.warn_time is not None:
+            needed = ratios['platform_velocity_warn_band']
+        else:
+            needed = 1.0
+        if needed <= 1.0:
+            return 1.0
+        return self.config.singularity.slowdown_safety / needed
+
+
+def _covering(limits: Limits, start: MotionState) -> Limits:
+    """Raise the limits to the start state's |velocity|, |acceleration|, |jerk| if below them.
+
+    Time scaling a preemption that starts while moving must not ask Ruckig to bring the start
+    state down to the scaled limits first (a long, overshooting profile); what the running
+    motion already does stays admissible instead.
+    """
+    def cover(limit, value):
+        return tuple(map(float, np.maximum(limit, np.abs(value))))
+    return Limits(cover(limits.max_velocity, start.velocity),
+                  cover(limits.max_acceleration, start.acceleration),
+                  cover(limits.max_jerk, start.jerk))

@@ -1,0 +1,561 @@
+"""Fixed-rate streaming of checked trajectories to the drives, with pause, resume, stop, abort.
+
+:class:`TrajectoryStreamer` has no thread and no clock of its own: :meth:`~TrajectoryStreamer
+.step` runs one control cycle when called with the current time, so a ROS timer, the
+:class:`StreamerRunner` thread (real clock) or a test loop (:class:`~ppm_driver.motion.clock
+.SimulatedClock`) can drive it. Commands (:meth:`~TrajectoryStreamer.start`, ``stop``,
+``pause``, ...) may come from other threads; they take the same lock as a cycle. A command that
+plans (start, preempt, resume, speed scaling) holds the lock while it plans, which can delay the
+cycle after it by the planning time (see bench/bench_motion.py).
+
+One cycle while moving: Ruckig ``update`` -> the other space (IK of the working mode or FK of
+the assembly mode) -> :class:`~ppm_driver.motion.guards.CycleGuard` and the path tolerance ->
+``send_setpoints``. A guard trip, a negative Ruckig result, ``stop()`` or ``pause()`` switch to a
+jerk-limited, time-synchronised stop of all three sliders (Ruckig's velocity interface, target
+velocity 0, the full drive limits) from the current position, velocity and acceleration.
+Semantics follow joint_trajectory_controller: path and goal tolerances, goal time tolerance,
+decelerate on cancel, a speed-scaling input.
+"""
+
+import dataclasses
+import enum
+import threading
+from typing import Callable, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from ppm_driver.kinematics import KinematicsError, SingularityMargins
+from ppm_driver.motion.axes import AxisInterface
+from ppm_driver.motion.clock import Clock, MonotonicClock
+from ppm_driver.motion.config import check_speed_scaling
+from ppm_driver.motion.errors import (
+    GoalToleranceError, GuardTripError, InvalidTargetError, MotionError, RuckigError)
+from ppm_driver.motion.generator import JerkLimitedGenerator, MotionState
+from ppm_driver.motion.guards import CycleGuard
+from ppm_driver.motion.planner import Plan, Planner, Waypoint
+from ppm_driver.motion.spaces import convert_state, MotionSpace, Target
+
+LATE_CYCLE_FACTOR = 1.5        # a cycle later than this many periods counts as late
+EARLY_CYCLE_FRACTION = 0.5     # step() ignores calls earlier than this fraction of a period
+
+
+class StreamerState(enum.Enum):
+    """What the streamer is doing."""
+
+    IDLE = 'idle'            # no goal; nothing is sent
+    MOVING = 'moving'        # executing the plan
+    SETTLING = 'settling'    # plan sent; waiting for the goal tolerance
+    STOPPING = 'stopping'    # jerk-limited stop (cancel, guard trip, Ruckig error)
+    PAUSING = 'pausing'      # jerk-limited stop, the rest of the goal kept
+    PAUSED = 'paused'        # at rest, resume() continues the goal
+
+
+class ResultCode(enum.Enum):
+    """How a goal ended (joint_trajectory_controller's error codes, plus the guards')."""
+
+    SUCCEEDED = 'succeeded'
+    CANCELED = 'canceled'                    # stop(): decelerated to rest
+    PREEMPTED = 'preempted'                  # a new goal replaced it while moving
+    ABORTED = 'aborted'                      # abort(): streaming ended at once
+    GUARD_TRIPPED = 'guard_tripped'
+    PATH_TOLERANCE_VIOLATED = 'path_tolerance_violated'
+    GOAL_TOLERANCE_VIOLATED = 'goal_tolerance_violated'
+    RUCKIG_ERROR = 'ruckig_error'
+    AXIS_FAULT = 'axis_fault'
+
+
+@dataclasses.dataclass(frozen=True)
+class Feedback:
+    """Feedback of one cycle (times [s], positions [m], pose [m, m, rad])."""
+
+    goal_id: int
+    state: StreamerState
+    cycle: int
+    time_from_start: float
+    time_remaining: float
+    progress: float
+    waypoint_index: int
+    desired_joints: Tuple[float, float, float]
+    actual_joints: Tuple[float, float, float]
+    joint_error: Tuple[float, float, float]
+    desired_pose: Optional[Tuple[float, float, float]]
+    margins: Optional[SingularityMargins]
+    singularity_level: str
+    speed_scaling: float
+
+
+@dataclasses.dataclass(frozen=True)
+class MotionResult:
+    """Outcome of one goal; ``error`` is the exception behind a failure (None on success)."""
+
+    goal_id: int
+    code: ResultCode
+    message: str
+    time_from_start: float
+    joints: Tuple[float, float, float]
+    error: Optional[BaseException] = None
+
+    @property
+    def succeeded(self) -> bool:
+        """Return True if the goal was reached within its tolerances."""
+        return self.code is ResultCode.SUCCEEDED
+
+
+@dataclasses.dataclass
+class StreamerStats:
+    """Counters since construction."""
+
+    cycles: int = 0
+    late_cycles: int = 0
+    setpoints_sent: int = 0
+
+
+@dataclasses.dataclass
+class _Goal:
+    goal_id: int
+    waypoints: List[Waypoint]
+    space: MotionSpace
+    plan: Plan
+    segment_index: int = 0
+    plan_time: float = 0.0      # time executed in the current plan [s]
+    goal_time: float = 0.0      # time executed since the goal started [s]
+    settle_time: float = 0.0
+    stop_code: Optional[ResultCode] = None
+    stop_error: Optional[BaseException] = None
+
+
+class TrajectoryStreamer:
+    """Streams checked plans to an :class:`AxisInterface`, one setpoint per :meth:`step`.
+
+    :param planner: plans and checks motions (its config gives rate, limits, tolerances).
+    :param axes: the drives (``servo.DriveSystem``) or :class:`SimulatedAxes`.
+    :param on_feedback: called with a :class:`Feedback` after every active cycle.
+    :param on_result: called with a :class:`MotionResult` when a goal ends.
+    """
+
+    def __init__(self, planner: Planner, axes: AxisInterface,
+                 on_feedback: Optional[Callable[[Feedback], None]] = None,
+                 on_result: Optional[Callable[[MotionResult], None]] = None):
+        self.planner = planner
+        self.axes = axes
+        self.on_feedback = on_feedback
+        self.on_result = on_result
+        self.stats = StreamerStats()
+        config = planner.config
+        self._dt = config.cycle_time
+        self._tolerances = config.tolerances
+        self._generator = JerkLimitedGenerator(self._dt)
+        self._guard = CycleGuard(planner.geometry)
+        self._lock = threading.RLock()
+        self._state = StreamerState.IDLE
+        self._goal: Optional[_Goal] = None
+        self._next_goal_id = 1
+        self._speed_scaling = config.speed_scaling
+        self._space = MotionSpace.JOINT
+        self._motion: Optional[MotionState] = None      # state in self._space
+        self._joints: Optional[np.ndarray] = None        # last setpoint sent [m]
+        self._history: List[np.ndarray] = []             # last 3 setpoints sent [m]
+        self._next_due: Optional[float] = None
+        self._feedback: Optional[Feedback] = None
+        self._last_result: Optional[MotionResult] = None
+
+    # ----------------------------------------------------------------- polled state
+    @property
+    def state(self) -> StreamerState:
+        """Return the current :class:`StreamerState`."""
+        return self._state
+
+    @property
+    def feedback(self) -> Optional[Feedback]:
+        """Return the feedback of the latest active cycle."""
+        return self._feedback
+
+    @property
+    def last_result(self) -> Optional[MotionResult]:
+        """Return the result of the latest goal that ended."""
+        return self._last_result
+
+    @property
+    def active_goal_id(self) -> Optional[int]:
+        """Return the id of the goal being executed, paused or settled, else None."""
+        return None if self._goal is None else self._goal.goal_id
+
+    @property
+    def speed_scaling(self) -> float:
+        """Return the speed scaling in (0, 1] applied to new plans."""
+        return self._speed_scaling
+
+    # ----------------------------------------------------------------- commands
+    def start(self, waypoints: Sequence[Union[Waypoint, Target]],
+              space: Union[MotionSpace, str] = MotionSpace.JOINT,
+              speed_scaling: Optional[float] = None) -> int:
+        """Plan, check and start a goal; return its id.
+
+        While another goal moves, this preempts it: the new plan starts from the current
+        position, velocity and acceleration (no discontinuity) and the old goal ends as
+        ``PREEMPTED``. Raises :class:`PlanRejectedError` (nothing changes, any running goal
+        continues), :class:`InvalidTargetError` or :class:`RuckigError`.
+        """
+        space = MotionSpace.parse(space)
+        points = [w if isinstance(w, Waypoint) else Waypoint(w) for w in waypoints]
+        with self._lock:
+            scaling = self._speed_scaling if speed_scaling is None \
+                else check_speed_scaling(speed_scaling)
+            plan = self._plan_from_here(points, space, scaling)
+            old = self._goal
+            if old is not None:
+                code = old.stop_code if old.stop_code not in (None, ResultCode.CANCELED) \
+                    else ResultCode.PREEMPTED
+                self._finish(code, f'goal {old.goal_id} replaced by goal {self._next_goal_id}',
+                             old.stop_error, keep_state=True)
+            else:
+                self._joints = None  # from rest at the measured position
+            goal = _Goal(self._next_goal_id, points, space, plan)
+            self._next_goal_id += 1
+            self._speed_scaling = scaling
+            self._begin_plan(goal)
+            return goal.goal_id
+
+    def stop(self) -> None:
+        """Cancel the goal: decelerate to rest (jerk-limited), then end it as ``CANCELED``."""
+        with self._lock:
+            if self._goal is None:
+                return
+            if self._state is StreamerState.PAUSED or self._state is StreamerState.SETTLING:
+                self._finish(ResultCode.CANCELED, 'canceled at rest')
+            elif self._state is not StreamerState.STOPPING:
+                self._begin_stop(ResultCode.CANCELED, None, StreamerState.STOPPING)
+
+    def pause(self) -> None:
+        """Decelerate to rest (jerk-limited) and keep the rest of the goal for :meth:`resume`."""
+        with self._lock:
+            if self._state is StreamerState.MOVING:
+                self._begin_stop(None, None, StreamerState.PAUSING)
+
+    def resume(self) -> None:
+        """Continue a paused goal: replan from rest to its remaining waypoints.
+
+        Raises :class:`PlanRejectedError` if the rest no longer passes the guards (stays
+        paused) and :class:`InvalidTargetError` if nothing is paused.
+        """
+        with self._lock:
+            if self._state is not StreamerState.PAUSED:
+                raise InvalidTargetError(f'resume() needs a paused goal, state is '
+                                         f'{self._state.value}')
+            self._replan_rest()
+
+    def abort(self, reason: str = 'aborted') -> None:
+        """End the goal at once, without deceleration: no further setpoint is sent.
+
+        For emergencies where the drives stop on their own (e.g. ``DriveSystem.quick_stop()``
+        or a fault reaction); use :meth:`stop` for a controlled stop.
+        """
+        with self._lock:
+            if self._goal is not None:
+                self._finish(ResultCode.ABORTED, reason)
+
+    def set_speed_scaling(self, speed_scaling: float) -> None:
+        """Change the speed scaling in (0, 1]; a moving goal is replanned from its state.
+
+        Raises :class:`InvalidTargetError` for a value outside (0, 1] and
+        :class:`PlanRejectedError` if the replanned rest fails the guards (nothing changes).
+        """
+        value = check_speed_scaling(speed_scaling)
+        with self._lock:
+            previous = self._speed_scaling
+            self._speed_scaling = value
+            if self._state is StreamerState.MOVING:
+                try:
+                    self._replan_rest()
+                except MotionError:
+                    self._speed_scaling = previous
+                    raise
+
+    # ----------------------------------------------------------------- the cycle
+    def step(self, now: float) -> Optional[Feedback]:
+        """Run one control cycle at time ``now`` [s] of the driving clock.
+
+        Calls earlier than half a period after the previous cycle are ignored (returns None);
+        a call more than 1.5 periods late is counted in :attr:`stats` (no cycle is skipped
+        or doubled: the drives get one setpoint per call). Re-raises an exception of the
+        axes after ending the goal as ``AXIS_FAULT``.
+        """
+        with self._lock:
+            if self._next_due is not None:
+                if now < self._next_due - EARLY_CYCLE_FRACTION * self._dt:
+                    return None
+                if now > self._next_due + (LATE_CYCLE_FACTOR - 1.0) * self._dt:
+                    self.stats.late_cycles += 1
+                    self._next_due = now
+            self._next_due = (now if self._next_due is None else self._next_due) + self._dt
+            self.stats.cycles += 1
+            if self._goal is None or self._state is StreamerState.PAUSED:
+                return None
+            actual = np.asarray(self.axes.actual_positions(), dtype=float)
+            if self._state is StreamerState.SETTLING:
+                return self._settle(actual)
+            return self._move(actual)
+
+    def _move(self, actual: np.ndarray) -> Optional[Feedback]:
+        goal = self._goal
+        check = None
+        try:
+            state, finished = self._generator.update()
+        except RuckigError as error:
+            if self._state is StreamerState.MOVING:
+                self._begin_stop(ResultCode.RUCKIG_ERROR, error, StreamerState.STOPPING)
+                return self._move(actual)
+            self._finish(ResultCode.RUCKIG_ERROR,
+                         f'{error}; the stop failed too, holding the last setpoint', error)
+            return None
+        check = self._guard.evaluate(self._space, state.position)
+        if self._state is StreamerState.MOVING:
+            trip = check.violation
+            code = ResultCode.GUARD_TRIPPED
+            if trip is None:
+                trip = self._path_tolerance_violation(actual)
+                code = ResultCode.PATH_TOLERANCE_VIOLATED
+            if trip is not None:
+                error = GuardTripError(trip, goal.goal_time + self._dt, check.joints
+                                       if check.joints is not None else self._joints)
+                self._begin_stop(code, error, StreamerState.STOPPING)
+                return self._move(actual)
+        if check.joints is None:
+            self._finish(ResultCode.GUARD_TRIPPED,
+                         f'stop left the workspace: {check.violation}; holding the last '
+                         'setpoint')
+            return None
+        self._send(check.joints)
+        self._motion = state
+        goal.plan_time += self._dt
+        goal.goal_time += self._dt
+        feedback = self._publish(actual, check)
+        if finished:
+            self._segment_finished()
+        return feedback
+
+    def _segment_finished(self) -> None:
+        goal = self._goal
+        if self._state is StreamerState.MOVING:
+            goal.segment_index += 1
+            if goal.segment_index < len(goal.plan.segments):
+                self._load_segment(goal.plan.segments[goal.segment_index])
+            else:
+                self._state = StreamerState.SETTLING
+                goal.settle_time = 0.0
+        elif self._state is StreamerState.PAUSING:
+            self._state = StreamerState.PAUSED
+        else:
+            self._end_stop()
+
+    def _end_stop(self) -> None:
+        goal = self._goal
+        code = goal.stop_code or ResultCode.CANCELED
+        error = goal.stop_error
+        where = ', '.join(f'{v:.6f}' for v in self._joints)
+        why = str(error) if error is not None else 'stop requested'
+        self._finish(code, f'{why}; at rest at joints ({where}) m', error)
+
+    def _settle(self, actual: np.ndarray) -> Feedback:
+        goal = self._goal
+        goal.settle_time += self._dt
+        error = np.abs(actual - goal.plan.goal_joints)
+        tolerance = np.asarray(self._tolerances.goal)
+        feedback = self._publish(actual, None)
+        if np.all((tolerance == 0.0) | (error <= tolerance)):
+            self._finish(ResultCode.SUCCEEDED, 'goal reached')
+        elif 0.0 < self._tolerances.goal_time < goal.settle_time:
+            failure = GoalToleranceError(
+                f'joints {np.round(actual, 6).tolist()} still {np.round(error, 6).tolist()} m '
+                f'from the goal {self._tolerances.goal_time:.3f} s after the trajectory end')
+            self._finish(ResultCode.GOAL_TOLERANCE_VIOLATED, str(failure), failure)
+        return feedback
+
+    def _path_tolerance_violation(self, actual: np.ndarray) -> Optional[str]:
+        tolerance = np.asarray(self._tolerances.path)
+        error = np.abs(actual - self._joints)
+        over = (tolerance > 0.0) & (error > tolerance)
+        if not np.any(over):
+            return None
+        axis = int(np.argmax(np.where(over, error, -1.0)))
+        return (f'path tolerance: y{axis + 1} is {error[axis]:.6f} m from its setpoint '
+                f'(tolerance {tolerance[axis]:.6f} m)')
+
+    # ----------------------------------------------------------------- internals
+    def _send(self, joints: np.ndarray) -> None:
+        try:
+            self.axes.send_setpoints(tuple(float(v) for v in joints))
+        except Exception as error:  # drive faults pass through unchanged (see errors.py)
+            self._finish(ResultCode.AXIS_FAULT, f'axes refused the setpoint: {error}', error)
+            raise
+        self.stats.setpoints_sent += 1
+        self._joints = np.array(joints, dtype=float)
+        self._history = (self._history + [self._joints])[-3:]
+
+    def _plan_from_here(self, points: List[Waypoint], space: MotionSpace,
+                        scaling: float) -> Plan:
+        if self._goal is None or self._motion is None:
+            start = MotionState.at_rest(np.asarray(self.axes.actual_positions(), dtype=float))
+            plan = self.planner.plan(start, points, space, scaling)
+        else:
+            plan = self.planner.plan(self._current_state(), points, space, scaling,
+                                     start_space=self._space,
+                                     history=np.array(self._history))
+        return plan.raise_if_rejected()
+
+    def _current_state(self) -> MotionState:
+        if self._state in (StreamerState.PAUSED, StreamerState.SETTLING):
+            return MotionState.at_rest(self._motion.position)
+        return self._motion
+
+    def _begin_plan(self, goal: _Goal) -> None:
+        self._goal = goal
+        self._state = StreamerState.MOVING
+        if self._joints is None:
+            start = convert_state(self.planner.geometry, goal.plan.segments[0].start,
+                                  goal.space, MotionSpace.JOINT).position
+            self._joints = start
+            self._history = [start] * 3
+        self._load_segment(goal.plan.segments[0])
+
+    def _load_segment(self, segment) -> None:
+        self._space = segment.space
+        self._motion = segment.start
+        if segment.is_stop:
+            self._generator.set_stop(segment.start, segment.limits)
+        else:
+            self._generator.set_position_target(segment.start, segment.target_position,
+                                                segment.limits, segment.target_velocity,
+                                                segment.minimum_duration)
+
+    def _replan_rest(self) -> None:
+        goal = self._goal
+        segment = goal.plan.segments[min(goal.segment_index, len(goal.plan.segments) - 1)]
+        rest = list(goal.waypoints[segment.waypoint_index:])
+        plan = self._plan_from_here(rest, goal.space, self._speed_scaling)
+        goal.waypoints = rest
+        goal.plan = plan
+        goal.segment_index = 0
+        goal.plan_time = 0.0
+        self._begin_plan(goal)
+
+    def _begin_stop(self, code: Optional[ResultCode], error: Optional[BaseException],
+                    state: StreamerState) -> None:
+        goal = self._goal
+        goal.stop_code = code
+        goal.stop_error = error
+        current = self._current_state()
+        try:
+            joint_state = convert_state(self.planner.geometry, current, self._space,
+                                        MotionSpace.JOINT)
+        except KinematicsError:  # no IK next to the state: estimate it from the setpoints
+            joint_state = self._state_from_history()
+        self._space = MotionSpace.JOINT
+        self._motion = joint_state
+        self._generator.set_stop(joint_state, self.planner.config.joint_limits)
+        self._state = state
+
+    def _state_from_history(self) -> MotionState:
+        h = self._history
+        if len(h) < 3:
+            return MotionState.at_rest(self._joints)
+        velocity = (h[-1] - h[-2]) / self._dt
+        acceleration = (h[-1] - 2 * h[-2] + h[-3]) / self._dt ** 2
+        return MotionState(h[-1].copy(), velocity, acceleration, np.zeros(3))
+
+    def _finish(self, code: ResultCode, message: str, error: Optional[BaseException] = None,
+                keep_state: bool = False) -> None:
+        goal = self._goal
+        joints = tuple(float(v) for v in (self._joints if self._joints is not None
+                                          else self.axes.actual_positions()))
+        result = MotionResult(goal.goal_id, code, message, goal.goal_time, joints, error)
+        self._last_result = result
+        self._goal = None
+        if not keep_state:
+            self._state = StreamerState.IDLE
+            if self._motion is not None:
+                self._motion = MotionState.at_rest(self._motion.position)
+        if self.on_result is not None:
+            self.on_result(result)
+
+    def _publish(self, actual: np.ndarray, check) -> Feedback:
+        goal = self._goal
+        total = goal.plan.duration
+        remaining = max(0.0, total - goal.plan_time)
+        if self._state in (StreamerState.STOPPING, StreamerState.PAUSING):
+            remaining = max(0.0, self._generator.duration - self._generator.time)
+        desired = self._joints
+        pose = None if check is None or check.pose is None else tuple(map(float, check.pose))
+        feedback = Feedback(
+            goal_id=goal.goal_id, state=self._state, cycle=self.stats.cycles,
+            time_from_start=goal.goal_time, time_remaining=remaining,
+            progress=1.0 if total <= 0.0 else min(1.0, goal.plan_time / total),
+            waypoint_index=goal.plan.segments[min(goal.segment_index,
+                                                  len(goal.plan.segments) - 1)].waypoint_index,
+            desired_joints=tuple(map(float, desired)), actual_joints=tuple(map(float, actual)),
+            joint_error=tuple(map(float, actual - desired)), desired_pose=pose,
+            margins=None if check is None else check.margins,
+            singularity_level='ok' if check is None else check.level,
+            speed_scaling=self._speed_scaling)
+        self._feedback = feedback
+        if self.on_feedback is not None:
+            self.on_feedback(feedback)
+        return feedback
+
+
+def run_until_idle(streamer: TrajectoryStreamer, clock: Clock,
+                   max_duration: float = 3600.0) -> Optional[MotionResult]:
+    """Step ``streamer`` at its rate on ``clock`` until no goal is active; return the result.
+
+    With a :class:`SimulatedClock` this takes no wall time. Raises :class:`MotionError` if the
+    goal is still active after ``max_duration`` [s] of clock time.
+    """
+    dt = streamer.planner.config.cycle_time
+    deadline = clock.now() + max_duration
+    due = clock.now()
+    while streamer.active_goal_id is not None and streamer.state is not StreamerState.PAUSED:
+        if clock.now() > deadline:
+            raise MotionError(f'goal still active after {max_duration} s')
+        streamer.step(clock.now())
+        due += dt
+        clock.sleep_until(due)
+    return streamer.last_result
+
+
+class StreamerRunner:
+    """Calls :meth:`TrajectoryStreamer.step` at the control rate from a thread (real clock).
+
+    ``errors`` collects exceptions raised by the axes (the goal has already ended as
+    ``AXIS_FAULT``); the loop keeps running until :meth:`shutdown`.
+    """
+
+    def __init__(self, streamer: TrajectoryStreamer, clock: Optional[Clock] = None):
+        self.streamer = streamer
+        self.clock = clock or MonotonicClock()
+        self.errors: List[BaseException] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name='ppm-streamer', daemon=True)
+
+    def start(self) -> 'StreamerRunner':
+        """Start the thread; return self."""
+        self._thread.start()
+        return self
+
+    def shutdown(self, timeout: float = 1.0) -> None:
+        """Stop the loop and wait up to ``timeout`` [s] for the thread."""
+        self._stop.set()
+        self._thread.join(timeout)
+
+    def _loop(self) -> None:
+        dt = self.streamer.planner.config.cycle_time
+        due = self.clock.now()
+        while not self._stop.is_set():
+            try:
+                self.streamer.step(self.clock.now())
+            except Exception as error:  # noqa: B902 - the axes' own faults, kept for the caller
+                self.errors.append(error)
+            due += dt
+            now = self.clock.now()
+            if now > due + dt:
+                due = now
+            self.clock.sleep_until(due)
