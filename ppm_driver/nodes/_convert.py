@@ -23,19 +23,19 @@ NAN = float('nan')
 
 
 def quaternion_about_y(beta: float) -> Quaternion:
-    """Unit quaternion of a rotation by ``beta`` [rad] about the y axis."""
+    """Return the unit quaternion of a rotation by ``beta`` [rad] about the y axis."""
     return Quaternion(x=0.0, y=math.sin(beta / 2.0), z=0.0, w=math.cos(beta / 2.0))
 
 
 def working_mode_msg(mode: Optional['kinematics.WorkingMode']) -> WorkingModeMsg:
-    """WorkingMode message; all zeros (unknown) for None."""
+    """Return the WorkingMode message; all zeros (unknown) for None."""
     if mode is None:
         return WorkingModeMsg()
     return WorkingModeMsg(u=int(mode.u), w=int(mode.w), v=int(mode.v))
 
 
 def assembly_mode_msg(mode: Optional['kinematics.AssemblyMode']) -> AssemblyModeMsg:
-    """AssemblyMode message; all zeros (unknown) for None."""
+    """Return the AssemblyMode message; all zeros (unknown) for None."""
     if mode is None:
         return AssemblyModeMsg()
     return AssemblyModeMsg(m=int(mode.m), n=int(mode.n), q=int(mode.q))
@@ -43,7 +43,7 @@ def assembly_mode_msg(mode: Optional['kinematics.AssemblyMode']) -> AssemblyMode
 
 def margins_msg(margins: 'kinematics.SingularityMargins',
                 thresholds: 'kinematics.SingularityThresholds') -> MarginsMsg:
-    """SingularityMargins message with the classifier's nearest singularity and level."""
+    """Return the margins message with the classifier's nearest singularity and level."""
     report = kinematics.classify(margins, thresholds)
     message = MarginsMsg(nearest=report.nearest, level=report.level)
     for name in MARGIN_FIELDS:
@@ -52,21 +52,21 @@ def margins_msg(margins: 'kinematics.SingularityMargins',
 
 
 def joints_list(joints: Optional['kinematics.Joints']) -> list:
-    """[y1, y2, y3] in metres; NaN for None."""
+    """Return [y1, y2, y3] in metres; NaN for None."""
     if joints is None:
         return [NAN, NAN, NAN]
     return [float(value) for value in joints.as_array()]
 
 
 def working_mode_solutions(solutions: Sequence) -> list:
-    """WorkingModeSolution messages of kinematics.solve_inverse_all's entries."""
+    """Return the messages of kinematics.solve_inverse_all's entries."""
     return [WorkingModeSolution(mode=working_mode_msg(entry.mode), real=bool(entry.real),
                                 joints=joints_list(entry.joints if entry.real else None))
             for entry in solutions]
 
 
 def assembly_mode_solutions(solutions: Sequence) -> list:
-    """AssemblyModeSolution messages of kinematics.solve_forward_all's entries."""
+    """Return the messages of kinematics.solve_forward_all's entries."""
     messages = []
     for entry in solutions:
         pose = entry.pose if entry.real else None

@@ -32,7 +32,7 @@ class DriveHub:
 
     @property
     def attached(self) -> bool:
-        """Whether a DriveSystem is attached (bus open and drives configured)."""
+        """Return True when a DriveSystem is shared (bus open, drives configured)."""
         return self._system is not None
 
     def attach(self, system) -> None:

@@ -83,7 +83,7 @@ class ParamSpec:
         return table[self.element_type]
 
     def descriptor(self) -> ParameterDescriptor:
-        """ParameterDescriptor with description, constraints, range and read-only flag."""
+        """Return the descriptor: description, constraints, range and read-only flag."""
         constraints = []
         if self.length is not None:
             constraints.append(f'exactly {self.length} values')

@@ -96,6 +96,7 @@ class Recorder:
         self._condition = threading.Condition()
 
     def __call__(self, message: Any) -> None:
+        """Keep ``message`` (the subscription callback)."""
         with self._condition:
             self.messages.append(message)
             self._condition.notify_all()
@@ -188,7 +189,7 @@ class Supervisor:
 
 @pytest.fixture(scope='session')
 def ros_executor():
-    """The one rclpy context and executor of the test process, spinning in a thread."""
+    """Yield the one rclpy executor of the test process, spinning in a thread."""
     rclpy.init()
     executor = MultiThreadedExecutor(num_threads=4)
     thread = threading.Thread(target=executor.spin, daemon=True)
