@@ -79,7 +79,10 @@ class JerkLimitedGenerator:
         self._input = ruckig.InputParameter(DOFS)
         self._output = ruckig.OutputParameter(DOFS)
         self._input.duration_discretization = ruckig.DurationDiscretization.Discrete
-        self._input.synchronization = ruckig.Synchronization.Time
+        # Phase synchronisation: rest-to-rest moves follow a straight line in their space
+        # (the platform on a line in Cartesian motion) in the time-optimal duration; Ruckig
+        # falls back to time synchronisation where no phase-synchronous profile exists.
+        self._input.synchronization = ruckig.Synchronization.Phase
         self._cycles = 0
         self._cycles_total = 0
 

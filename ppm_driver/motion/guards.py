@@ -29,8 +29,8 @@ import numpy as np
 
 from ppm_driver.kinematics import (
     classify, Geometry, identify_modes, Joints, KinematicsError, Pose, singularity_margins,
-    singularity_margins_batch, SingularityMargins, solve_forward, solve_inverse)
-from ppm_driver.motion._kinematics_batch import solve_forward_batch, solve_inverse_batch
+    singularity_margins_batch, SingularityMargins, solve_forward, solve_forward_batch,
+    solve_inverse, solve_inverse_batch)
 from ppm_driver.motion.config import MotionConfig
 from ppm_driver.motion.spaces import MotionSpace
 
