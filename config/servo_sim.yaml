@@ -1,0 +1,64 @@
+# Servo configuration for simulation: the fake drives (ppm-fake-drive / FakeDriveSet).
+# interface: virtual is python-can's in-process bus (tests, `bringup --sim`); use
+# `--interface socketcan --channel vcan0` (or edit here) to talk to a ppm-fake-drive process
+# over a virtual SocketCAN interface.  Units: metres, seconds.
+interface: virtual
+channel: ppm_sim
+bitrate: 1000000
+cycle_time: 0.002
+master_node_id: 127
+heartbeat_period: 0.1
+heartbeat_loss_periods: 2.5
+master_heartbeat_period: 0.1
+drive_consumer_timeout: 0.5
+pdo_timeout: 0.25          # generous: a loaded simulation machine stalls at times
+velocity_pdo: true
+homing_required: false     # the fake drives start at known positions
+cycle_thread_priority: 0
+eds: ppm_fake_drive.eds
+timeouts:
+  boot: 2.0
+  sdo: 0.5
+  state: 1.0
+  enable: 2.0
+  homing: 10.0
+axes:
+  - name: y1
+    node_id: 1
+    counts_per_metre: 1000000
+    direction: 1
+    lower_limit: -0.8
+    upper_limit: 0.8
+    homing_offset: 0.0
+    homing_method: 35          # current position: instant in the fake
+    max_velocity: 0.5
+    max_acceleration: 5.0
+    quick_stop_deceleration: 10.0
+    following_error_limit: 0.005
+    following_error_timeout: 0.01
+  - name: y2
+    node_id: 2
+    counts_per_metre: 1000000
+    direction: -1              # one reversed axis, so the sign handling is exercised
+    lower_limit: -0.8
+    upper_limit: 0.8
+    homing_offset: 0.0
+    homing_method: 35
+    max_velocity: 0.5
+    max_acceleration: 5.0
+    quick_stop_deceleration: 10.0
+    following_error_limit: 0.005
+    following_error_timeout: 0.01
+  - name: y3
+    node_id: 3
+    counts_per_metre: 1000000
+    direction: 1
+    lower_limit: -0.8
+    upper_limit: 0.8
+    homing_offset: 0.0
+    homing_method: 35
+    max_velocity: 0.5
+    max_acceleration: 5.0
+    quick_stop_deceleration: 10.0
+    following_error_limit: 0.005
+    following_error_timeout: 0.01

@@ -1,0 +1,92 @@
+"""A thread that calls a function at a fixed period, on absolute deadlines."""
+
+import logging
+import os
+import threading
+import time
+from typing import Callable, Optional
+
+LOGGER = logging.getLogger(__name__)
+
+#: How long stop() waits for the thread to finish [s].
+STOP_TIMEOUT_S = 2.0
+
+
+class PeriodicThread:
+    """Call ``callback()`` every ``period`` seconds, on deadlines ``start + k * period``.
+
+    A callback that overruns by more than one period makes the thread skip the missed
+    deadlines (counted in :attr:`overruns`) instead of bursting to catch up.
+
+    :param period: period [s].
+    :param callback: called from the thread; exceptions are logged and counted, not raised.
+    :param name: thread name.
+    :param priority: 0 for the normal scheduler, 1..99 for SCHED_FIFO at that priority
+        (needs CAP_SYS_NICE; without it a warning is logged and the thread runs normally).
+    """
+
+    def __init__(self, period: float, callback: Callable[[], None], name: str,
+                 priority: int = 0) -> None:
+        if not period > 0:
+            raise ValueError(f'period must be positive, got {period!r}')
+        self.period = period
+        self._callback = callback
+        self._name = name
+        self._priority = priority
+        self._stop = threading.Event()
+        self._thread: Optional[threading.Thread] = None
+        self.cycles = 0
+        self.overruns = 0
+        self.errors = 0
+        self.realtime = False
+
+    @property
+    def running(self) -> bool:
+        """Whether the thread is running."""
+        return self._thread is not None and self._thread.is_alive()
+
+    def start(self) -> None:
+        """Start the thread (no-op if it runs)."""
+        if self.running:
+            return
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name=self._name, daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the thread and wait for it (up to STOP_TIMEOUT_S)."""
+        self._stop.set()
+        thread, self._thread = self._thread, None
+        if thread is not None and thread is not threading.current_thread():
+            thread.join(STOP_TIMEOUT_S)
+
+    def _set_priority(self) -> None:
+        if self._priority <= 0:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
+            self.realtime = True
+        except (AttributeError, OSError) as exc:
+            LOGGER.warning('%s: cannot use SCHED_FIFO priority %d (%s); running with the '
+                           'normal scheduler', self._name, self._priority, exc)
+
+    def _run(self) -> None:
+        self._set_priority()
+        deadline = time.perf_counter()
+        while not self._stop.is_set():
+            deadline += self.period
+            delay = deadline - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            elif -delay > self.period:
+                skipped = int(-delay // self.period)
+                self.overruns += skipped
+                deadline += skipped * self.period
+            if self._stop.is_set():
+                break
+            try:
+                self._callback()
+            except Exception:   # noqa: B902 - a cycle must never kill the thread
+                self.errors += 1
+                LOGGER.exception('%s: cycle callback failed', self._name)
+            self.cycles += 1
