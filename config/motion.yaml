@@ -30,6 +30,7 @@ tolerances:
   path: [0.005, 0.005, 0.005]            # |actual - commanded| during motion
   goal: [0.0005, 0.0005, 0.0005]         # |actual - goal| at the end
   goal_time: 0.1                         # s after the trajectory end to meet `goal`; 0 = no limit
+  feedback_delay_cycles: 1               # measured position = setpoint of this many cycles ago
 
 # Use of the geometry's singularity_thresholds (warn, reject):
 #   margin < reject          -> the plan is rejected (always);

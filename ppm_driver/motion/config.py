@@ -52,11 +52,15 @@ class Tolerances:
     ``path``: largest |actual - commanded| during motion, 0 = not checked.
     ``goal``: largest |actual - goal| to count the goal as reached, 0 = not checked.
     ``goal_time``: time [s] after the trajectory's end to reach the goal tolerance, 0 = no limit.
+    ``feedback_delay_cycles``: the measured positions read in a cycle belong to the setpoint
+    sent this many cycles before (1 = the last one; more for bus and drive delays); the path
+    tolerance compares with that setpoint.
     """
 
     path: Vector3
     goal: Vector3
     goal_time: float
+    feedback_delay_cycles: int = 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -127,7 +131,8 @@ class MotionConfig:
                          allow_zero=True),
             goal=_vector(tol.get('goal', (0.0, 0.0, 0.0)), 'tolerances.goal', source, unit,
                          allow_zero=True),
-            goal_time=_non_negative(tol.get('goal_time', 0.0), 'tolerances.goal_time', source))
+            goal_time=_non_negative(tol.get('goal_time', 0.0), 'tolerances.goal_time', source),
+            feedback_delay_cycles=_delay(tol.get('feedback_delay_cycles', 1), source))
         sing = _section(data, 'singularity', source, required=False)
         slow = sing.get('slow_down_in_warn_band', True)
         if not isinstance(slow, bool):
@@ -171,6 +176,14 @@ def check_speed_scaling(value: float, what: str = 'speed_scaling',
 def _check_rate(rate: float, what: str) -> None:
     if not math.isfinite(rate) or not 0.0 < rate <= MAX_CONTROL_RATE_HZ:
         raise MotionConfigError(f'{what} must be in (0, {MAX_CONTROL_RATE_HZ:g}] Hz, got {rate}')
+
+
+def _delay(value: Any, source: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 100:
+        raise MotionConfigError(
+            f'{source}: tolerances.feedback_delay_cycles must be an integer in [1, 100], '
+            f'got {value!r}')
+    return value
 
 
 def _section(data: Mapping[str, Any], key: str, source: str,

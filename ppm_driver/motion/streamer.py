@@ -154,7 +154,8 @@ class TrajectoryStreamer:
         self._space = MotionSpace.JOINT
         self._motion: Optional[MotionState] = None      # state in self._space
         self._joints: Optional[np.ndarray] = None        # last setpoint sent [m]
-        self._history: List[np.ndarray] = []             # last 3 setpoints sent [m]
+        self._history: List[np.ndarray] = []             # last setpoints sent [m]
+        self._history_length = max(3, self._tolerances.feedback_delay_cycles)
         self._next_due: Optional[float] = None
         self._feedback: Optional[Feedback] = None
         self._last_result: Optional[MotionResult] = None
@@ -359,6 +360,7 @@ class TrajectoryStreamer:
     def _settle(self, actual: np.ndarray) -> Feedback:
         goal = self._goal
         goal.settle_time += self._dt
+        goal.goal_time += self._dt
         error = np.abs(actual - goal.plan.goal_joints)
         tolerance = np.asarray(self._tolerances.goal)
         feedback = self._publish(actual, None)
@@ -373,7 +375,8 @@ class TrajectoryStreamer:
 
     def _path_tolerance_violation(self, actual: np.ndarray) -> Optional[str]:
         tolerance = np.asarray(self._tolerances.path)
-        error = np.abs(actual - self._joints)
+        delay = self._tolerances.feedback_delay_cycles
+        error = np.abs(actual - self._history[-min(delay, len(self._history))])
         over = (tolerance > 0.0) & (error > tolerance)
         if not np.any(over):
             return None
@@ -390,7 +393,7 @@ class TrajectoryStreamer:
             raise
         self.stats.setpoints_sent += 1
         self._joints = np.array(joints, dtype=float)
-        self._history = (self._history + [self._joints])[-3:]
+        self._history = (self._history + [self._joints])[-self._history_length:]
 
     def _plan_from_here(self, points: List[Waypoint], space: MotionSpace,
                         scaling: float) -> Plan:
@@ -400,7 +403,7 @@ class TrajectoryStreamer:
         else:
             plan = self.planner.plan(self._current_state(), points, space, scaling,
                                      start_space=self._space,
-                                     history=np.array(self._history))
+                                     history=np.array(self._history[-3:]))
         return plan.raise_if_rejected()
 
     def _current_state(self) -> MotionState:
@@ -415,7 +418,7 @@ class TrajectoryStreamer:
             start = convert_state(self.planner.geometry, goal.plan.segments[0].start,
                                   goal.space, MotionSpace.JOINT).position
             self._joints = start
-            self._history = [start] * 3
+            self._history = [start] * self._history_length
         self._load_segment(goal.plan.segments[0])
 
     def _load_segment(self, segment) -> None:
@@ -456,7 +459,7 @@ class TrajectoryStreamer:
         self._state = state
 
     def _state_from_history(self) -> MotionState:
-        h = self._history
+        h = self._history[-3:]
         if len(h) < 3:
             return MotionState.at_rest(self._joints)
         velocity = (h[-1] - h[-2]) / self._dt
