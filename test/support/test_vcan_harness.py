@@ -1,0 +1,70 @@
+"""The vcan harness gives real SocketCAN: frames between processes, kernel filters, env, cwd."""
+
+import concurrent.futures
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+import uuid
+
+import pytest
+
+from support import can_endpoints
+
+ENDPOINTS = str(Path(can_endpoints.__file__).resolve())
+PYTHON_TIMEOUT_S = 180.0       # python + `import can` takes seconds in the TCG guest
+SHELL_TIMEOUT_S = 30.0
+ARPHRD_CAN = 280
+
+
+@pytest.mark.vcan
+def test_vcan0_is_a_can_interface(vcan):
+    assert vcan.channel == 'vcan0'
+    assert vcan.mode in ('native', 'qemu')
+    done = vcan.run(['cat', f'/sys/class/net/{vcan.channel}/type'], SHELL_TIMEOUT_S)
+    assert done.returncode == 0, done.stderr
+    assert int(done.stdout) == ARPHRD_CAN
+    if vcan.mode == 'qemu':
+        interfaces = vcan.run(['ls', '/sys/class/net'], SHELL_TIMEOUT_S).stdout.split()
+        assert sorted(interfaces) == ['lo', 'vcan0']  # -nic none: nothing can leave the guest
+
+
+@pytest.mark.vcan
+def test_command_gets_cwd_environment_output_and_exit_status(vcan):
+    script = ('pwd; echo "$ROS_AUTOMATIC_DISCOVERY_RANGE $ROS_DOMAIN_ID $PPM_HARNESS_VALUE"; '
+              'echo to-stderr >&2; exit 7')
+    done = vcan.run(['sh', '-c', script], SHELL_TIMEOUT_S, env={'PPM_HARNESS_VALUE': 'a b'})
+    assert done.returncode == 7
+    assert done.stdout.splitlines() == [
+        os.getcwd(), f'LOCALHOST {os.environ["ROS_DOMAIN_ID"]} a b']
+    assert done.stderr == 'to-stderr\n'
+
+
+@pytest.mark.vcan
+def test_timeout_raises_with_partial_output(vcan):
+    with pytest.raises(subprocess.TimeoutExpired) as expired:
+        vcan.run(['sh', '-c', 'echo started; sleep 60'], 2.0)
+    assert expired.value.stdout == 'started\n'
+
+
+@pytest.mark.vcan
+def test_frame_crosses_processes_and_kernel_filter_drops_other_ids(vcan):
+    ready_file = Path(vcan.shared_dir) / f'receiver-ready-{uuid.uuid4().hex}'
+    arguments = [vcan.channel, str(ready_file), str(PYTHON_TIMEOUT_S / 2)]
+    with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:
+        receiving = pool.submit(vcan.run, [sys.executable, ENDPOINTS, 'receive', *arguments],
+                                PYTHON_TIMEOUT_S)
+        sending = pool.submit(vcan.run, [sys.executable, ENDPOINTS, 'send', *arguments],
+                              PYTHON_TIMEOUT_S)
+        received_run, sent_run = receiving.result(), sending.result()
+    assert sent_run.returncode == 0, sent_run.stderr
+    assert received_run.returncode == 0, received_run.stderr
+    received, sent = json.loads(received_run.stdout), json.loads(sent_run.stdout)
+
+    assert sent['receiver_pid'] == received['pid'] != sent['pid']
+    assert received['unfiltered'] == sent['sent']
+    accepted = [frame for frame in sent['sent'] if frame[0] == can_endpoints.FILTER_ID]
+    assert len(accepted) < len(sent['sent'])
+    assert received['filtered'] == accepted
+    assert received['raw_filtered'] == accepted
