@@ -55,15 +55,17 @@ def solve_inverse_batch(geometry: 'Geometry', poses,
     with np.errstate(invalid='ignore'):
         dz = z - k.l1
         np.multiply(dz, dz, out=dz)                                  # (z - l1)^2
-        valid = dz <= min(k.l4sq, k.two_l2_sq)
+        valid = dz <= min(k.l4sq + k.l4sq_eps, k.knee_sq)
         root2 = np.subtract(k.l4sq, dz, out=dz)
+        np.maximum(root2, 0.0, out=root2)
         np.sqrt(root2, out=root2)
         h = np.cos(beta)
         h *= -k.l7
         h += k.two_a                                                 # 2a - l7 cos(beta)
         np.multiply(h, h, out=h)
         root6 = np.subtract(k.l6sq, h, out=h)
-        valid &= root6 >= 0.0
+        valid &= root6 >= -k.l6sq_eps
+        np.maximum(root6, 0.0, out=root6)
         np.sqrt(root6, out=root6)
         if w < 0:
             np.negative(root6, out=root6)
@@ -74,7 +76,8 @@ def solve_inverse_batch(geometry: 'Geometry', poses,
         z_c3 -= k.l1
         np.multiply(z_c3, z_c3, out=z_c3)
         root5 = np.subtract(k.l5sq, z_c3, out=z_c3)
-        valid &= root5 >= 0.0
+        valid &= root5 >= -k.l5sq_eps
+        np.maximum(root5, 0.0, out=root5)
         np.sqrt(root5, out=root5)
         np.subtract(y, k.l3, out=joints[:, 0])                       # Eq. (14)
         root2 *= u
@@ -100,12 +103,12 @@ def solve_inverse_batch_all(geometry: 'Geometry', poses) -> Tuple[np.ndarray, np
     with np.errstate(invalid='ignore'):
         dz = z - k.l1
         dz2 = dz * dz
-        ok2 = dz2 <= min(k.l4sq, k.two_l2_sq)
-        root2 = np.sqrt(k.l4sq - dz2)
+        ok2 = dz2 <= min(k.l4sq + k.l4sq_eps, k.knee_sq)
+        root2 = np.sqrt(np.maximum(k.l4sq - dz2, 0.0))
         h = k.two_a - k.l7 * np.cos(beta)
         root6 = k.l6sq - h * h
-        ok6 = root6 >= 0.0
-        root6 = np.sqrt(root6)
+        ok6 = root6 >= -k.l6sq_eps
+        root6 = np.sqrt(np.maximum(root6, 0.0))
         z_f = z + k.l7 * np.sin(beta)
         y1 = y - k.l3
         y2 = {1: y + k.l3 + root2, -1: y + k.l3 - root2}
@@ -114,8 +117,8 @@ def solve_inverse_batch_all(geometry: 'Geometry', poses) -> Tuple[np.ndarray, np
         for w in (1, -1):
             dc = z_f + w * root6 - k.l1
             root5 = k.l5sq - dc * dc
-            ok5[w] = root5 >= 0.0
-            root5 = np.sqrt(root5)
+            ok5[w] = root5 >= -k.l5sq_eps
+            root5 = np.sqrt(np.maximum(root5, 0.0))
             y3[w, 1], y3[w, -1] = y + root5, y - root5
     for index, mode in enumerate(WorkingMode.all()):
         joints[:, index, 0] = y1
@@ -131,9 +134,8 @@ def _beta(k, dz: np.ndarray, q: float) -> Tuple[np.ndarray, np.ndarray]:
     a_coef = (2.0 * k.l7) * dz
     c_coef = k.fk_c0 - dz * dz
     discriminant = a_coef * a_coef + k.fk_b_sq - c_coef * c_coef
-    ok = discriminant >= 0.0
-    with np.errstate(invalid='ignore'):
-        root = np.sqrt(discriminant)
+    ok = discriminant >= -k.disc_eps
+    root = np.sqrt(np.maximum(discriminant, 0.0))
     root *= q
     root += a_coef
     root /= c_coef + k.fk_b
@@ -157,12 +159,12 @@ def solve_forward_batch(geometry: 'Geometry', joints,
         y = np.add(y1, k.l3, out=poses[:, 0])                        # Eq. (9)
         e2 = y1 + k.two_l3 - y2
         root2 = k.l4sq - e2 * e2
-        valid = (root2 >= 0.0) & (root2 <= k.two_l2_sq)
-        z = k.l1 + m * np.sqrt(root2)                                # Eq. (10)
+        valid = (root2 >= -k.l4sq_eps) & (root2 <= k.knee_sq)
+        z = k.l1 + m * np.sqrt(np.maximum(root2, 0.0))               # Eq. (10)
         e3 = y - y3
         root5 = k.l5sq - e3 * e3
-        valid &= root5 >= 0.0
-        z_c3 = k.l1 + n * np.sqrt(root5)                             # Eq. (11)
+        valid &= root5 >= -k.l5sq_eps
+        z_c3 = k.l1 + n * np.sqrt(np.maximum(root5, 0.0))            # Eq. (11)
         beta, ok = _beta(k, z - z_c3, q)                             # Eq. (12)
     valid &= ok
     poses[:, 1] = z
@@ -186,12 +188,12 @@ def solve_forward_batch_all(geometry: 'Geometry', joints) -> Tuple[np.ndarray, n
         y = y1 + k.l3
         e2 = y1 + k.two_l3 - y2
         root2 = k.l4sq - e2 * e2
-        ok2 = (root2 >= 0.0) & (root2 <= k.two_l2_sq)
-        root2 = np.sqrt(root2)
+        ok2 = (root2 >= -k.l4sq_eps) & (root2 <= k.knee_sq)
+        root2 = np.sqrt(np.maximum(root2, 0.0))
         e3 = y - y3
         root5 = k.l5sq - e3 * e3
-        ok5 = root5 >= 0.0
-        root5 = np.sqrt(root5)
+        ok5 = root5 >= -k.l5sq_eps
+        root5 = np.sqrt(np.maximum(root5, 0.0))
         results = {}
         for m in (1, -1):
             for n in (1, -1):

@@ -55,6 +55,9 @@ TOP_LEVEL_KEYS = frozenset({'name', 'description', 'length_unit', 'links', 'deri
 #: [m] largest disagreement accepted between a given length and its derived relation.
 DERIVED_TOLERANCE = 1e-6
 
+#: Relative rounding allowance of a square-root radicand (see _Constants).
+ROOT_TOLERANCE = 1e-12
+
 #: [m] a named pose must map back onto itself through IK then FK to this accuracy.
 ROUND_TRIP_TOLERANCE = 1e-9
 
@@ -63,7 +66,8 @@ class _Constants:
     """Precomputed constants of a geometry for the solvers (SI)."""
 
     __slots__ = ('a', 'l1', 'l2', 'l3', 'l4', 'l5', 'l6', 'l7', 'two_a', 'two_l2',
-                 'two_l2_sq', 'two_l3', 'l4sq', 'l5sq', 'l6sq', 'fk_b', 'fk_b_sq', 'fk_c0',
+                 'two_l2_sq', 'knee_sq', 'two_l3', 'l4sq', 'l5sq', 'l6sq', 'l4sq_eps',
+                 'l5sq_eps', 'l6sq_eps', 'disc_eps', 'fk_b', 'fk_b_sq', 'fk_c0',
                  'm', 'n', 'q', 'u', 'w', 'v', 'lower', 'upper')
 
     def __init__(self, geometry: 'Geometry') -> None:
@@ -79,6 +83,13 @@ class _Constants:
         self.fk_b = -4.0 * self.a * self.l7                                      # Eq. (12): B
         self.fk_b_sq = self.fk_b * self.fk_b
         self.fk_c0 = self.l6sq - 4.0 * self.a * self.a - self.l7 * self.l7  # C + (z - zc3)^2
+        # Radicands negative by rounding only (a configuration exactly on a workspace
+        # boundary) count as 0: ROOT_TOLERANCE relative to the square they are made of.
+        self.l4sq_eps = ROOT_TOLERANCE * self.l4sq
+        self.l5sq_eps = ROOT_TOLERANCE * self.l5sq
+        self.l6sq_eps = ROOT_TOLERANCE * self.l6sq
+        self.disc_eps = ROOT_TOLERANCE * self.fk_b_sq
+        self.knee_sq = self.two_l2_sq * (1.0 + ROOT_TOLERANCE)
         self.m, self.n, self.q = (geometry.assembly_mode.m, geometry.assembly_mode.n,
                                   geometry.assembly_mode.q)
         self.u, self.w, self.v = (geometry.working_mode.u, geometry.working_mode.w,
@@ -121,11 +132,11 @@ class Geometry:
         for name in LINK_NAMES:
             value = getattr(self, name)
             if not (_is_number(value) and math.isfinite(value) and value > 0.0):
-                raise GeometryError(f'must be a positive finite length, got {value!r}',
+                raise GeometryError(f'must be a positive finite length [m], got {value!r}',
                                     key=f'links.{name}')
         if not self.l6 < 2.0 * self.a + self.l7:
             raise GeometryError(
-                f'l6 = {self.l6!r} must be shorter than 2a + l7 = {2 * self.a + self.l7!r} '
+                f'l6 = {self.l6!r} m must be shorter than 2a + l7 = {2 * self.a + self.l7!r} m '
                 '(Eq. (12))', key='links.l6')
         self._check_limits()
         if not isinstance(self.assembly_mode, AssemblyMode):
@@ -156,7 +167,8 @@ class Geometry:
             if not all(_is_number(x) and math.isfinite(x) for x in pair):
                 raise GeometryError(f'must be two finite numbers, got {list(pair)!r}', key=key)
             if not lower < upper:
-                raise GeometryError(f'lower {lower!r} must be below upper {upper!r}', key=key)
+                raise GeometryError(f'lower {lower!r} m must be below upper {upper!r} m',
+                                    key=key)
 
     def _check_named_poses(self) -> None:
         for name in REQUIRED_POSES:
@@ -170,17 +182,17 @@ class Geometry:
                 joints = solve_inverse(self, pose)
                 back = solve_forward(self, joints)
             except KinematicsError as error:
-                raise GeometryError(f'{pose} is not reachable: {error}', key=key) from None
+                raise GeometryError(f'{pose} [SI] is not reachable: {error}', key=key) from None
             error = max(abs(back.y - pose.y), abs(back.z - pose.z),
                         self.l7 * abs(math.remainder(back.beta - pose.beta, 2 * math.pi)))
             if error > ROUND_TRIP_TOLERANCE:
                 raise GeometryError(
-                    f'{pose} in working mode {self.working_mode} is not in assembly mode '
+                    f'{pose} [SI] in working mode {self.working_mode} is not in assembly mode '
                     f'{self.assembly_mode} (that mode gives {back})', key=key)
             report = classify(singularity_margins(self, joints, pose), self.thresholds)
             if report.level == 'reject':
                 raise GeometryError(
-                    f'{pose} (joints {joints}) is too close to a singularity: '
+                    f'{pose} [SI] (joints {joints}) is too close to a singularity: '
                     f'{", ".join(report.violations)} below the reject threshold '
                     f'(nearest {report.nearest}, ratio {report.ratio:.3g})', key=key)
 
@@ -376,7 +388,10 @@ def _from_mapping(cls, data: Mapping[str, Any], source: str) -> Geometry:
         key = f'joint_limits.{joint}'
         if not isinstance(pair, (list, tuple)) or len(pair) != 2:
             raise GeometryError(f'must be [lower, upper], got {pair!r}', key=key)
-        limits.append(tuple(_number(x, key) * scale for x in pair))
+        lower, upper = (_number(x, key) for x in pair)
+        if not lower < upper:
+            raise GeometryError(f'lower {lower!r} must be below upper {upper!r} {unit}', key=key)
+        limits.append((lower * scale, upper * scale))
     poses_section = _mapping(data.get('named_poses'), 'named_poses')
     poses = {}
     for name, entry in poses_section.items():

@@ -38,6 +38,11 @@ _sin = math.sin
 _atan = math.atan
 
 
+def _clamp(root: float, tolerance: float) -> float:
+    """Return 0 for a radicand negative by no more than rounding (``tolerance``), else it."""
+    return 0.0 if -tolerance <= root < 0.0 else root
+
+
 def _mode_text(mode) -> str:
     return '(' + ', '.join(f'{key}={value:+d}' for key, value in mode.as_dict().items()) + ')'
 
@@ -91,19 +96,25 @@ def solve_inverse(geometry: 'Geometry', pose: Pose,
             f'solve_inverse needs a Pose and a WorkingMode, got {pose!r}, {mode!r}') from None
     dz = z - k.l1
     root2 = k.l4sq - dz * dz
-    if root2 < 0.0 or dz * dz > k.two_l2_sq:
-        reason = _reason_leg2(k, dz) if root2 < 0.0 else _reason_knee(k, dz)
-        raise UnreachableError(_unreachable_inverse(u, w, v, reason))
+    if root2 < 0.0 or dz * dz > k.knee_sq:
+        if root2 < -k.l4sq_eps or dz * dz > k.knee_sq:
+            reason = _reason_leg2(k, dz) if root2 < 0.0 else _reason_knee(k, dz)
+            raise UnreachableError(_unreachable_inverse(u, w, v, reason))
+        root2 = 0.0
     cb = _cos(beta)
     h = k.two_a - k.l7 * cb
     root6 = k.l6sq - h * h
     if root6 < 0.0:
-        raise UnreachableError(_unreachable_inverse(u, w, v, _reason_c3f(k, h)))
+        if root6 < -k.l6sq_eps:
+            raise UnreachableError(_unreachable_inverse(u, w, v, _reason_c3f(k, h)))
+        root6 = 0.0
     zc3 = z + k.l7 * _sin(beta) + w * _sqrt(root6)                         # Eq. (17)
     dc = zc3 - k.l1
     root5 = k.l5sq - dc * dc
     if root5 < 0.0:
-        raise UnreachableError(_unreachable_inverse(u, w, v, _reason_leg3(k, dc, w)))
+        if root5 < -k.l5sq_eps:
+            raise UnreachableError(_unreachable_inverse(u, w, v, _reason_leg3(k, dc, w)))
+        root5 = 0.0
     return Joints(y - k.l3,                                                # Eq. (14)
                   y + k.l3 + u * _sqrt(root2),                             # Eq. (15)
                   y + v * _sqrt(root5))                                    # Eq. (16)
@@ -120,14 +131,14 @@ def solve_inverse_all(geometry: 'Geometry', pose: Pose) -> List[InverseSolution]
     k = geometry._k
     y, z, beta = pose.y, pose.z, pose.beta
     dz = z - k.l1
-    root2 = k.l4sq - dz * dz
+    root2 = _clamp(k.l4sq - dz * dz, k.l4sq_eps)
     leg2_reason = ''
     if root2 < 0.0:
         leg2_reason = _reason_leg2(k, dz)
-    elif dz * dz > k.two_l2_sq:
+    elif dz * dz > k.knee_sq:
         leg2_reason = _reason_knee(k, dz)
     h = k.two_a - k.l7 * _cos(beta)
-    root6 = k.l6sq - h * h
+    root6 = _clamp(k.l6sq - h * h, k.l6sq_eps)
     z_f = z + k.l7 * _sin(beta)
     solutions = []
     for mode in WorkingMode.all():
@@ -136,7 +147,7 @@ def solve_inverse_all(geometry: 'Geometry', pose: Pose) -> List[InverseSolution]
             reason = _reason_c3f(k, h)
         if not reason:
             dc = z_f + mode.w * _sqrt(root6) - k.l1
-            root5 = k.l5sq - dc * dc
+            root5 = _clamp(k.l5sq - dc * dc, k.l5sq_eps)
             if root5 < 0.0:
                 reason = _reason_leg3(k, dc, mode.w)
         if reason:
@@ -199,20 +210,27 @@ def solve_forward(geometry: 'Geometry', joints: Joints,
     y = y1 + k.l3                                                          # Eq. (9)
     e2 = y1 + k.two_l3 - y2
     root2 = k.l4sq - e2 * e2
-    if root2 < 0.0:
-        raise UnreachableError(_unreachable_forward(m, n, q, _reason_fk_leg2(k, e2)))
-    if root2 > k.two_l2_sq:
-        raise UnreachableError(_unreachable_forward(m, n, q, _reason_knee(k, _sqrt(root2))))
+    if root2 < 0.0 or root2 > k.knee_sq:
+        if root2 < -k.l4sq_eps:
+            raise UnreachableError(_unreachable_forward(m, n, q, _reason_fk_leg2(k, e2)))
+        if root2 > k.knee_sq:
+            raise UnreachableError(_unreachable_forward(m, n, q,
+                                                        _reason_knee(k, _sqrt(root2))))
+        root2 = 0.0
     z = k.l1 + m * _sqrt(root2)                                            # Eq. (10)
     e3 = y - y3
     root5 = k.l5sq - e3 * e3
     if root5 < 0.0:
-        raise UnreachableError(_unreachable_forward(m, n, q, _reason_fk_leg3(k, e3)))
+        if root5 < -k.l5sq_eps:
+            raise UnreachableError(_unreachable_forward(m, n, q, _reason_fk_leg3(k, e3)))
+        root5 = 0.0
     zc3 = k.l1 + n * _sqrt(root5)                                          # Eq. (11)
     a_coef, denominator, discriminant = _beta_roots(k, z - zc3)
     if discriminant < 0.0:
-        raise UnreachableError(_unreachable_forward(m, n, q,
-                                                    _reason_fk_c3f(discriminant, m, n)))
+        if discriminant < -k.disc_eps:
+            raise UnreachableError(_unreachable_forward(m, n, q,
+                                                        _reason_fk_c3f(discriminant, m, n)))
+        discriminant = 0.0
     beta = 2.0 * _atan((a_coef + q * _sqrt(discriminant)) / denominator)   # Eq. (12)
     return Pose(y, z, beta)
 
@@ -228,13 +246,13 @@ def solve_forward_all(geometry: 'Geometry', joints: Joints) -> List[ForwardSolut
     k = geometry._k
     y = joints.y1 + k.l3
     e2 = joints.y1 + k.two_l3 - joints.y2
-    root2 = k.l4sq - e2 * e2
+    root2 = _clamp(k.l4sq - e2 * e2, k.l4sq_eps)
     e3 = y - joints.y3
-    root5 = k.l5sq - e3 * e3
+    root5 = _clamp(k.l5sq - e3 * e3, k.l5sq_eps)
     common = ''
     if root2 < 0.0:
         common = _reason_fk_leg2(k, e2)
-    elif root2 > k.two_l2_sq:
+    elif root2 > k.knee_sq:
         common = _reason_knee(k, _sqrt(root2))
     elif root5 < 0.0:
         common = _reason_fk_leg3(k, e3)
@@ -246,6 +264,7 @@ def solve_forward_all(geometry: 'Geometry', joints: Joints) -> List[ForwardSolut
         z = k.l1 + mode.m * _sqrt(root2)
         zc3 = k.l1 + mode.n * _sqrt(root5)
         a_coef, denominator, discriminant = _beta_roots(k, z - zc3)
+        discriminant = _clamp(discriminant, k.disc_eps)
         if discriminant < 0.0:
             solutions.append(ForwardSolution(
                 mode, None, False, _reason_fk_c3f(discriminant, mode.m, mode.n)))
