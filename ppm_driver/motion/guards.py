@@ -55,6 +55,11 @@ class ViolationKind(enum.Enum):
     DISCONTINUITY = 'forward kinematics jump'
 
 
+#: Violations that slowing down (time scaling) can remove.
+RATE_KINDS = frozenset({ViolationKind.JOINT_VELOCITY, ViolationKind.JOINT_ACCELERATION,
+                        ViolationKind.JOINT_JERK})
+
+
 @dataclasses.dataclass(frozen=True)
 class Violation:
     """The first sample of one kind of violation: time [s] from the plan start and details."""
@@ -75,7 +80,9 @@ class GuardReport:
     ``violations`` holds the first violation of each kind, earliest first. ``min_margins``
     are the smallest singularity margins over the samples that have a solution (m or rad).
     ``peak_ratios`` are peak value / limit of the joint velocity, acceleration and jerk and of
-    the platform velocity. ``warn_time`` is the first time [s] inside a warning band.
+    the platform velocity (overall and inside warning bands), over the samples before the
+    first violation that slowing down cannot remove. ``warn_time`` is the first time [s]
+    inside a warning band.
     """
 
     violations: Tuple[Violation, ...]
@@ -210,13 +217,13 @@ def check_path(geometry: Geometry, config: MotionConfig, space: MotionSpace,
 
     derivatives = joint_differences(history, path.joints, dt)
     limits = config.joint_limits
-    ratios: Dict[str, float] = {}
+    ratio_arrays: Dict[str, np.ndarray] = {}
     for order, (name, limit, kind) in enumerate((
             ('joint_velocity', limits.max_velocity, ViolationKind.JOINT_VELOCITY),
             ('joint_acceleration', limits.max_acceleration, ViolationKind.JOINT_ACCELERATION),
             ('joint_jerk', limits.max_jerk, ViolationKind.JOINT_JERK))):
         ratio = np.abs(derivatives[order]) / np.asarray(limit)
-        ratios[name] = _nanmax(ratio)
+        ratio_arrays[name] = ratio
         with np.errstate(invalid='ignore'):
             over = np.any(ratio > 1.0 + LIMIT_TOLERANCE, axis=1)
         first(kind, over, lambda i, r=ratio, n=name: _ratio_detail(n, r[i]))
@@ -241,15 +248,20 @@ def check_path(geometry: Geometry, config: MotionConfig, space: MotionSpace,
     _check_modes(geometry, space, path, first)
     platform = np.diff(np.vstack([_pose_before(path), path.poses]), axis=0) / dt
     platform_ratio = np.abs(platform) / np.asarray(config.task_limits.max_velocity)
-    ratios['platform_velocity'] = _nanmax(platform_ratio)
-    ratios['platform_velocity_warn_band'] = _nanmax(platform_ratio[in_warn]) \
-        if np.any(in_warn) else 0.0
+    ratio_arrays['platform_velocity'] = platform_ratio
+    ratio_arrays['platform_velocity_warn_band'] = np.where(in_warn[:, None], platform_ratio,
+                                                           np.nan)
     if space is MotionSpace.JOINT:
         with np.errstate(invalid='ignore'):
             jump = np.any(platform_ratio > config.max_platform_speed_factor, axis=1)
         first(ViolationKind.DISCONTINUITY, jump,
               lambda i: f'platform step {np.round(platform[i] * dt, 6).tolist()} in one cycle')
 
+    # Peak ratios over the samples that slowing down can help: before the first violation
+    # of another kind (past it the plan is rejected anyway).
+    hard = [v.time for v in found if v.kind not in RATE_KINDS]
+    fixable = path.times < min(hard) if hard else np.ones(len(path.times), dtype=bool)
+    ratios = {name: _nanmax(values[fixable]) for name, values in ratio_arrays.items()}
     min_margins = {name: _nanmin(path.margins[name]) for name in MARGIN_FIELDS}
     warn_time = float(path.times[int(np.argmax(in_warn))]) if np.any(in_warn) else None
     duration = float(path.times[-1]) if len(path.times) else 0.0

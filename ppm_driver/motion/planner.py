@@ -32,16 +32,15 @@ import numpy as np
 
 from ppm_driver.kinematics import Geometry, Joints, Pose
 from ppm_driver.motion.config import check_speed_scaling, Limits, MotionConfig
-from ppm_driver.motion.errors import InvalidTargetError, PlanRejectedError
+from ppm_driver.motion.errors import InvalidTargetError, PlanRejectedError, RuckigError
 from ppm_driver.motion.generator import JerkLimitedGenerator, MotionState, sample
 from ppm_driver.motion.guards import (
-    check_path, GuardReport, MARGIN_FIELDS, sample_path, SampledPath, ViolationKind)
+    check_path, GuardReport, MARGIN_FIELDS, sample_path, SampledPath)
 from ppm_driver.motion.spaces import (
     as_position, convert_state, MotionSpace, resolve_target, Target)
 
 MAX_SLOWDOWN_ITERATIONS = 6
-RATE_KINDS = frozenset({ViolationKind.JOINT_VELOCITY, ViolationKind.JOINT_ACCELERATION,
-                        ViolationKind.JOINT_JERK})
+MIN_SLOWDOWN = 0.02  # a segment slowed down below this fraction of its speed is not useful
 
 
 @dataclasses.dataclass(frozen=True)
@@ -169,13 +168,29 @@ class Planner:
                    else np.asarray(history, dtype=float).reshape(-1, 3))
         if len(history) < 3:
             history = np.vstack([np.tile(history[0], (3 - len(history), 1)), history])
-        segments = self._plan_points(points, space, state, scaling, history, brake=False)
+        moving = not state.is_at_rest()
+        try:
+            plan = self._chain(points, space, state, scaling, history, brake=False)
+        except RuckigError:
+            if not moving:
+                raise
+            plan = None   # Ruckig refused the direct move from this state: try braking first
+        if moving and (plan is None or not plan.ok):
+            try:
+                braked = self._chain(points, space, state, scaling, history, brake=True)
+            except RuckigError:
+                braked = None
+            if braked is not None and (braked.ok or plan is None):
+                plan = braked
+        if plan is None:
+            raise RuckigError('ErrorExecutionTimeCalculation',
+                              'no profile from the current state, neither direct nor braked')
+        return plan
+
+    def _chain(self, points: List[Waypoint], space: MotionSpace, state: MotionState,
+               scaling: float, history: np.ndarray, brake: bool) -> Plan:
+        segments = self._plan_points(points, space, state, scaling, history, brake)
         report = GuardReport.merge([s.report.shifted(s.start_time) for s in segments])
-        if not report.ok and not state.is_at_rest():
-            braked = self._plan_points(points, space, state, scaling, history, brake=True)
-            braked_report = GuardReport.merge([s.report.shifted(s.start_time) for s in braked])
-            if braked_report.ok:
-                segments, report = braked, braked_report
         return Plan(tuple(segments), report, scaling, self.config.cycle_time)
 
     def _plan_points(self, points: List[Waypoint], space: MotionSpace, state: MotionState,
@@ -224,10 +239,13 @@ class Planner:
                       target: Optional[np.ndarray], velocity: Optional[np.ndarray],
                       minimum: Optional[float], scaling: float, history: np.ndarray,
                       start_time: float) -> Segment:
-        """Plan one segment (a stop if ``target`` is None), slowing it down where needed."""
-        policy = self.config.singularity
-        slowdown = 1.0
-        for _ in range(MAX_SLOWDOWN_ITERATIONS):
+        """Plan one segment (a stop if ``target`` is None), slowing it down where needed.
+
+        Slowing down stops when the rates are within limits, when it no longer helps (the
+        needed ratio does not fall), below ``MIN_SLOWDOWN`` or when Ruckig refuses the slower
+        input; the best attempt is kept and the guards' verdict on it stands.
+        """
+        def attempt(slowdown: float) -> _Attempt:
             scale = scaling * slowdown
             limits = _covering(self._limits(space).time_scaled(scale), start)
             target_velocity = np.zeros(3) if velocity is None else velocity * scale
@@ -240,42 +258,68 @@ class Planner:
             times, positions, _, _ = sample(trajectory, self.config.cycle_time)
             path = sample_path(self.geometry, space, times, positions)
             report = check_path(self.geometry, self.config, space, path, history,
-                                allow_warn_band=policy.slow_down_in_warn_band)
-            factor = 1.0 if target is None else self._slowdown_factor(space, report)
-            if factor >= 1.0:
+                                allow_warn_band=self.config.singularity.slow_down_in_warn_band)
+            needed = 1.0 if target is None else self._needed_ratio(space, report)
+            return _Attempt(slowdown, scale, limits, target_velocity, trajectory, path, report,
+                            needed)
+
+        best = attempt(1.0)
+        for _ in range(MAX_SLOWDOWN_ITERATIONS):
+            if best.needed <= 1.0:
                 break
-            slowdown *= factor
+            slowdown = best.slowdown * self.config.singularity.slowdown_safety / best.needed
+            if slowdown < MIN_SLOWDOWN:
+                break
+            try:
+                candidate = attempt(slowdown)
+            except RuckigError:
+                break
+            if candidate.needed >= best.needed:
+                break
+            best = candidate
+        trajectory, path = best.trajectory, best.path
         end_position, end_velocity, end_acceleration = trajectory.at_time(trajectory.duration)
         end_state = MotionState(np.array(end_position), np.array(end_velocity),
                                 np.array(end_acceleration), np.zeros(3))
         if target is None:
             end_state = MotionState.at_rest(end_state.position)
-        goal_joints = path.joints[-1]
-        duration = len(times) * self.config.cycle_time
+        duration = len(path.times) * self.config.cycle_time
         return Segment(index, space, start, end_state.position if target is None
-                       else np.asarray(target, dtype=float), target_velocity, minimum, limits,
-                       scale, slowdown, start_time, duration, end_state, goal_joints, path,
-                       report, is_stop=target is None)
+                       else np.asarray(target, dtype=float), best.target_velocity, minimum,
+                       best.limits, best.scale, best.slowdown, start_time, duration, end_state,
+                       path.joints[-1], path, best.report, is_stop=target is None)
 
-    def _slowdown_factor(self, space: MotionSpace, report: GuardReport) -> float:
-        """Return the time scaling that would bring the sampled rates within limits (1 = none).
+    @staticmethod
+    def _needed_ratio(space: MotionSpace, report: GuardReport) -> float:
+        """Return how many times too fast the sampled motion is (<= 1: fast enough).
 
-        Only rate violations (and the platform speed inside a warning band) can be fixed by
-        slowing down; with any other violation the segment is rejected as it is.
+        Cartesian motion: the slider rates against the drive limits, as time-scaling
+        exponents (velocity ratio, sqrt of the acceleration ratio, cube root of the jerk
+        ratio). Joint motion: the platform velocity inside warning bands against the task
+        limits. The ratios cover the samples before any violation that slowing down cannot
+        remove, so a rejected plan names that violation rather than a rate it would have fixed.
         """
-        if any(v.kind not in RATE_KINDS for v in report.violations):
-            return 1.0
         ratios = report.peak_ratios
         if space is MotionSpace.CARTESIAN:
-            needed = max(ratios['joint_velocity'], ratios['joint_acceleration'] ** 0.5,
-                         ratios['joint_jerk'] ** (1.0 / 3.0))
-        elif report.warn_time is not None:
-            needed = ratios['platform_velocity_warn_band']
-        else:
-            needed = 1.0
-        if needed <= 1.0:
-            return 1.0
-        return self.config.singularity.slowdown_safety / needed
+            return max(ratios['joint_velocity'], ratios['joint_acceleration'] ** 0.5,
+                       ratios['joint_jerk'] ** (1.0 / 3.0))
+        if report.warn_time is not None:
+            return ratios['platform_velocity_warn_band']
+        return 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class _Attempt:
+    """One try at a segment with a given slowdown."""
+
+    slowdown: float
+    scale: float
+    limits: Limits
+    target_velocity: np.ndarray
+    trajectory: object
+    path: SampledPath
+    report: GuardReport
+    needed: float
 
 
 def _covering(limits: Limits, start: MotionState) -> Limits:

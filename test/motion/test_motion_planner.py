@@ -71,7 +71,7 @@ def test_cartesian_segment_is_slowed_down_until_the_sliders_keep_their_limits(so
                ratios['joint_jerk']) <= 1.0 + 1e-6
     fast = dataclasses.replace(motion.singularity, slowdown_safety=1.0)
     unscaled = Planner(sorting, dataclasses.replace(motion, singularity=fast))
-    unscaled._slowdown_factor = lambda space, report: 1.0
+    unscaled._needed_ratio = lambda space, report: 1.0
     raw = unscaled.plan(joints_of(sorting, 'pick'), ['chute_left'], 'cartesian')
     assert not raw.ok
     assert raw.report.violations[0].kind in {ViolationKind.JOINT_VELOCITY,
