@@ -1,4 +1,4 @@
-"""``ppm-plan``: plan a motion, run every guard over it and report (no drives, no ROS).
+r"""``ppm-plan``: plan a motion, run every guard over it and report (no drives, no ROS).
 
 Examples::
 
@@ -22,7 +22,7 @@ from typing import Dict, List, Optional, Sequence
 
 from ppm_driver.kinematics import (
     Geometry, Joints, KinematicsError, load_geometry, MARGIN_FIELDS, Pose, solve_inverse)
-from ppm_driver.motion.config import load_motion_config, MotionConfig
+from ppm_driver.motion.config import load_motion_config
 from ppm_driver.motion.errors import InvalidTargetError, MotionError
 from ppm_driver.motion.planner import Plan, Planner
 from ppm_driver.motion.spaces import MotionSpace, Target
@@ -77,8 +77,10 @@ VALUE_OPTIONS = ('--from-pose', '--from-joints', '--to-pose', '--to-joints')
 
 
 def _join_negative_values(argv: Sequence[str]) -> List[str]:
-    """Turn ``--to-pose -0.1,0.5,0`` into ``--to-pose=-0.1,0.5,0`` (argparse reads a leading
-    minus as an option)."""
+    """Turn ``--to-pose -0.1,0.5,0`` into ``--to-pose=-0.1,0.5,0``.
+
+    argparse would read the leading minus of the value as the start of an option.
+    """
     result: List[str] = []
     index = 0
     while index < len(argv):

@@ -117,8 +117,7 @@ def _assert_continuous(rig, jerk_slack=1e-6):
 
 @pytest.mark.parametrize('space', ['joint', 'cartesian'])
 @pytest.mark.parametrize('cycles', [10, 37, 60])
-def test_preemption_replans_from_the_current_state_without_discontinuity(sorting, space,
-                                                                        cycles):
+def test_preemption_replans_from_the_current_state_smoothly(sorting, space, cycles):
     """A new target mid-motion continues from position, velocity and acceleration."""
     rig = Rig(sorting)
     first = rig.streamer.start(['chute_left'], space)
