@@ -14,8 +14,10 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/AssemblyModeSolution.msg"
   "msg/DriveState.msg"
   "msg/PlatformState.msg"
+  "msg/DriveStates.msg"
   "srv/SolveIK.srv"
   "srv/SolveFK.srv"
+  "srv/InjectFault.srv"
   "action/MoveTo.action"
   DEPENDENCIES builtin_interfaces std_msgs
 )

@@ -15,9 +15,9 @@ from ppm_interfaces.msg import (AssemblyMode as AssemblyModeMsg,
 
 from ppm_driver import kinematics
 
-#: Field names shared by kinematics.SingularityMargins and ppm_interfaces/SingularityMargins.
-MARGIN_FIELDS = ('serial_leg2', 'serial_leg3', 'serial_c3f', 'parallel_leg2',
-                 'parallel_theta', 'knee', 'stroke')
+#: Fields of kinematics.SingularityMargins that ppm_interfaces/SingularityMargins carries.
+MARGIN_FIELDS = tuple(name for name in kinematics.MARGIN_FIELDS
+                      if name in MarginsMsg.get_fields_and_field_types())
 
 NAN = float('nan')
 
@@ -42,9 +42,12 @@ def assembly_mode_msg(mode: Optional['kinematics.AssemblyMode']) -> AssemblyMode
 
 
 def margins_msg(margins: 'kinematics.SingularityMargins',
-                thresholds: 'kinematics.SingularityThresholds') -> MarginsMsg:
-    """Return the margins message with the classifier's nearest singularity and level."""
-    report = kinematics.classify(margins, thresholds)
+                report: 'kinematics.SingularityReport') -> MarginsMsg:
+    """Return the margins message with the classifier's nearest singularity and level.
+
+    The message has the contract's seven fields; a margin the kinematics layer computes beyond
+    them (``parallel_leg3``) still counts in ``nearest`` and ``level``.
+    """
     message = MarginsMsg(nearest=report.nearest, level=report.level)
     for name in MARGIN_FIELDS:
         setattr(message, name, float(getattr(margins, name)))

@@ -18,14 +18,28 @@ from ppm_driver.nodes._runner import run_nodes
 NODE_NAME = 'kinematics'
 PARAMETERS = (GEOMETRY,)
 
+#: What a small margin means, by SingularityMargins field.
+MARGIN_MEANINGS = {
+    'serial_leg2': 'leg B2C2 near vertical (serial singularity, Fig. 7(A))',
+    'serial_leg3': 'leg B3C3 near vertical (serial singularity, Fig. 7(C))',
+    'serial_c3f': 'C3 near level with F (serial singularity, Fig. 7(B))',
+    'parallel_leg2': 'E near level with B2 (parallel singularity)',
+    'parallel_theta': 'E, F and C3 near aligned (parallel singularity, Section 6)',
+    'parallel_leg3': 'C3 near level with B3 (parallel singularity)',
+    'knee': 'B1, C1 and D near aligned (knee of chain A)',
+    'stroke': 'a slider at or beyond its stroke end (joint limits)',
+}
 
-def singularity_reason(margins_message) -> Optional[str]:
+
+def singularity_reason(margins: 'kinematics.SingularityMargins',
+                       report: 'kinematics.SingularityReport') -> Optional[str]:
     """Return why a configuration is refused as singular, or None when it is not."""
-    if margins_message.level != 'reject':
+    if report.level != 'reject':
         return None
-    nearest = margins_message.nearest
-    return (f'too close to a singularity: margin {nearest} = '
-            f'{getattr(margins_message, nearest):.6g} is below its reject threshold')
+    nearest = report.nearest
+    meaning = MARGIN_MEANINGS.get(nearest, 'singularity')
+    return (f'{meaning}: margin {nearest} = {getattr(margins, nearest):.6g} is below its '
+            f'reject threshold (margins below warn: {", ".join(report.violations)})')
 
 
 class KinematicsNode(Node):
@@ -51,12 +65,12 @@ class KinematicsNode(Node):
                     kinematics.solve_inverse_all(self.geometry, pose))
             joints = kinematics.solve_inverse(self.geometry, pose)
             response.joints = _convert.joints_list(joints)
-            response.margins = _convert.margins_msg(
-                kinematics.singularity_margins(self.geometry, joints, pose),
-                self.geometry.thresholds)
+            margins = kinematics.singularity_margins(self.geometry, joints, pose)
+            report = kinematics.classify(margins, self.geometry.thresholds)
+            response.margins = _convert.margins_msg(margins, report)
         except kinematics.KinematicsError as error:
             return self._refuse(response, 'solve_ik', request, str(error))
-        reason = singularity_reason(response.margins)
+        reason = singularity_reason(margins, report)
         if reason is not None:
             return self._refuse(response, 'solve_ik', request, reason)
         response.success = True
@@ -75,12 +89,12 @@ class KinematicsNode(Node):
             pose = kinematics.solve_forward(self.geometry, joints)
             response.y, response.z, response.beta = (
                 float(pose.y), float(pose.z), float(pose.beta))
-            response.margins = _convert.margins_msg(
-                kinematics.singularity_margins(self.geometry, joints, pose),
-                self.geometry.thresholds)
+            margins = kinematics.singularity_margins(self.geometry, joints, pose)
+            report = kinematics.classify(margins, self.geometry.thresholds)
+            response.margins = _convert.margins_msg(margins, report)
         except kinematics.KinematicsError as error:
             return self._refuse(response, 'solve_fk', request, str(error))
-        reason = singularity_reason(response.margins)
+        reason = singularity_reason(margins, report)
         if reason is not None:
             return self._refuse(response, 'solve_fk', request, reason)
         response.success = True
