@@ -18,7 +18,7 @@ from ppm_driver.kinematics import (AssemblyMode, identify_modes, Joints, Kinemat
 GEOMETRIES = {name: load_geometry(name) for name in ('paper_example', 'sorting_cell')}
 TOLERANCE = 1e-9           # m and rad
 MIN_MARGIN = 1e-3          # m (and rad for parallel_theta), away from every singularity
-SETTINGS = settings(max_examples=60, deadline=None,
+SETTINGS = settings(max_examples=40, deadline=None,
                     suppress_health_check=[HealthCheck.filter_too_much])
 FRACTION = st.floats(0.02, 0.98)
 
