@@ -28,6 +28,7 @@ on the host and in the guest.
 import argparse
 import atexit
 import ctypes
+import fcntl
 import gzip
 import hashlib
 import itertools
@@ -58,7 +59,7 @@ QEMU_BINARY = 'qemu-system-x86_64'
 KERNEL_META_PACKAGE = 'linux-image-amd64'
 BUSYBOX_PACKAGE = 'busybox-static'
 # Modules the guest loads, in this order, each after the modules it depends on.
-GUEST_MODULES = ('virtio_ring', 'virtio', 'virtio_pci', '9pnet_virtio', '9p',
+GUEST_MODULES = ('virtio_ring', 'virtio', 'virtio_pci', '9pnet_virtio', '9p', 'overlay',
                  'can', 'can_raw', 'can_dev', 'vcan')
 
 GUEST_MEMORY_MIB = 1024
@@ -82,6 +83,7 @@ KERNEL_FILE = 'vmlinux'  # uncompressed ELF, booted through PVH
 AF_CAN = getattr(socket, 'AF_CAN', 29)
 CAN_RAW = getattr(socket, 'CAN_RAW', 1)
 PR_SET_PDEATHSIG = 1
+IFF_UP = 0x1
 
 INIT_TEMPLATE = r'''#!/bin/busybox sh
 # Init of the vcan test guest (built by tools/vcan_vm.py prepare).
@@ -106,7 +108,13 @@ mount -o bind /dev /host/dev
 mkdir -p /host/dev/shm /host/dev/pts
 mount -t tmpfs -o mode=1777 shm /host/dev/shm
 mount -t devpts devpts /host/dev/pts
-mount -t tmpfs -o mode=1777 tmp /host/tmp
+# /tmp: the host's /tmp (a checkout or venv may live there) under a writable guest-only layer
+mkdir -p /overlay
+mount -t tmpfs tmp /overlay
+mkdir -p /overlay/upper /overlay/work
+chmod 1777 /overlay/upper
+mount -t overlay -o lowerdir=/host/tmp,upperdir=/overlay/upper,workdir=/overlay/work \
+    tmp /host/tmp || fail "mount /tmp overlay"
 mount -t tmpfs run /host/run
 mkdir -p "/host$ppm_share"
 mount -t 9p -o trans=virtio,version=9p2000.L,cache=none,msize=@MSIZE@ ppmshare "/host$ppm_share" \
@@ -186,12 +194,15 @@ def native_vcan_status(create: bool) -> tuple[bool, str]:
         socket.socket(AF_CAN, socket.SOCK_RAW, CAN_RAW).close()
     except OSError as error:
         return False, f'no AF_CAN in this kernel (socket(AF_CAN) failed: {error})'
-    if Path('/sys/class/net', CHANNEL).exists():
+    interface = Path('/sys/class/net', CHANNEL)
+    if interface.exists() and int((interface / 'flags').read_text(), 16) & IFF_UP:
         return True, f'AF_CAN and {CHANNEL} present'
     if not create:
-        return False, f'AF_CAN present but no {CHANNEL} (the fixture tries to create it)'
-    commands = (['modprobe', 'vcan'], ['ip', 'link', 'add', 'dev', CHANNEL, 'type', 'vcan'],
-                ['ip', 'link', 'set', 'up', CHANNEL])
+        return False, f'AF_CAN present but no {CHANNEL} up (the fixture tries to create it)'
+    commands = [['ip', 'link', 'set', 'dev', CHANNEL, 'up']]
+    if not interface.exists():
+        commands[:0] = [['modprobe', 'vcan'],
+                        ['ip', 'link', 'add', 'dev', CHANNEL, 'type', 'vcan']]
     for command in commands:
         try:
             done = subprocess.run(command, capture_output=True, text=True, timeout=10.0)
@@ -200,7 +211,7 @@ def native_vcan_status(create: bool) -> tuple[bool, str]:
         if done.returncode != 0:
             return False, (f'cannot create {CHANNEL}: {" ".join(command)}: '
                            f'{done.stderr.strip()}')
-    return True, f'AF_CAN present, {CHANNEL} created'
+    return True, f'AF_CAN present, {CHANNEL} brought up'
 
 
 class NativeVcan:
@@ -391,7 +402,7 @@ def build_initramfs(busybox: Path, modules: list[Path], target: Path) -> None:
     """Write a gzip'd newc cpio archive with busybox, the modules and the guest's /init."""
     init = INIT_TEMPLATE.replace('@MODULES@', ' '.join(module.name for module in modules))
     init = init.replace('@MSIZE@', str(NINEP_MSIZE_BYTES))
-    directories = ('bin', 'dev', 'lib', 'lib/modules', 'proc', 'sys', 'host')
+    directories = ('bin', 'dev', 'lib', 'lib/modules', 'proc', 'sys', 'host', 'overlay')
     entries = [_cpio_entry(name, stat.S_IFDIR | 0o755) for name in directories]
     entries.append(_cpio_entry('dev/console', stat.S_IFCHR | 0o600, rdev=(5, 1)))
     entries.append(_cpio_entry('bin/busybox', stat.S_IFREG | 0o755, busybox.read_bytes()))
@@ -416,6 +427,15 @@ def prepare(refresh: bool = False, log: Callable[[str], None] = print) -> dict:
         log(f'vcan guest already prepared in {directory}: {manifest["kernel_package"]}')
         return manifest
     directory.mkdir(parents=True, exist_ok=True)
+    with open(directory / '.lock', 'w') as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # one preparation at a time per cache directory
+        manifest = None if refresh else load_manifest(directory)
+        if manifest is None:
+            manifest = _prepare_locked(directory, log)
+        return manifest
+
+
+def _prepare_locked(directory: Path, log: Callable[[str], None]) -> dict:
     kernel_package = resolve_kernel_package()
     log(f'fetching {kernel_package} and {BUSYBOX_PACKAGE} into {directory}')
     with tempfile.TemporaryDirectory(dir=directory, prefix='prepare-') as work:
@@ -490,6 +510,7 @@ class QemuGuest:
         self._jobs_dir = self.shared_dir / JOBS_SUBDIR
         self._jobs_dir.mkdir(parents=True)
         self._console = self._session_dir / 'console.log'
+        self._qemu_log = self._session_dir / 'qemu.log'
         self._job_numbers = itertools.count(1)
         self._lock = threading.Lock()
         self._process: Optional[subprocess.Popen] = None
@@ -518,9 +539,10 @@ class QemuGuest:
                        'multidevs=remap',
             '-virtfs', f'local,path={self.shared_dir},mount_tag=ppmshare,'
                        'security_model=none,multidevs=remap']
-        self._process = subprocess.Popen(command, stdin=subprocess.DEVNULL,
-                                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                         preexec_fn=_die_with_parent)
+        with open(self._qemu_log, 'wb') as qemu_log:
+            self._process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=qemu_log,
+                                             stderr=subprocess.STDOUT,
+                                             preexec_fn=_die_with_parent)
         deadline = time.monotonic() + boot_timeout
         ready = self._jobs_dir / READY_FILE
         while not ready.exists():
@@ -531,18 +553,19 @@ class QemuGuest:
             time.sleep(POLL_INTERVAL_S)
 
     def console_tail(self) -> str:
-        """Return the end of the guest's serial console output."""
-        try:
-            return self._console.read_text(errors='replace')[-CONSOLE_TAIL_CHARS:]
-        except OSError:
-            return '(no console output)'
+        """Return the end of QEMU's own messages and of the guest's serial console."""
+        parts = []
+        for title, path in (('qemu', self._qemu_log), ('guest console', self._console)):
+            try:
+                text = path.read_text(errors='replace')[-CONSOLE_TAIL_CHARS:]
+            except OSError:
+                text = '(none)'
+            parts.append(f'--- {title} ---\n{text.strip()}')
+        return '\n'.join(parts)
 
     def _check_alive(self, doing: str) -> None:
         if self._process is None or self._process.poll() is not None:
-            stderr = ''
-            if self._process is not None and self._process.stderr is not None:
-                stderr = self._process.stderr.read().decode(errors='replace')
-            raise GuestError(f'QEMU exited {doing}: {stderr.strip()}\n' + self.console_tail())
+            raise GuestError(f'QEMU exited {doing}\n' + self.console_tail())
 
     def run(self, argv: list[str], timeout: float, env: Optional[dict[str, str]] = None, *,
             cwd: Optional[str] = None) -> subprocess.CompletedProcess:
@@ -589,8 +612,6 @@ class QemuGuest:
             except subprocess.TimeoutExpired:
                 process.kill()
                 process.wait()
-        if process is not None and process.stderr is not None:
-            process.stderr.close()
         shutil.rmtree(self._session_dir, ignore_errors=True)
 
     def __enter__(self) -> 'QemuGuest':
@@ -645,9 +666,10 @@ def open_vcan(prepare_guest: bool = True) -> 'NativeVcan | QemuGuest':
     Raises VcanUnavailable with both reasons when neither mode is possible; errors of a
     possible but broken QEMU mode (PrepareError, GuestError) are raised as they are.
     """
+    existed = Path('/sys/class/net', CHANNEL).exists()
     native_ok, native_reason = native_vcan_status(create=True)
     if native_ok:
-        return NativeVcan(created=native_reason.endswith('created'))
+        return NativeVcan(created=not existed)
     qemu_ok, qemu_reason = qemu_status()
     if not qemu_ok:
         raise VcanUnavailable(f'{native_reason}; {qemu_reason}')

@@ -42,6 +42,16 @@ def test_command_gets_cwd_environment_output_and_exit_status(vcan):
 
 
 @pytest.mark.vcan
+def test_command_reads_host_files_and_writes_the_shared_dir(vcan, tmp_path):
+    host_file = tmp_path / 'written-by-host.txt'
+    host_file.write_text('from the host\n')
+    shared_file = Path(vcan.shared_dir) / f'written-by-command-{uuid.uuid4().hex}.txt'
+    done = vcan.run(['sh', '-c', f'cat "{host_file}" > "{shared_file}"'], SHELL_TIMEOUT_S)
+    assert done.returncode == 0, done.stderr
+    assert shared_file.read_text() == 'from the host\n'
+
+
+@pytest.mark.vcan
 def test_timeout_raises_with_partial_output(vcan):
     with pytest.raises(subprocess.TimeoutExpired) as expired:
         vcan.run(['sh', '-c', 'echo started; sleep 60'], 2.0)
