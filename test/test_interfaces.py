@@ -19,7 +19,7 @@ from ppm_interfaces.msg import (AssemblyMode, AssemblyModeSolution, DriveState, 
 from ppm_interfaces.srv import SolveFK, SolveIK
 
 MARGIN_FIELDS = ('serial_leg2', 'serial_leg3', 'serial_c3f', 'parallel_leg2',
-                 'parallel_theta', 'knee', 'stroke')
+                 'parallel_theta', 'knee', 'stroke', 'parallel_leg3')
 ROUND_TRIP_TIMEOUT = 10.0  # [s] for discovery and one service call
 
 EXPECTED_FIELDS: Dict[type, Dict[str, str]] = {

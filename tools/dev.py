@@ -26,7 +26,7 @@ import re
 import shutil
 import subprocess
 import sys
-from typing import Dict, Iterable, List, Optional, Sequence
+from typing import Dict, Iterable, List, Optional, Sequence, Set
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 VENV = REPO / '.venv'
@@ -216,15 +216,13 @@ def interface_sources() -> List[pathlib.Path]:
     return [path for path in INTERFACES.rglob('*') if path.is_file()]
 
 
-def remove_previous_interfaces_install() -> None:
-    """Delete the files the last ppm_interfaces install put into the venv (no stale types)."""
+def installed_interface_files() -> Set[pathlib.Path]:
+    """Return the venv files the last ppm_interfaces install wrote (from cmake's manifest)."""
     manifest = INTERFACES_BUILD / 'install_manifest.txt'
     if not manifest.is_file():
-        return
-    for line in manifest.read_text().splitlines():
-        path = pathlib.Path(line)
-        if line and VENV in path.parents and (path.is_file() or path.is_symlink()):
-            path.unlink()
+        return set()
+    paths = {pathlib.Path(line) for line in manifest.read_text().splitlines() if line}
+    return {path for path in paths if VENV in path.parents}
 
 
 def ensure_interfaces(stamp: Dict[str, str]) -> bool:
@@ -236,7 +234,7 @@ def ensure_interfaces(stamp: Dict[str, str]) -> bool:
     env = venv_env()
     env['CMAKE_PREFIX_PATH'] = str(VENV)
     env['AMENT_PREFIX_PATH'] = str(VENV)
-    remove_previous_interfaces_install()
+    previous_files = installed_interface_files()
     shutil.rmtree(INTERFACES_BUILD, ignore_errors=True)
     INTERFACES_BUILD.mkdir(parents=True)
     run_checked(['cmake', '-S', INTERFACES, '-B', INTERFACES_BUILD,
@@ -246,6 +244,11 @@ def ensure_interfaces(stamp: Dict[str, str]) -> bool:
                 'cmake build of ppm_interfaces', env=env)
     run_checked(['cmake', '--install', INTERFACES_BUILD], 'cmake install of ppm_interfaces',
                 env=env)
+    # Files of types that no longer exist, removed only now so that the old ones stay
+    # importable while the new ones build.
+    for path in previous_files - installed_interface_files():
+        if path.is_file() or path.is_symlink():
+            path.unlink()
     run_checked([VENV_PYTHON, '-c', 'import ppm_interfaces.msg, ppm_interfaces.srv, '
                  'ppm_interfaces.action'], 'importing the installed ppm_interfaces', env=env)
     stamp['interfaces'] = key
