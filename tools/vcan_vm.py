@@ -435,13 +435,29 @@ def prepare(refresh: bool = False, log: Callable[[str], None] = print) -> dict:
         return manifest
 
 
+def _fetch_packages(work_dir: Path, log: Callable[[str], None]) -> tuple[str, Path, Path]:
+    """Download the current kernel image and busybox-static; on failure apt-get update once."""
+    def fetch() -> tuple[str, Path, Path]:
+        kernel_package = resolve_kernel_package()
+        log(f'fetching {kernel_package} and {BUSYBOX_PACKAGE}')
+        return (kernel_package, _apt_download(kernel_package, work_dir),
+                _apt_download(BUSYBOX_PACKAGE, work_dir))
+
+    try:
+        return fetch()
+    except PrepareError as error:
+        log(f'{error}\nrunning apt-get update (package lists stale or missing)')
+        done = subprocess.run(['apt-get', '-q', 'update'], capture_output=True, text=True,
+                              timeout=600.0)
+        if done.returncode != 0:
+            raise PrepareError(f'apt-get update failed: {done.stderr.strip()}') from error
+    return fetch()
+
+
 def _prepare_locked(directory: Path, log: Callable[[str], None]) -> dict:
-    kernel_package = resolve_kernel_package()
-    log(f'fetching {kernel_package} and {BUSYBOX_PACKAGE} into {directory}')
     with tempfile.TemporaryDirectory(dir=directory, prefix='prepare-') as work:
         work_dir = Path(work)
-        kernel_deb = _apt_download(kernel_package, work_dir)
-        busybox_deb = _apt_download(BUSYBOX_PACKAGE, work_dir)
+        kernel_package, kernel_deb, busybox_deb = _fetch_packages(work_dir, log)
         tree = work_dir / 'tree'
         _dpkg_extract(kernel_deb, tree)
         _dpkg_extract(busybox_deb, tree)

@@ -20,6 +20,7 @@ ARPHRD_CAN = 280
 
 @pytest.mark.vcan
 def test_vcan0_is_a_can_interface(vcan):
+    """vcan0 is a CAN interface (ARPHRD_CAN); the guest has no network device."""
     assert vcan.channel == 'vcan0'
     assert vcan.mode in ('native', 'qemu')
     done = vcan.run(['cat', f'/sys/class/net/{vcan.channel}/type'], SHELL_TIMEOUT_S)
@@ -32,6 +33,7 @@ def test_vcan0_is_a_can_interface(vcan):
 
 @pytest.mark.vcan
 def test_command_gets_cwd_environment_output_and_exit_status(vcan):
+    """The command runs in the caller's cwd with its environment; output and status come back."""
     script = ('pwd; echo "$ROS_AUTOMATIC_DISCOVERY_RANGE $ROS_DOMAIN_ID $PPM_HARNESS_VALUE"; '
               'echo to-stderr >&2; exit 7')
     done = vcan.run(['sh', '-c', script], SHELL_TIMEOUT_S, env={'PPM_HARNESS_VALUE': 'a b'})
@@ -43,6 +45,7 @@ def test_command_gets_cwd_environment_output_and_exit_status(vcan):
 
 @pytest.mark.vcan
 def test_command_reads_host_files_and_writes_the_shared_dir(vcan, tmp_path):
+    """Host files are readable at their paths; shared_dir is writable and seen by the host."""
     host_file = tmp_path / 'written-by-host.txt'
     host_file.write_text('from the host\n')
     shared_file = Path(vcan.shared_dir) / f'written-by-command-{uuid.uuid4().hex}.txt'
@@ -53,6 +56,7 @@ def test_command_reads_host_files_and_writes_the_shared_dir(vcan, tmp_path):
 
 @pytest.mark.vcan
 def test_timeout_raises_with_partial_output(vcan):
+    """A command over its timeout is killed and raises TimeoutExpired with its output so far."""
     with pytest.raises(subprocess.TimeoutExpired) as expired:
         vcan.run(['sh', '-c', 'echo started; sleep 60'], 2.0)
     assert expired.value.stdout == 'started\n'
@@ -60,6 +64,7 @@ def test_timeout_raises_with_partial_output(vcan):
 
 @pytest.mark.vcan
 def test_frame_crosses_processes_and_kernel_filter_drops_other_ids(vcan):
+    """Frames sent by one process reach another; kernel filters pass only the filtered ID."""
     ready_file = Path(vcan.shared_dir) / f'receiver-ready-{uuid.uuid4().hex}'
     arguments = [vcan.channel, str(ready_file), str(PYTHON_TIMEOUT_S / 2)]
     with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:

@@ -6,6 +6,7 @@ from support import vcan as vcan_support
 
 
 def test_no_mode_available_raises_with_both_reasons(monkeypatch):
+    """With both modes ruled out, VcanUnavailable names both reasons."""
     monkeypatch.setenv(vcan_support.vcan_vm.DISABLE_NATIVE_ENV, '1')
     monkeypatch.setenv(vcan_support.vcan_vm.DISABLE_QEMU_ENV, '1')
     with pytest.raises(vcan_support.VcanUnavailable) as unavailable:
@@ -16,6 +17,7 @@ def test_no_mode_available_raises_with_both_reasons(monkeypatch):
 
 
 def test_qemu_missing_is_named_in_the_reason(monkeypatch):
+    """A missing QEMU binary is named, with the set-up command that installs it."""
     monkeypatch.delenv(vcan_support.vcan_vm.DISABLE_QEMU_ENV, raising=False)
     monkeypatch.setattr(vcan_support.vcan_vm, 'QEMU_BINARY', 'qemu-system-none-such')
     available, reason = vcan_support.vcan_vm.qemu_status()
