@@ -1,1 +1,37 @@
-"""Jerk-limited trajectory planning and streaming for the three sliders (no ROS)."""
+"""Jerk-limited trajectory planning and streaming for the three sliders (no ROS).
+
+Layers: uses ``ppm_driver.kinematics`` and ``ruckig``; reaches the drives only through
+:class:`AxisInterface` (``servo.DriveSystem`` satisfies it), never imports the servo layer.
+
+* :class:`Planner` plans chained Ruckig segments (joint or Cartesian space) and checks every
+  control cycle of them with the guards (:mod:`ppm_driver.motion.guards`).
+* :class:`TrajectoryStreamer` streams a checked plan, one setpoint per :meth:`step`, with
+  preemption, pause/resume, stop, abort, speed scaling, tolerances and feedback.
+* :class:`StreamerRunner` drives it from a thread at the control rate (real clock);
+  :func:`run_until_idle` drives it on a :class:`SimulatedClock`.
+"""
+
+from ppm_driver.motion.axes import AxisInterface, SimulatedAxes
+from ppm_driver.motion.clock import Clock, MonotonicClock, SimulatedClock
+from ppm_driver.motion.config import (
+    Limits, load_motion_config, MotionConfig, SingularityPolicy, Tolerances)
+from ppm_driver.motion.errors import (
+    AxisFaultError, GoalToleranceError, GuardTripError, InvalidTargetError, MotionConfigError,
+    MotionError, PlanRejectedError, RuckigError)
+from ppm_driver.motion.generator import JerkLimitedGenerator, MotionState
+from ppm_driver.motion.guards import GuardReport, Violation, ViolationKind
+from ppm_driver.motion.planner import Plan, Planner, Segment, Waypoint
+from ppm_driver.motion.spaces import MotionSpace
+from ppm_driver.motion.streamer import (
+    Feedback, MotionResult, ResultCode, run_until_idle, StreamerRunner, StreamerState,
+    TrajectoryStreamer)
+
+__all__ = [
+    'AxisFaultError', 'AxisInterface', 'Clock', 'Feedback', 'GoalToleranceError',
+    'GuardReport', 'GuardTripError', 'InvalidTargetError', 'JerkLimitedGenerator', 'Limits',
+    'load_motion_config', 'MonotonicClock', 'MotionConfig', 'MotionConfigError', 'MotionError',
+    'MotionResult', 'MotionSpace', 'MotionState', 'Plan', 'Planner', 'PlanRejectedError',
+    'ResultCode', 'RuckigError', 'run_until_idle', 'Segment', 'SimulatedAxes',
+    'SimulatedClock', 'SingularityPolicy', 'StreamerRunner', 'StreamerState', 'Tolerances',
+    'TrajectoryStreamer', 'Violation', 'ViolationKind', 'Waypoint',
+]

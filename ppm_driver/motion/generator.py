@@ -16,6 +16,7 @@ cycle ``round(duration / delta_time)``, where the setpoint equals the target to 
 """
 
 import dataclasses
+import re
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
@@ -35,6 +36,10 @@ JERK_NUDGES = (1e-9, 1e-6)
 # The Python binding raises instead of returning these results; its messages name the step.
 _MESSAGE_RESULTS = (('error in step 1', ruckig.Result.ErrorExecutionTimeCalculation),
                     ('error in step 2', ruckig.Result.ErrorSynchronizationCalculation))
+
+#: Results of the C++ library that the Python enum of this version does not list (the binding
+#: raises ValueError "-101 is not a valid Result" for them).
+UNLISTED_RESULTS = {-101: 'ErrorTrajectoryDuration', -104: 'ErrorZeroLimits'}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -176,6 +181,13 @@ class JerkLimitedGenerator:
             result = next((r for text, r in _MESSAGE_RESULTS if text in message),
                           ruckig.Result.ErrorInvalidInput)
             raise RuckigError(result.name, message.splitlines()[0]) from None
+        except ValueError as error:
+            match = re.match(r'\s*(-?\d+) is not a valid', str(error))
+            if match is None:
+                raise
+            code = int(match.group(1))
+            raise RuckigError(UNLISTED_RESULTS.get(code, f'Result({code})'),
+                              'result not listed in ruckig.Result') from None
 
 
 def sample(trajectory: ruckig.Trajectory, cycle_time: float,

@@ -30,7 +30,7 @@ from typing import List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from ppm_driver.kinematics import Geometry, Joints, Pose
+from ppm_driver.kinematics import Geometry, Joints, KinematicsError, Pose
 from ppm_driver.motion.config import check_speed_scaling, Limits, MotionConfig
 from ppm_driver.motion.errors import InvalidTargetError, PlanRejectedError, RuckigError
 from ppm_driver.motion.generator import JerkLimitedGenerator, MotionState, sample
@@ -85,6 +85,7 @@ class Segment:
     path: SampledPath
     report: GuardReport
     is_stop: bool = False
+    trajectory: Optional[object] = dataclasses.field(default=None, repr=False, compare=False)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,6 +118,28 @@ class Plan:
             raise PlanRejectedError(self.report.reason, self.report.first_violation_time,
                                     self.report)
         return self
+
+    def state_at(self, cycle: int) -> Tuple[Segment, MotionState]:
+        """Return the segment executing control cycle ``cycle`` (1 = the first setpoint) and
+        the planned state at that cycle, in the segment's space (jerk by differences).
+
+        Raises :class:`InvalidTargetError` if ``cycle`` is not inside the plan.
+        """
+        dt = self.cycle_time
+        for segment in self.segments:
+            first = int(round(segment.start_time / dt))
+            count = int(round(segment.duration / dt))
+            if first < cycle <= first + count and segment.trajectory is not None:
+                trajectory = segment.trajectory
+                local = min((cycle - first) * dt, trajectory.duration)
+                position, velocity, acceleration = trajectory.at_time(local)
+                h = min(1e-6, local, max(trajectory.duration - local, 0.0)) or 1e-6
+                before = np.array(trajectory.at_time(max(local - h, 0.0))[2])
+                after = np.array(trajectory.at_time(min(local + h, trajectory.duration))[2])
+                jerk = (after - before) / (2.0 * h)
+                return segment, MotionState(np.array(position), np.array(velocity),
+                                            np.array(acceleration), jerk)
+        raise InvalidTargetError(f'cycle {cycle} is not inside the plan')
 
     def samples(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
         """Return (times, joints, poses, margins) of every cycle, concatenated."""
@@ -161,24 +184,31 @@ class Planner:
         points = [w if isinstance(w, Waypoint) else Waypoint(w) for w in waypoints]
         if not points:
             raise InvalidTargetError('a motion needs at least one waypoint')
-        state = self._start_state(start, start_space)
-        state = convert_state(self.geometry, state, start_space, space)
-        start_joints = convert_state(self.geometry, state, space, MotionSpace.JOINT).position
+        original = self._start_state(start, start_space)
+        try:
+            state = convert_state(self.geometry, original, start_space, space)
+            joint_state = convert_state(self.geometry, original, start_space,
+                                        MotionSpace.JOINT)
+            start_joints = joint_state.position
+        except KinematicsError as error:
+            raise InvalidTargetError(f'the start state is outside the workspace: {error}') \
+                from None
         history = (np.tile(start_joints, (3, 1)) if history is None
                    else np.asarray(history, dtype=float).reshape(-1, 3))
         if len(history) < 3:
             history = np.vstack([np.tile(history[0], (3 - len(history), 1)), history])
         moving = not state.is_at_rest()
         try:
-            plan = self._chain(points, space, state, scaling, history, brake=False)
+            plan = self._chain(points, space, state, scaling, history)
         except RuckigError:
             if not moving:
                 raise
             plan = None   # Ruckig refused the direct move from this state: try braking first
         if moving and (plan is None or not plan.ok):
             try:
-                braked = self._chain(points, space, state, scaling, history, brake=True)
-            except RuckigError:
+                braked = self._chain(points, space, state, scaling, history,
+                                     brake_from=joint_state)
+            except (RuckigError, KinematicsError):  # no profile, or the stop leaves the space
                 braked = None
             if braked is not None and (braked.ok or plan is None):
                 plan = braked
@@ -188,19 +218,21 @@ class Planner:
         return plan
 
     def _chain(self, points: List[Waypoint], space: MotionSpace, state: MotionState,
-               scaling: float, history: np.ndarray, brake: bool) -> Plan:
-        segments = self._plan_points(points, space, state, scaling, history, brake)
+               scaling: float, history: np.ndarray,
+               brake_from: Optional[MotionState] = None) -> Plan:
+        segments = self._plan_points(points, space, state, scaling, history, brake_from)
         report = GuardReport.merge([s.report.shifted(s.start_time) for s in segments])
         return Plan(tuple(segments), report, scaling, self.config.cycle_time)
 
     def _plan_points(self, points: List[Waypoint], space: MotionSpace, state: MotionState,
-                     scaling: float, history: np.ndarray, brake: bool) -> List[Segment]:
-        """Chain one segment per waypoint; with ``brake`` first a stop from ``state``."""
+                     scaling: float, history: np.ndarray,
+                     brake_from: Optional[MotionState]) -> List[Segment]:
+        """Chain one segment per waypoint; with ``brake_from`` (the same start as a joint
+        state) first a stop of the sliders."""
         segments: List[Segment] = []
         elapsed = 0.0
-        if brake:
-            joint_state = convert_state(self.geometry, state, space, MotionSpace.JOINT)
-            segment = self._plan_segment(0, MotionSpace.JOINT, joint_state, None, None, None,
+        if brake_from is not None:
+            segment = self._plan_segment(0, MotionSpace.JOINT, brake_from, None, None, None,
                                          scaling, history, elapsed)
             segments.append(segment)
             elapsed += segment.duration
@@ -287,7 +319,8 @@ class Planner:
         return Segment(index, space, start, end_state.position if target is None
                        else np.asarray(target, dtype=float), best.target_velocity, minimum,
                        best.limits, best.scale, best.slowdown, start_time, duration, end_state,
-                       path.joints[-1], path, best.report, is_stop=target is None)
+                       path.joints[-1], path, best.report, is_stop=target is None,
+                       trajectory=trajectory)
 
     @staticmethod
     def _needed_ratio(space: MotionSpace, report: GuardReport) -> float:

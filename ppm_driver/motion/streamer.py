@@ -118,10 +118,19 @@ class _Goal:
     plan: Plan
     segment_index: int = 0
     plan_time: float = 0.0      # time executed in the current plan [s]
+    plan_cycles: int = 0        # cycles executed in the current plan
+    plan_history: Optional[np.ndarray] = None  # the 3 setpoints before the plan [m]
     goal_time: float = 0.0      # time executed since the goal started [s]
     settle_time: float = 0.0
     stop_code: Optional[ResultCode] = None
     stop_error: Optional[BaseException] = None
+
+
+@dataclasses.dataclass
+class _Pending:
+    switch_cycles: int          # switch when the running plan has executed this many cycles
+    goal: _Goal
+    speed_scaling: float
 
 
 class TrajectoryStreamer:
@@ -131,11 +140,24 @@ class TrajectoryStreamer:
     :param axes: the drives (``servo.DriveSystem``) or :class:`SimulatedAxes`.
     :param on_feedback: called with a :class:`Feedback` after every active cycle.
     :param on_result: called with a :class:`MotionResult` when a goal ends.
+    :param lookahead_cycles: 0: a goal that preempts a moving one is planned while holding
+        the cycle lock (right for one thread driving both commands and cycles). N > 0: it is
+        planned outside the lock from the state the running plan will have N cycles later,
+        and switched in exactly at that cycle, so cycles keep running while it is planned;
+        if planning takes longer than N cycles the preemption is planned again under the
+        lock. Choose N above the planning time (see bench/bench_motion.py).
     """
 
     def __init__(self, planner: Planner, axes: AxisInterface,
                  on_feedback: Optional[Callable[[Feedback], None]] = None,
-                 on_result: Optional[Callable[[MotionResult], None]] = None):
+                 on_result: Optional[Callable[[MotionResult], None]] = None,
+                 lookahead_cycles: int = 0):
+        if isinstance(lookahead_cycles, bool) or not isinstance(lookahead_cycles, int) \
+                or lookahead_cycles < 0:
+            raise InvalidTargetError(f'lookahead_cycles must be an integer >= 0, got '
+                                     f'{lookahead_cycles!r}')
+        self.lookahead_cycles = lookahead_cycles
+        self._pending: Optional[_Pending] = None
         self.planner = planner
         self.axes = axes
         self.on_feedback = on_feedback
@@ -199,27 +221,76 @@ class TrajectoryStreamer:
         """
         space = MotionSpace.parse(space)
         points = [w if isinstance(w, Waypoint) else Waypoint(w) for w in waypoints]
+        scaling = self._speed_scaling if speed_scaling is None \
+            else check_speed_scaling(speed_scaling)
+        ahead = None
         with self._lock:
-            scaling = self._speed_scaling if speed_scaling is None \
-                else check_speed_scaling(speed_scaling)
+            if self.lookahead_cycles and self._state is StreamerState.MOVING:
+                ahead = self._look_ahead(self.lookahead_cycles)
+        if ahead is not None:
+            running, switch, state, space_now, history = ahead
+            plan = self.planner.plan(state, points, space, scaling, start_space=space_now,
+                                     history=history).raise_if_rejected()
+            with self._lock:
+                if self._goal is running and self._state is StreamerState.MOVING \
+                        and running.plan_cycles < switch:
+                    self._drop_pending(ResultCode.PREEMPTED, 'replaced before it started')
+                    goal = self._new_goal(points, space, plan)
+                    self._pending = _Pending(switch, goal, scaling)
+                    return goal.goal_id
+        with self._lock:
             plan = self._plan_from_here(points, space, scaling)
-            old = self._goal
-            if old is not None:
-                code = old.stop_code if old.stop_code not in (None, ResultCode.CANCELED) \
-                    else ResultCode.PREEMPTED
-                self._finish(code, f'goal {old.goal_id} replaced by goal {self._next_goal_id}',
-                             old.stop_error, keep_state=True)
-            else:
-                self._joints = None  # from rest at the measured position
-            goal = _Goal(self._next_goal_id, points, space, plan)
-            self._next_goal_id += 1
+            self._drop_pending(ResultCode.PREEMPTED, 'replaced before it started')
+            self._replace_goal()
+            goal = self._new_goal(points, space, plan)
             self._speed_scaling = scaling
             self._begin_plan(goal)
             return goal.goal_id
 
+    def _new_goal(self, points: List[Waypoint], space: MotionSpace, plan: Plan) -> _Goal:
+        goal = _Goal(self._next_goal_id, points, space, plan)
+        self._next_goal_id += 1
+        return goal
+
+    def _replace_goal(self) -> None:
+        """End the running goal (if any) because another one takes over."""
+        old = self._goal
+        if old is None:
+            self._joints = None  # the new goal starts from rest at the measured position
+            return
+        code = old.stop_code if old.stop_code not in (None, ResultCode.CANCELED) \
+            else ResultCode.PREEMPTED
+        self._finish(code, f'goal {old.goal_id} replaced by goal {self._next_goal_id}',
+                     old.stop_error, keep_state=True)
+
+    def _look_ahead(self, cycles: int):
+        """Return (goal, switch cycle, planned state, its space, joint history) or None."""
+        goal = self._goal
+        switch = goal.plan_cycles + cycles
+        try:
+            segment, state = goal.plan.state_at(switch)
+        except InvalidTargetError:
+            return None  # the running plan ends before the switch
+        joints = np.vstack([goal.plan_history, goal.plan.samples()[1]])
+        return goal, switch, state, segment.space, joints[switch:switch + 3]
+
+    def _drop_pending(self, code: ResultCode, message: str) -> None:
+        """Forget a preemption that has not started and report its goal as ended."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            self._report(MotionResult(pending.goal.goal_id, code, message, 0.0,
+                                      tuple(map(float, self._joints))))
+
+    def _install_pending(self) -> None:
+        pending, self._pending = self._pending, None
+        self._replace_goal()
+        self._speed_scaling = pending.speed_scaling
+        self._begin_plan(pending.goal)
+
     def stop(self) -> None:
         """Cancel the goal: decelerate to rest (jerk-limited), then end it as ``CANCELED``."""
         with self._lock:
+            self._drop_pending(ResultCode.CANCELED, 'canceled before it started')
             if self._goal is None:
                 return
             if self._state is StreamerState.PAUSED or self._state is StreamerState.SETTLING:
@@ -230,6 +301,7 @@ class TrajectoryStreamer:
     def pause(self) -> None:
         """Decelerate to rest (jerk-limited) and keep the rest of the goal for :meth:`resume`."""
         with self._lock:
+            self._drop_pending(ResultCode.CANCELED, 'canceled before it started (pause)')
             if self._state is StreamerState.MOVING:
                 self._begin_stop(None, None, StreamerState.PAUSING)
 
@@ -252,6 +324,7 @@ class TrajectoryStreamer:
         or a fault reaction); use :meth:`stop` for a controlled stop.
         """
         with self._lock:
+            self._drop_pending(ResultCode.ABORTED, reason)
             if self._goal is not None:
                 self._finish(ResultCode.ABORTED, reason)
 
@@ -263,6 +336,8 @@ class TrajectoryStreamer:
         """
         value = check_speed_scaling(speed_scaling)
         with self._lock:
+            self._drop_pending(ResultCode.CANCELED, 'canceled before it started (speed '
+                               'scaling changed)')
             previous = self._speed_scaling
             self._speed_scaling = value
             if self._state is StreamerState.MOVING:
@@ -298,6 +373,9 @@ class TrajectoryStreamer:
             return self._move(actual)
 
     def _move(self, actual: np.ndarray) -> Optional[Feedback]:
+        if self._pending is not None and self._state is StreamerState.MOVING \
+                and self._goal.plan_cycles == self._pending.switch_cycles:
+            self._install_pending()
         goal = self._goal
         check = None
         try:
@@ -329,6 +407,7 @@ class TrajectoryStreamer:
         self._send(check.joints)
         self._motion = state
         goal.plan_time += self._dt
+        goal.plan_cycles += 1
         goal.goal_time += self._dt
         feedback = self._publish(actual, check)
         if finished:
@@ -419,6 +498,7 @@ class TrajectoryStreamer:
                                   goal.space, MotionSpace.JOINT).position
             self._joints = start
             self._history = [start] * self._history_length
+        goal.plan_history = np.array(self._history[-3:])
         self._load_segment(goal.plan.segments[0])
 
     def _load_segment(self, segment) -> None:
@@ -440,10 +520,12 @@ class TrajectoryStreamer:
         goal.plan = plan
         goal.segment_index = 0
         goal.plan_time = 0.0
+        goal.plan_cycles = 0
         self._begin_plan(goal)
 
     def _begin_stop(self, code: Optional[ResultCode], error: Optional[BaseException],
                     state: StreamerState) -> None:
+        self._drop_pending(ResultCode.CANCELED, 'the running goal stopped before the switch')
         goal = self._goal
         goal.stop_code = code
         goal.stop_error = error
@@ -471,13 +553,16 @@ class TrajectoryStreamer:
         goal = self._goal
         joints = tuple(float(v) for v in (self._joints if self._joints is not None
                                           else self.axes.actual_positions()))
-        result = MotionResult(goal.goal_id, code, message, goal.goal_time, joints, error)
-        self._last_result = result
         self._goal = None
         if not keep_state:
+            self._drop_pending(code, f'canceled before it started: {message}')
             self._state = StreamerState.IDLE
             if self._motion is not None:
                 self._motion = MotionState.at_rest(self._motion.position)
+        self._report(MotionResult(goal.goal_id, code, message, goal.goal_time, joints, error))
+
+    def _report(self, result: MotionResult) -> None:
+        self._last_result = result
         if self.on_result is not None:
             self.on_result(result)
 

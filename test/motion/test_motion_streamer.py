@@ -368,3 +368,82 @@ def test_runner_thread_streams_on_a_simulated_clock(sorting):
     assert rig.results and rig.results[-1].goal_id == goal and rig.results[-1].succeeded
     assert runner.errors == []
     assert np.allclose(rig.history[-1], joints_of(sorting, 'chute_left'), atol=1e-12)
+
+
+def test_lookahead_preemption_switches_exactly_at_the_planned_cycle(sorting):
+    """With lookahead the new goal takes over N cycles later, continuing the old plan's state."""
+    rig = Rig(sorting)
+    rig.streamer = TrajectoryStreamer(rig.planner, rig.axes, on_result=rig.results.append,
+                                      lookahead_cycles=5)
+    first = rig.streamer.start(['chute_left'], 'cartesian')
+    old_plan = rig.streamer._goal.plan
+    rig.cycles(20)
+    second = rig.streamer.start(['chute_right'], 'cartesian')
+    assert rig.streamer.active_goal_id == first and rig.results == []
+    rig.cycles(5)
+    assert rig.streamer.active_goal_id == first      # cycles 21..25 still run the old plan
+    rig.cycles(1)
+    assert rig.results[-1].goal_id == first and rig.results[-1].code is ResultCode.PREEMPTED
+    assert rig.streamer.active_goal_id == second
+    _, planned, _, _ = old_plan.samples()
+    assert np.allclose(rig.history[1:26], planned[:25], atol=1e-12)
+    assert np.max(np.abs(rig.history[26] - planned[25])) > 1e-7   # the new plan from here
+    result = rig.finish()
+    assert result.goal_id == second and result.succeeded
+    _assert_continuous(rig)
+    assert_setpoints_pass_guards(sorting, rig.history)
+
+
+def test_lookahead_past_the_plan_end_falls_back_to_an_immediate_switch(sorting):
+    """If the running plan ends before the lookahead, the preemption is planned at once."""
+    rig = Rig(sorting)
+    rig.streamer = TrajectoryStreamer(rig.planner, rig.axes, on_result=rig.results.append,
+                                      lookahead_cycles=500)
+    first = rig.streamer.start(['chute_left'])
+    rig.cycles(10)
+    rig.streamer.start(['chute_right'])
+    assert rig.results[-1].goal_id == first and rig.results[-1].code is ResultCode.PREEMPTED
+    assert rig.finish().succeeded
+    _assert_continuous(rig)
+    with pytest.raises(InvalidTargetError, match='lookahead_cycles'):
+        TrajectoryStreamer(rig.planner, rig.axes, lookahead_cycles=-1)
+
+
+def test_stop_while_a_preemption_is_pending_cancels_both(sorting):
+    """A stop before the switch cancels the pending goal and decelerates the running one."""
+    rig = Rig(sorting)
+    rig.streamer = TrajectoryStreamer(rig.planner, rig.axes, on_result=rig.results.append,
+                                      lookahead_cycles=10)
+    first = rig.streamer.start(['chute_right'])
+    rig.cycles(15)
+    second = rig.streamer.start(['chute_left'])
+    rig.cycles(3)
+    rig.streamer.stop()
+    assert rig.results[-1].goal_id == second and rig.results[-1].code is ResultCode.CANCELED
+    result = rig.finish()
+    assert result.goal_id == first and result.code is ResultCode.CANCELED
+    _assert_continuous(rig)
+
+
+def test_preemption_from_another_thread_while_the_runner_streams(sorting):
+    """Commands from another thread and cycles in the runner thread interleave safely."""
+    rig = Rig(sorting)
+    rig.streamer = TrajectoryStreamer(rig.planner, rig.axes, on_result=rig.results.append,
+                                      lookahead_cycles=20)
+    runner = StreamerRunner(rig.streamer, rig.clock).start()
+    try:
+        rig.streamer.start(['chute_left', 'pick', 'chute_right'])
+        while rig.axes.sent < 30:
+            runner._thread.join(0.0005)
+        last = rig.streamer.start(['home'], 'cartesian')
+        for _ in range(200000):
+            if rig.results and rig.results[-1].goal_id == last:
+                break
+            runner._thread.join(0.0005)
+    finally:
+        runner.shutdown()
+    assert rig.results[-1].goal_id == last and rig.results[-1].succeeded
+    assert [r.code for r in rig.results[:-1]] == [ResultCode.PREEMPTED]
+    assert np.allclose(rig.history[-1], joints_of(sorting, 'home'), atol=1e-12)
+    _assert_continuous(rig)
+    assert_setpoints_pass_guards(sorting, rig.history)

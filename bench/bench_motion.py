@@ -1,0 +1,197 @@
+"""Benchmark of ppm_driver.motion: cycle compute, time optimality, trapezoids, sorting cycle.
+
+Run: ``.venv/bin/python bench/bench_motion.py [--rates 250 500 1000] [--moves 200]``.
+Prints figures and ratios only (nothing is asserted): wall-clock timings depend on the machine.
+
+1. Per-cycle compute of ``TrajectoryStreamer.step`` (Ruckig update + IK/FK + per-cycle guards +
+   feedback + the simulated axes) p50/p99/max against the cycle budget, and the pre-motion
+   planning time (sampling and checking the whole trajectory).
+2. Executed duration (cycles streamed) against Ruckig's continuous time-optimal duration for
+   the same limits (target ratio <= 1.01).
+3. Against a naive per-axis trapezoidal velocity profile (not synchronised, no jerk limit):
+   duration and peak sampled jerk.
+4. The sorting cycle pick -> chute_left -> pick -> chute_right -> pick with 'sorting_cell' and
+   the default limits of config/motion.yaml: cycle time and parcels per hour (2 parcels per
+   cycle), without and with an assumed dwell at each stop.
+"""
+
+import argparse
+import os
+import pathlib
+import sys
+import time
+
+import numpy as np
+import ruckig
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))
+
+from ppm_driver.kinematics import (  # noqa: E402
+    classify, identify_modes, Joints, KinematicsError, load_geometry, Pose, singularity_margins,
+    solve_inverse)
+from ppm_driver.motion import (  # noqa: E402
+    load_motion_config, Planner, run_until_idle, SimulatedAxes, SimulatedClock,
+    TrajectoryStreamer)
+from ppm_driver.motion.trapezoid import sample_trapezoids  # noqa: E402
+
+SORTING_CYCLE = ['chute_left', 'pick', 'chute_right', 'pick']
+PICK_ANCHORS = (1200, 2500)  # picks per hour of robotic parcel pickers
+
+
+def percentiles(values):
+    """Return p50, p99 and max of ``values``."""
+    values = np.asarray(values)
+    return np.percentile(values, 50), np.percentile(values, 99), values.max()
+
+
+def cycle_compute(geometry, config, space, repeats):
+    """Return per-step wall and thread CPU times [s] and planning times [s] of the cycle.
+
+    The CPU time of the thread leaves out time the scheduler gave to other processes; on a
+    shared machine the wall-time tail shows mostly that.
+    """
+    steps, cpu, plans = [], [], []
+    start = solve_inverse(geometry, geometry.named_poses['pick']).as_array()
+    for _ in range(repeats):
+        axes = SimulatedAxes(start, record=False)
+        clock = SimulatedClock()
+        streamer = TrajectoryStreamer(Planner(geometry, config), axes)
+        began = time.perf_counter()
+        streamer.start(SORTING_CYCLE, space)
+        plans.append(time.perf_counter() - began)
+        while streamer.active_goal_id is not None:
+            began, began_cpu = time.perf_counter(), time.thread_time()
+            streamer.step(clock.now())
+            steps.append(time.perf_counter() - began)
+            cpu.append(time.thread_time() - began_cpu)
+            clock.advance(config.cycle_time)
+    return steps, cpu, plans
+
+
+def random_joint_moves(geometry, count, seed=3):
+    """Return (start, target) joint pairs between random poses in the configured modes."""
+    rng = np.random.default_rng(seed)
+    joints = []
+    while len(joints) < 2 * count:
+        pose = Pose(rng.uniform(-0.3, 0.3), rng.uniform(0.35, 0.95), rng.uniform(-0.45, 0.8))
+        try:
+            value = solve_inverse(geometry, pose)
+            ok = identify_modes(geometry, value, pose) == geometry.modes and classify(
+                singularity_margins(geometry, value, pose), geometry.thresholds).level == 'ok'
+        except KinematicsError:
+            ok = False
+        if ok:
+            joints.append(value.as_array())
+    return list(zip(joints[0::2], joints[1::2]))
+
+
+def optimal_duration(start, target, limits):
+    """Return Ruckig's continuous time-optimal duration [s] of a rest-to-rest move."""
+    otg = ruckig.Ruckig(3)
+    inp = ruckig.InputParameter(3)
+    inp.current_position, inp.target_position = list(start), list(target)
+    inp.max_velocity = list(limits.max_velocity)
+    inp.max_acceleration = list(limits.max_acceleration)
+    inp.max_jerk = list(limits.max_jerk)
+    trajectory = ruckig.Trajectory(3)
+    otg.calculate(inp, trajectory)
+    return trajectory.duration
+
+
+def executed_duration(planner, start, target, space='joint'):
+    """Stream a move on simulated axes; return (executed time [s], peak jerk [m/s^3])."""
+    axes = SimulatedAxes(start)
+    streamer = TrajectoryStreamer(planner, axes)
+    streamer.start([Joints(*target)], space)
+    result = run_until_idle(streamer, SimulatedClock())
+    history = np.array(axes.history)
+    dt = planner.config.cycle_time
+    jerk = np.diff(history, n=3, axis=0) / dt ** 3
+    # The goal check reads the position one cycle after the last setpoint.
+    return result.time_from_start - dt, np.abs(jerk).max(), result.succeeded
+
+
+def main(argv=None):
+    """Run the benchmark and print the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--rates', type=float, nargs='+', default=[250.0, 500.0, 1000.0])
+    parser.add_argument('--moves', type=int, default=100, help='random moves for section 2-3')
+    parser.add_argument('--repeats', type=int, default=5, help='sorting cycles per rate')
+    parser.add_argument('--dwell', type=float, default=0.15,
+                        help='assumed dwell [s] at each stop (grip, drop) for section 4')
+    args = parser.parse_args(argv)
+    geometry = load_geometry('sorting_cell')
+    base = load_motion_config('motion')
+    limits = base.joint_limits
+    load = ', '.join(f'{v:.1f}' for v in os.getloadavg())
+    print(f'ppm_driver.motion benchmark ({os.cpu_count()} CPUs, load average {load}), '
+          'geometry sorting_cell, config/motion.yaml limits:')
+    print(f'  sliders v={limits.max_velocity[0]} m/s a={limits.max_acceleration[0]} m/s^2 '
+          f'j={limits.max_jerk[0]} m/s^3 (per slider); task v={base.task_limits.max_velocity}'
+          f' a={base.task_limits.max_acceleration} j={base.task_limits.max_jerk}')
+
+    print('\n1. Per-cycle compute of TrajectoryStreamer.step (sorting cycle, simulated axes)')
+    for rate in args.rates:
+        config = base.with_control_rate(rate)
+        budget = config.cycle_time
+        for space in ('joint', 'cartesian'):
+            steps, cpu, plans = cycle_compute(geometry, config, space, args.repeats)
+            p50, p99, worst = percentiles(steps)
+            c50, c99, _ = percentiles(cpu)
+            print(f'  {rate:6.0f} Hz {space:9s} (budget {budget * 1e3:.2f} ms): wall p50 '
+                  f'{p50 * 1e6:5.0f} us p99 {p99 * 1e6:6.0f} us max {worst * 1e6:6.0f} us, '
+                  f'p99/budget {p99 / budget:6.3f}; CPU p50 {c50 * 1e6:5.0f} us p99 '
+                  f'{c99 * 1e6:5.0f} us, p99/budget {c99 / budget:5.3f}')
+            print(f'  {"":18s}planning + checking the 4 segments before motion: p50 '
+                  f'{np.median(plans) * 1e3:5.1f} ms = {np.median(plans) / budget:4.1f} cycles')
+
+    print('\n2./3. Random rest-to-rest joint moves: executed vs time-optimal vs trapezoids')
+    moves = random_joint_moves(geometry, args.moves)
+    for rate in args.rates:
+        config = base.with_control_rate(rate)
+        planner = Planner(geometry, config)
+        ratios, trap_ratios, jerk_ratios, failed = [], [], [], 0
+        for start, target in moves:
+            executed, jerk, ok = executed_duration(planner, start, target)
+            if not ok:
+                failed += 1
+                continue
+            optimal = optimal_duration(start, target, limits)
+            ratios.append(executed / optimal)
+            times, positions = sample_trapezoids(start, target, limits.max_velocity,
+                                                 limits.max_acceleration, config.cycle_time)
+            trap_jerk = np.abs(np.diff(positions, n=3, axis=0)).max() / config.cycle_time ** 3
+            trap_ratios.append(times[-1] / executed)
+            jerk_ratios.append(trap_jerk / jerk)
+        ratios = np.array(ratios)
+        print(f'  {rate:6.0f} Hz: {len(ratios)} moves ({failed} not executed); executed / '
+              f'Ruckig optimal: mean {ratios.mean():.4f}, max {ratios.max():.4f}, '
+              f'{np.mean(ratios <= 1.01) * 100:.0f}% <= 1.01')
+        print(f'           trapezoid duration / executed: mean {np.mean(trap_ratios):.3f} '
+              f'(min {np.min(trap_ratios):.3f}); trapezoid peak jerk / executed peak jerk: '
+              f'mean {np.mean(jerk_ratios):.0f}x')
+
+    print('\n4. Sorting cycle pick -> chute_left -> pick -> chute_right -> pick')
+    start = solve_inverse(geometry, geometry.named_poses['pick']).as_array()
+    for rate in args.rates[:1]:
+        config = base.with_control_rate(rate)
+        planner = Planner(geometry, config)
+        for space in ('joint', 'cartesian'):
+            plan = planner.plan(start, SORTING_CYCLE, space)
+            moving = plan.duration
+            with_dwell = moving + 4 * args.dwell
+            slow = min(s.slowdown for s in plan.segments)
+            print(f'  {space:9s}: ok={plan.ok} cycle {moving:.3f} s -> {7200 / moving:6.0f} '
+                  f'parcels/h; with {args.dwell:.2f} s dwell per stop {with_dwell:.3f} s -> '
+                  f'{7200 / with_dwell:6.0f} parcels/h (anchors {PICK_ANCHORS[0]}-'
+                  f'{PICK_ANCHORS[1]} picks/h); slowest segment at {slow:.2f} of full speed; '
+                  f'smallest parallel_theta {plan.report.min_margins["parallel_theta"]:.4f} '
+                  'rad')
+        segments = planner.plan(start, SORTING_CYCLE, 'joint').segments
+        print('  joint segments [s]: ' + ', '.join(
+            f'{name} {s.duration:.3f}' for name, s in zip(SORTING_CYCLE, segments)))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
