@@ -120,10 +120,10 @@ class Plan:
         return self
 
     def state_at(self, cycle: int) -> Tuple[Segment, MotionState]:
-        """Return the segment executing control cycle ``cycle`` (1 = the first setpoint) and
-        the planned state at that cycle, in the segment's space (jerk by differences).
+        """Return the segment executing control cycle ``cycle`` and its state there.
 
-        Raises :class:`InvalidTargetError` if ``cycle`` is not inside the plan.
+        Cycle 1 is the first setpoint; the state is in the segment's space, its jerk from
+        differences of the acceleration. Raises :class:`InvalidTargetError` if ``cycle`` is not inside the plan.
         """
         dt = self.cycle_time
         for segment in self.segments:
@@ -227,8 +227,10 @@ class Planner:
     def _plan_points(self, points: List[Waypoint], space: MotionSpace, state: MotionState,
                      scaling: float, history: np.ndarray,
                      brake_from: Optional[MotionState]) -> List[Segment]:
-        """Chain one segment per waypoint; with ``brake_from`` (the same start as a joint
-        state) first a stop of the sliders."""
+        """Chain one segment per waypoint, first a stop of the sliders if ``brake_from``.
+
+        ``brake_from`` is the start state in joint space (converted once from the caller's).
+        """
         segments: List[Segment] = []
         elapsed = 0.0
         if brake_from is not None:
