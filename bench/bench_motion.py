@@ -12,7 +12,7 @@ Prints figures and ratios only (nothing is asserted): wall-clock timings depend 
    duration and peak sampled jerk.
 4. The sorting cycle pick -> chute_left -> pick -> chute_right -> pick with 'sorting_cell' and
    the default limits of config/motion.yaml: cycle time and parcels per hour (2 parcels per
-   cycle), without and with an assumed dwell at each stop.
+   cycle), for a few assumed dwell times at each stop.
 """
 
 import argparse
@@ -36,6 +36,7 @@ from ppm_driver.motion.trapezoid import sample_trapezoids  # noqa: E402
 
 SORTING_CYCLE = ['chute_left', 'pick', 'chute_right', 'pick']
 PICK_ANCHORS = (1200, 2500)  # picks per hour of robotic parcel pickers
+DWELLS = (0.0, 0.15, 0.3, 0.5)  # s at each of the four stops of a cycle
 
 
 def percentiles(values):
@@ -117,8 +118,6 @@ def main(argv=None):
     parser.add_argument('--rates', type=float, nargs='+', default=[250.0, 500.0, 1000.0])
     parser.add_argument('--moves', type=int, default=100, help='random moves for section 2-3')
     parser.add_argument('--repeats', type=int, default=5, help='sorting cycles per rate')
-    parser.add_argument('--dwell', type=float, default=0.15,
-                        help='assumed dwell [s] at each stop (grip, drop) for section 4')
     args = parser.parse_args(argv)
     geometry = load_geometry('sorting_cell')
     base = load_motion_config('motion')
@@ -143,33 +142,41 @@ def main(argv=None):
                   f'p99/budget {p99 / budget:6.3f}; CPU p50 {c50 * 1e6:5.0f} us p99 '
                   f'{c99 * 1e6:5.0f} us, p99/budget {c99 / budget:5.3f}')
             print(f'  {"":18s}planning + checking the 4 segments before motion: p50 '
-                  f'{np.median(plans) * 1e3:5.1f} ms = {np.median(plans) / budget:4.1f} cycles')
+                  f'{np.median(plans) * 1e3:5.1f} ms = {np.median(plans) / budget:4.1f} '
+                  f'cycles, max {np.max(plans) / budget:4.1f} cycles (lookahead_cycles for '
+                  'preemption should exceed it)')
 
     print('\n2./3. Random rest-to-rest joint moves: executed vs time-optimal vs trapezoids')
     moves = random_joint_moves(geometry, args.moves)
     for rate in args.rates:
         config = base.with_control_rate(rate)
         planner = Planner(geometry, config)
-        ratios, trap_ratios, jerk_ratios, failed = [], [], [], 0
+        plain, slowed, trap_ratios, jerk_ratios, failed = [], [], [], [], 0
         for start, target in moves:
+            slowdown = planner.plan(start, [Joints(*target)]).segments[0].slowdown
             executed, jerk, ok = executed_duration(planner, start, target)
             if not ok:
                 failed += 1
                 continue
             optimal = optimal_duration(start, target, limits)
-            ratios.append(executed / optimal)
+            (plain if slowdown >= 1.0 else slowed).append((executed / optimal, slowdown))
             times, positions = sample_trapezoids(start, target, limits.max_velocity,
                                                  limits.max_acceleration, config.cycle_time)
             trap_jerk = np.abs(np.diff(positions, n=3, axis=0)).max() / config.cycle_time ** 3
             trap_ratios.append(times[-1] / executed)
             jerk_ratios.append(trap_jerk / jerk)
-        ratios = np.array(ratios)
-        print(f'  {rate:6.0f} Hz: {len(ratios)} moves ({failed} not executed); executed / '
-              f'Ruckig optimal: mean {ratios.mean():.4f}, max {ratios.max():.4f}, '
-              f'{np.mean(ratios <= 1.01) * 100:.0f}% <= 1.01')
+        ratios = np.array([r for r, _ in plain])
+        print(f'  {rate:6.0f} Hz: {len(ratios)} moves at full speed: executed / Ruckig optimal '
+              f'mean {ratios.mean():.4f}, max {ratios.max():.4f}, '
+              f'{np.mean(ratios <= 1.01) * 100:.0f}% <= 1.01 (whole cycles: <= 1 + dt/T)')
+        if slowed:
+            print(f'           {len(slowed)} moves slowed down in a warning band (platform '
+                  f'speed): executed / optimal mean {np.mean([r for r, _ in slowed]):.3f}, '
+                  f'slowdown mean {np.mean([f for _, f in slowed]):.3f}; {failed} not executed')
         print(f'           trapezoid duration / executed: mean {np.mean(trap_ratios):.3f} '
-              f'(min {np.min(trap_ratios):.3f}); trapezoid peak jerk / executed peak jerk: '
-              f'mean {np.mean(jerk_ratios):.0f}x')
+              f'(min {np.min(trap_ratios):.3f}, max {np.max(trap_ratios):.3f}); trapezoid peak '
+              f'jerk / executed peak jerk: mean {np.mean(jerk_ratios):.0f}x '
+              f'(a_max / dt against j_max)')
 
     print('\n4. Sorting cycle pick -> chute_left -> pick -> chute_right -> pick')
     start = solve_inverse(geometry, geometry.named_poses['pick']).as_array()
@@ -179,17 +186,18 @@ def main(argv=None):
         for space in ('joint', 'cartesian'):
             plan = planner.plan(start, SORTING_CYCLE, space)
             moving = plan.duration
-            with_dwell = moving + 4 * args.dwell
             slow = min(s.slowdown for s in plan.segments)
-            print(f'  {space:9s}: ok={plan.ok} cycle {moving:.3f} s -> {7200 / moving:6.0f} '
-                  f'parcels/h; with {args.dwell:.2f} s dwell per stop {with_dwell:.3f} s -> '
-                  f'{7200 / with_dwell:6.0f} parcels/h (anchors {PICK_ANCHORS[0]}-'
-                  f'{PICK_ANCHORS[1]} picks/h); slowest segment at {slow:.2f} of full speed; '
-                  f'smallest parallel_theta {plan.report.min_margins["parallel_theta"]:.4f} '
-                  'rad')
+            rates = ', '.join(f'{dwell:.2f} s: {7200 / (moving + 4 * dwell):5.0f}'
+                              for dwell in DWELLS)
+            print(f'  {space:9s}: ok={plan.ok}, motion {moving:.3f} s per cycle of 2 parcels, '
+                  f'slowest segment at {slow:.2f} of full speed, smallest parallel_theta '
+                  f'{plan.report.min_margins["parallel_theta"]:.4f} rad')
+            print(f'  {"":11s}parcels/h by dwell per stop (grip, drop): {rates}')
         segments = planner.plan(start, SORTING_CYCLE, 'joint').segments
         print('  joint segments [s]: ' + ', '.join(
             f'{name} {s.duration:.3f}' for name, s in zip(SORTING_CYCLE, segments)))
+        print(f'  anchors: robotic parcel pickers about {PICK_ANCHORS[0]}-{PICK_ANCHORS[1]} '
+              'picks/h; the figures above assume the limits printed at the top')
     return 0
 
 
