@@ -1,16 +1,59 @@
-"""How the nodes of one process reach the drives: one shared servo.DriveSystem.
+"""How the nodes reach the drives: in-process (:class:`DriveHub`) or over topics.
 
-``servo_interface`` owns the DriveSystem's life cycle (configure opens the bus, cleanup closes
-it) and attaches it to a :class:`DriveHub`; ``trajectory_streamer`` and ``state_publisher`` in the
-same process (``bringup``) read and command the drives through that hub. The hub satisfies the
-motion layer's ``AxisInterface`` (``actual_positions``, ``send_setpoints``), so the streamer uses
-it as its axes. Without an attached system every call raises DrivesUnavailableError.
+Both satisfy the motion layer's ``AxisInterface`` (``actual_positions``, ``send_setpoints``) and
+add ``actual_velocities`` and ``drive_states`` (a ppm_interfaces/DriveStates snapshot), so
+``trajectory_streamer`` and ``state_publisher`` do not care which one they have.
+
+* :class:`DriveHub` (``bringup``, one process): ``servo_interface`` owns the servo.DriveSystem's
+  life cycle (configure opens the bus, cleanup closes it) and attaches it to the hub; the other
+  nodes call it directly. Setpoints reach the CAN cycle with no extra latency.
+* :class:`TopicDrives` (each node its own process, ``ros2 run``): ``servo_interface`` publishes
+  ``servo/drive_states`` (DriveStates, at ``rates.state_hz``) and applies the
+  trajectory_msgs/JointTrajectoryPoint setpoints it receives on ``servo/setpoints``. Every
+  setpoint crosses DDS, so the streaming rate and jitter depend on the machine; good for
+  simulation and commissioning, while a production cell runs ``bringup``.
 """
 
+import math
 import threading
+import time
 from typing import Callable, List, Optional, Sequence, Tuple
 
+from ppm_interfaces.msg import DriveState, DriveStates
+from rclpy.node import Node
+from trajectory_msgs.msg import JointTrajectoryPoint
+
 from ppm_driver.nodes.errors import DrivesUnavailableError
+from ppm_driver.servo import BusError
+
+#: Topic of the drives' snapshot published by servo_interface (relative to the namespace).
+DRIVE_STATES_TOPIC = 'servo/drive_states'
+#: Topic of the position setpoints servo_interface applies (relative to the namespace).
+SETPOINTS_TOPIC = 'servo/setpoints'
+#: A DriveStates snapshot older than this many publishing periods counts as lost.
+STALE_PERIODS = 5.0
+
+Vector3 = Tuple[float, float, float]
+FAULT_STATES = ('FAULT', 'FAULT REACTION ACTIVE')
+
+
+def drive_states_from_status(status, stamp=None) -> DriveStates:
+    """Convert a servo.SystemStatus to a DriveStates message (NaN for unknown positions)."""
+    message = DriveStates(bus_ok=bool(status.bus_ok), faults=list(status.faults))
+    if stamp is not None:
+        message.header.stamp = stamp
+    enabled = bool(status.axes)
+    for axis in status.axes:
+        faulted = axis.fault is not None or axis.state in FAULT_STATES
+        message.drives.append(DriveState(
+            name=axis.name, node_id=int(axis.node_id), state=axis.state, fault=faulted,
+            fault_message=axis.fault or (axis.last_emcy if faulted and axis.last_emcy else ''),
+            heartbeat_ok=bool(axis.heartbeat_ok),
+            position=math.nan if axis.position is None else float(axis.position),
+            velocity=math.nan if axis.velocity is None else float(axis.velocity)))
+        enabled = enabled and axis.enabled and axis.state == 'OPERATION ENABLED'
+    message.enabled = enabled and not status.faulted
+    return message
 
 
 class DriveHub:
@@ -23,17 +66,16 @@ class DriveHub:
 
     @property
     def system(self):
-        """The attached servo.DriveSystem; DrivesUnavailableError when there is none."""
+        """Return the attached servo.DriveSystem; DrivesUnavailableError when there is none."""
         system = self._system
         if system is None:
             raise DrivesUnavailableError('drives not available: servo_interface is not '
                                          'configured (bus closed)')
         return system
 
-    @property
-    def attached(self) -> bool:
-        """Return True when a DriveSystem is shared (bus open, drives configured)."""
-        return self._system is not None
+    def attached_system(self):
+        """Return the attached servo.DriveSystem or None."""
+        return self._system
 
     def attach(self, system) -> None:
         """Share ``system`` (configured by servo_interface) and register the fault listeners."""
@@ -48,29 +90,139 @@ class DriveHub:
             self._system = None
 
     def add_fault_listener(self, listener: Callable) -> None:
-        """Call ``listener(DriveError)`` on every drive fault, also of later attached systems."""
+        """Call ``listener(ServoError)`` on every drive fault, also of later attached systems."""
         with self._lock:
             self._fault_listeners.append(listener)
             if self._system is not None:
                 self._system.add_fault_listener(listener)
 
-    # AxisInterface of the motion layer ----------------------------------------------------
-
-    def actual_positions(self) -> Tuple[float, float, float]:
-        """Actual slider positions [m]."""
+    def actual_positions(self) -> Vector3:
+        """Return the actual slider positions [m]."""
         return self.system.actual_positions()
 
     def send_setpoints(self, positions: Sequence[float]) -> None:
         """Send three position setpoints [m]; raises the servo layer's errors unchanged."""
         self.system.send_setpoints(positions)
 
-    # Read-outs for state publishing ---------------------------------------------------------
-
-    def actual_velocities(self) -> Tuple[float, float, float]:
-        """Actual slider velocities [m/s]."""
+    def actual_velocities(self) -> Vector3:
+        """Return the actual slider velocities [m/s]."""
         return self.system.actual_velocities()
 
-    def status(self) -> Optional[object]:
-        """servo.SystemStatus of the attached system, None when there is none."""
+    def drive_states(self) -> Optional[DriveStates]:
+        """Return a snapshot of the drives, None while no system is attached."""
         system = self._system
-        return None if system is None else system.status()
+        return None if system is None else drive_states_from_status(system.status())
+
+
+class TopicDrives:
+    """The drives of a servo_interface in another process, reached over two topics.
+
+    :param node: the node that subscribes and publishes (its namespace applies).
+    :param state_rate: rate [Hz] at which servo_interface publishes DriveStates; a snapshot
+        older than STALE_PERIODS periods makes every call raise DrivesUnavailableError.
+    """
+
+    def __init__(self, node: Node, state_rate: float) -> None:
+        self._latest: Optional[DriveStates] = None
+        self._received = 0.0
+        self._stale_after = STALE_PERIODS / state_rate
+        self._listeners: List[Callable] = []
+        self._publisher = node.create_publisher(JointTrajectoryPoint, SETPOINTS_TOPIC, 10)
+        node.create_subscription(DriveStates, DRIVE_STATES_TOPIC, self._on_states, 10)
+
+    def _on_states(self, message: DriveStates) -> None:
+        had_faults = bool(self._latest is not None and self._latest.faults)
+        self._latest = message
+        self._received = time.monotonic()
+        if message.faults and not had_faults:
+            for listener in self._listeners:
+                listener(DrivesUnavailableError(f'drive fault: {message.faults[0]}'))
+
+    def add_fault_listener(self, listener: Callable) -> None:
+        """Call ``listener(error)`` when the published snapshot first reports a fault."""
+        self._listeners.append(listener)
+
+    def _fresh(self) -> DriveStates:
+        latest = self._latest
+        if latest is None or time.monotonic() - self._received > self._stale_after:
+            raise DrivesUnavailableError(
+                f'no fresh {DRIVE_STATES_TOPIC} from servo_interface (is it running and '
+                f'configured?)')
+        if len(latest.drives) != 3:
+            raise DrivesUnavailableError(f'{DRIVE_STATES_TOPIC} has {len(latest.drives)} '
+                                         f'drives, expected 3')
+        return latest
+
+    def actual_positions(self) -> Vector3:
+        """Return the slider positions [m] of the latest snapshot."""
+        first, second, third = (d.position for d in self._fresh().drives)
+        return first, second, third
+
+    def actual_velocities(self) -> Vector3:
+        """Return the slider velocities [m/s] of the latest snapshot."""
+        first, second, third = (d.velocity for d in self._fresh().drives)
+        return first, second, third
+
+    def send_setpoints(self, positions: Sequence[float]) -> None:
+        """Publish three setpoints [m]; DrivesUnavailableError when faulted or not enabled."""
+        latest = self._fresh()
+        if latest.faults:
+            raise DrivesUnavailableError(f'drive fault: {latest.faults[0]}')
+        if not latest.enabled:
+            raise DrivesUnavailableError('drives not enabled')
+        self._publisher.publish(JointTrajectoryPoint(positions=[float(p) for p in positions]))
+
+    def drive_states(self) -> Optional[DriveStates]:
+        """Return the latest snapshot (None before the first or when stale)."""
+        try:
+            return self._fresh()
+        except DrivesUnavailableError:
+            return None
+
+
+class SyncClock:
+    """The streamer's clock: time counted in SYNC cycles of the hub's DriveSystem.
+
+    The drives apply a setpoint per SYNC, so streaming against the SYNC count keeps the
+    trajectory in step with them even when the SYNC thread falls behind on a loaded machine
+    (with wall time the setpoints would run ahead and trip the following error). While no
+    system is attached or SYNC is not running it falls back to the monotonic clock; the time
+    never goes backwards.
+    """
+
+    #: Longest wait for one SYNC cycle before falling back to the monotonic clock [s].
+    SYNC_TIMEOUT = 0.1
+
+    def __init__(self, hub: DriveHub) -> None:
+        self._hub = hub
+        self._now = time.monotonic()
+        self._system = None
+        self._count = 0
+
+    def now(self) -> float:
+        """Return the current time [s] (advanced by :meth:`sleep_until`)."""
+        return self._now
+
+    def sleep_until(self, deadline: float) -> None:
+        """Wait until ``deadline`` [s]: whole SYNC cycles when synchronised, else sleep."""
+        system = self._hub.attached_system()
+        if system is not None and system.sync_running:
+            try:
+                self._advance(system, 0)
+                if self._now < deadline:
+                    cycles = math.ceil((deadline - self._now) / system.sync_period - 1e-9)
+                    self._advance(system, cycles)
+                return
+            except BusError:   # no SYNC within SYNC_TIMEOUT: fall back for this period
+                self._system = None
+        remaining = deadline - self._now
+        if remaining > 0.0:
+            time.sleep(remaining)
+            self._now = deadline
+
+    def _advance(self, system, cycles: int) -> None:
+        count = system.wait_for_cycle(self.SYNC_TIMEOUT, cycles)
+        if system is not self._system:
+            self._system, self._count = system, count
+        self._now += (count - self._count) * system.sync_period
+        self._count = count

@@ -207,3 +207,9 @@ GEOMETRY = ParamSpec(
     'geometry', 'sorting_cell',
     'Mechanism geometry: a shipped name (config/geometry/<name>.yaml, e.g. sorting_cell, '
     'paper_example) or the path of a geometry YAML file (lengths in m unless length_unit: mm).')
+
+STATE_RATE = ParamSpec(
+    'rates.state_hz', 50.0,
+    'Publishing rate [Hz] of the state topics (joint_states, platform_pose, platform_state, '
+    'markers; servo/drive_states and sim/drive_positions of servo_interface).',
+    value_range=(1.0, 1000.0))

@@ -1,5 +1,6 @@
 """The main() pattern shared by the node console scripts (as in ros2/demos on Jazzy)."""
 
+import logging
 import sys
 from typing import Callable, List, Optional, Sequence
 
@@ -13,6 +14,8 @@ from ppm_driver.nodes.errors import NodeError
 #: (The libraries' configuration errors, e.g. GeometryError and ServoConfigError, are
 #: ValueErrors; a missing geometry or parameter file is an OSError.)
 STARTUP_ERRORS = (NodeError, ValueError, OSError)
+#: Format of the libraries' Python log records (servo, motion), close to rclpy's console.
+LOG_FORMAT = '[%(levelname)s] [%(name)s]: %(message)s'
 
 
 def run_nodes(build: Callable[[], Sequence[Node]], args: Optional[List[str]] = None,
@@ -22,6 +25,8 @@ def run_nodes(build: Callable[[], Sequence[Node]], args: Optional[List[str]] = N
     ``build`` creates the nodes (after ``rclpy.init``); a start-up error is logged with its
     message and gives exit code 1. Ctrl-C and an external shutdown end the spin normally.
     """
+    logging.basicConfig(level=logging.WARNING, format=LOG_FORMAT)
+    logging.getLogger('ppm_driver').setLevel(logging.INFO)
     rclpy.init(args=args)
     nodes: Sequence[Node] = ()
     try:
