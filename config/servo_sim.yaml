@@ -7,11 +7,11 @@ channel: ppm_sim
 bitrate: 1000000
 cycle_time: 0.002
 master_node_id: 127
-heartbeat_period: 0.1
+heartbeat_period: 0.2     # generous: a loaded simulation machine stalls at times
 heartbeat_loss_periods: 2.5
 master_heartbeat_period: 0.1
-drive_consumer_timeout: 0.5
-pdo_timeout: 0.25          # generous: a loaded simulation machine stalls at times
+drive_consumer_timeout: 1.0
+pdo_timeout: 0.5
 velocity_pdo: true
 homing_required: false     # the fake drives start at known positions
 cycle_thread_priority: 0

@@ -14,11 +14,12 @@ from ppm_driver.servo.errors import (BusError, DriveError, DriveFaultError, Driv
                                      LimitError, ServoConfigError, ServoError)
 from ppm_driver.servo.fake_drive import FakeDrive, FakeDriveSet, FaultKind
 from ppm_driver.servo.scaling import AxisScaling
-from ppm_driver.servo.system import AxisStatus, DriveSystem, SystemStatus
+from ppm_driver.servo.system import AxisStatus, DriveProbe, DriveSystem, SystemStatus
 
 __all__ = [
     'AxisConfig', 'AxisScaling', 'AxisStatus', 'BusError', 'Command', 'DriveError',
-    'DriveFaultError', 'DriveSystem', 'DriveTimeoutError', 'FakeDrive', 'FakeDriveSet',
-    'FaultKind', 'LimitError', 'OperationMode', 'ServoConfig', 'ServoConfigError', 'ServoError',
-    'ServoTimeouts', 'State', 'SystemStatus', 'load_servo_config',
+    'DriveFaultError', 'DriveProbe', 'DriveSystem', 'DriveTimeoutError', 'FakeDrive',
+    'FakeDriveSet', 'FaultKind', 'LimitError', 'OperationMode', 'ServoConfig',
+    'ServoConfigError', 'ServoError', 'ServoTimeouts', 'State', 'SystemStatus',
+    'load_servo_config',
 ]

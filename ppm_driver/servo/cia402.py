@@ -7,6 +7,7 @@ its state-machine figure.
 """
 
 import enum
+import functools
 from dataclasses import dataclass
 from typing import Dict, List, Optional, Tuple
 
@@ -218,8 +219,14 @@ def transition_for(state: State, controlword: int,
     Used by the fake drive.  Fault reset needs a rising edge of bit 7, so the previous
     controlword is needed as well.
     """
-    rising_fault_reset = (controlword & ControlBit.FAULT_RESET
-                          and not previous_controlword & ControlBit.FAULT_RESET)
+    rising_fault_reset = bool(controlword & ControlBit.FAULT_RESET
+                              and not previous_controlword & ControlBit.FAULT_RESET)
+    return _transition_for(state, controlword, rising_fault_reset)
+
+
+@functools.lru_cache(maxsize=1024)
+def _transition_for(state: State, controlword: int,
+                    rising_fault_reset: bool) -> Optional[Transition]:
     for command in _DECODE_ORDER:
         if not command.matches(controlword):
             continue

@@ -44,7 +44,12 @@ class Phase(enum.Enum):
     ABSENT = 'absent'              # no boot-up seen (yet): picked up when it boots
     BOOTING = 'booting'            # NMT reset sent, waiting for the boot-up message
     CONFIGURING = 'configuring'    # SDO configuration and NMT start in progress
-    READY = 'ready'                # configured, NMT operational, PDOs exchanged every cycle
+    STARTING = 'starting'          # NMT operational, PDOs exchanged, going to SWITCHED ON
+    READY = 'ready'                # configured: NMT operational, PDOs every cycle
+
+
+#: Phases in which the drive exchanges PDOs and is supervised.
+EXCHANGING = (Phase.STARTING, Phase.READY)
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ window 0x6065 for the time 0x6066.
 import enum
 import logging
 import math
+import struct
 import threading
 import time
 from typing import Dict, Iterable, Iterator, List, Mapping, Optional, Tuple, Union
@@ -41,6 +42,8 @@ LOGGER = logging.getLogger(__name__)
 
 #: Tick of the housekeeping thread: boot delays, heartbeats, consumer checks [s].
 HOUSEKEEPING_PERIOD_S = 0.005
+#: Without SYNC for this long, quick stop and fault reaction ramp on the drive's own clock [s].
+UNSYNCHRONISED_STEP_S = 0.05
 #: Cycles a "current position" homing (methods 35, 37) takes.
 HOMING_SETTLE_CYCLES = 5
 #: Default displacement of a FOLLOWING_ERROR injection, in following error windows.
@@ -72,6 +75,21 @@ class FaultKind(enum.Enum):
     SLOW_BOOT = 'slow_boot'               # next boot-ups come `delay` seconds late
     SILENT = 'silent'                     # no frames in or out (cable cut), also mid-motion
     BUS_ERROR = 'bus_error'               # error frame (bus-off), off the bus for `duration`
+
+
+_Packer = Tuple[struct.Struct, Tuple[int, ...]]
+
+
+def _packer(pdo_map: canopen.pdo.PdoMap) -> Optional[_Packer]:
+    """Return a struct packing the map's byte-aligned variables in order, or None."""
+    formats, indices = [], []
+    for var in pdo_map.map:
+        layout = var.od.STRUCT_TYPES.get(var.od.data_type)
+        if not isinstance(layout, struct.Struct) or var.length != layout.size * 8:
+            return None
+        formats.append(layout.format.lstrip('<'))
+        indices.append(var.index)
+    return struct.Struct('<' + ''.join(formats)), tuple(indices)
 
 
 def _signed(value: int, bits: int) -> int:
@@ -117,7 +135,9 @@ class FakeDrive:
         self._off_bus_until = 0.0
         self._master_heartbeat_seen: Optional[float] = None
         self._rpdo_values: Dict[int, int] = {}
+        self._tpdo_plan: List[Tuple[canopen.pdo.PdoMap, Optional[_Packer]]] = []
         self._sync_count = 0
+        self._last_step = time.monotonic()
         self._reset_application()
 
     # ------------------------------------------------------------------------------------
@@ -217,6 +237,11 @@ class FakeDrive:
             elif kind is FaultKind.BUS_ERROR:
                 self._off_bus_until = 0.0
 
+    def power_cycle(self) -> None:
+        """Switch the drive off and on: it forgets everything and boots again (boot delay)."""
+        with self.lock:
+            self._reset(application=True)
+
     # ------------------------------------------------------------------------------------
     # Network wiring (called by FakeDriveSet)
 
@@ -232,12 +257,10 @@ class FakeDrive:
 
     def may_send(self, can_id: int) -> bool:
         """Gate for frames this drive sends (used by the fake network)."""
-        with self.lock:
-            if self._silent or time.monotonic() < self._off_bus_until:
-                return False
-            if can_id & 0x780 == 0x700 and self._heartbeat_stopped and self._booted:
-                return False
-            return True
+        # Plain attribute reads (atomic under the GIL): this runs for every frame sent.
+        if self._silent or time.monotonic() < self._off_bus_until:
+            return False
+        return not (can_id & 0x780 == 0x700 and self._heartbeat_stopped and self._booted)
 
     def _receiving(self) -> bool:
         return not self._silent and time.monotonic() >= self._off_bus_until
@@ -308,20 +331,35 @@ class FakeDrive:
             self._params[(index, sub)] = self.node.object_dictionary[index][sub].default
 
     def housekeeping(self, now: float) -> None:
-        """Boot when due; watch the master's heartbeat (called by the set's thread)."""
-        with self.lock:
-            if not self._booted and self._boot_at is not None and now >= self._boot_at \
-                    and not self._silent:
-                self._boot()
-            if self._booted and self.node.nmt.state == 'OPERATIONAL':
-                consumer = self._params[(cia402.OD_CONSUMER_HEARTBEAT_TIME, 1)]
-                time_ms = consumer & 0xFFFF
-                seen = self._master_heartbeat_seen
-                if time_ms and seen is not None and now - seen > time_ms / 1000.0 \
-                        and self._state not in (State.FAULT, State.FAULT_REACTION_ACTIVE):
+        """Boot when due; watch the master's heartbeat (called by the set's thread).
+
+        The checks read plain attributes first and take the lock only to act, so that a busy
+        SYNC handler cannot starve this thread (and with it the heartbeats).
+        """
+        stopping = self._state in (State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE)
+        if stopping and now - self._last_step > UNSYNCHRONISED_STEP_S:
+            with self.lock:   # no SYNC (master gone): the drive still stops on its own clock
+                self._step(min(now - self._last_step, UNSYNCHRONISED_STEP_S))
+                self._last_step = now
+        if self._boot_due(now) or self._master_silent(now):
+            with self.lock:
+                if self._boot_due(now):
+                    self._boot()
+                if self._master_silent(now):
                     LOGGER.warning('node %d: master heartbeat lost, stopping', self.node_id)
                     self._master_heartbeat_seen = None
                     self._enter_fault(EMCY_HEARTBEAT_ERROR, ERROR_REGISTER_COMMUNICATION)
+
+    def _boot_due(self, now: float) -> bool:
+        return (not self._booted and self._boot_at is not None and now >= self._boot_at
+                and not self._silent)
+
+    def _master_silent(self, now: float) -> bool:
+        time_ms = self._params[(cia402.OD_CONSUMER_HEARTBEAT_TIME, 1)] & 0xFFFF
+        seen = self._master_heartbeat_seen
+        return (self._booted and bool(time_ms) and seen is not None
+                and now - seen > time_ms / 1000.0 and self.node.nmt.state == 'OPERATIONAL'
+                and self._state not in (State.FAULT, State.FAULT_REACTION_ACTIVE))
 
     def _boot(self) -> None:
         """Finish initialisation: boot-up message, pre-operational, CiA 402 transitions 0, 1."""
@@ -336,18 +374,20 @@ class FakeDrive:
         # Take the PDO configuration the master wrote (canopen reads it from our own OD).
         self.node.rpdo.read()
         self.node.tpdo.read()
+        self._tpdo_plan = [(pdo_map, _packer(pdo_map)) for pdo_map in self.node.tpdo.map.values()
+                           if pdo_map.enabled and pdo_map.trans_type is not None
+                           and 1 <= pdo_map.trans_type <= 240]
         for pdo_map in self.node.rpdo.map.values():
             if self._on_rpdo not in pdo_map.callbacks:
                 pdo_map.add_callback(self._on_rpdo)
 
     def on_master_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         """Heartbeat of a producer this drive consumes (0x1016)."""
-        with self.lock:
-            if not self._receiving():
-                return
-            consumer = self._params[(cia402.OD_CONSUMER_HEARTBEAT_TIME, 1)]
-            if can_id == 0x700 + ((consumer >> 16) & 0x7F):
-                self._master_heartbeat_seen = time.monotonic()
+        if not self._receiving():
+            return
+        consumer = self._params[(cia402.OD_CONSUMER_HEARTBEAT_TIME, 1)]
+        if can_id == 0x700 + ((consumer >> 16) & 0x7F):
+            self._master_heartbeat_seen = time.monotonic()
 
     # ------------------------------------------------------------------------------------
     # SDO server hooks
@@ -436,18 +476,23 @@ class FakeDrive:
             values, self._rpdo_values = self._rpdo_values, {}
             self._apply_rpdo(values)
             self._step(self._interpolation_period())
+            self._last_step = time.monotonic()
             self._sync_count += 1
-            due = [pdo_map for pdo_map in self.node.tpdo.map.values()
-                   if pdo_map.enabled and pdo_map.trans_type is not None
-                   and 1 <= pdo_map.trans_type <= 240
-                   and self._sync_count % pdo_map.trans_type == 0]
-            for pdo_map in due:
-                for var in pdo_map.map:
-                    value = self._live_value(var.index)
-                    if value is not None:
-                        var.raw = value
-        for pdo_map in due:
-            pdo_map.transmit()
+            frames = []
+            for pdo_map, packer in self._tpdo_plan:
+                if self._sync_count % pdo_map.trans_type:
+                    continue
+                if packer is not None:
+                    layout, indices = packer
+                    frames.append((pdo_map.cob_id,
+                                   layout.pack(*(self._live_value(i) or 0 for i in indices))))
+                else:   # bit-packed mapping: let canopen encode it
+                    for var in pdo_map.map:
+                        var.raw = self._live_value(var.index) or 0
+                    frames.append((pdo_map.cob_id, bytes(pdo_map.data)))
+        network = self._network
+        for cob_id, data in frames:
+            network.send_message(cob_id, data)
 
     def _interpolation_period(self) -> float:
         value = self._param(cia402.OD_INTERPOLATION_TIME_PERIOD, 1)
@@ -802,9 +847,9 @@ class FakeDriveSet:
     def _housekeeping(self) -> None:
         while not self._stop.wait(HOUSEKEEPING_PERIOD_S):
             now = time.monotonic()
+            self.network.send_due(now)
             for drive in self.drives.values():
                 drive.housekeeping(now)
-            self.network.send_due(now)
             with self._schedule_lock:
                 due = [entry for entry in self._schedule if entry[0] <= now]
                 self._schedule = [entry for entry in self._schedule if entry[0] > now]

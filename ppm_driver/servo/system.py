@@ -39,8 +39,8 @@ from ppm_driver.servo.bus import describe_error_frame, is_severe_error_frame, op
 from ppm_driver.servo.cia402 import Command, OperationMode, State, StatusBit
 from ppm_driver.servo.config import ServoConfig
 from ppm_driver.servo.cycle import PeriodicThread
-from ppm_driver.servo.drive import (COB_HEARTBEAT, NMT_OPERATIONAL, AxisDrive, EmcyRecord,
-                                    Phase)
+from ppm_driver.servo.drive import (COB_HEARTBEAT, EXCHANGING, NMT_OPERATIONAL, AxisDrive,
+                                    EmcyRecord, Phase)
 from ppm_driver.servo.emcy import format_emcy
 from ppm_driver.servo.errors import (BusError, DriveError, DriveFaultError, DriveTimeoutError,
                                      LimitError, ServoError)
@@ -104,6 +104,22 @@ class SystemStatus:
     sync_running: bool
     cycles: int
     cycle_overruns: int
+
+
+@dataclass(frozen=True)
+class DriveProbe:
+    """What an SDO probe of one drive found (see :meth:`DriveSystem.probe`)."""
+
+    name: str
+    node_id: int
+    reachable: bool
+    error: Optional[str] = None          # why it is not reachable or not a CiA 402 drive
+    device_type: Optional[int] = None    # 0x1000
+    statusword: Optional[int] = None     # 0x6041
+    state: Optional[str] = None          # decoded CiA 402 state
+    mode: Optional[int] = None           # 0x6061
+    position: Optional[float] = None     # 0x6064 converted [m]
+    error_code: Optional[int] = None     # 0x603F
 
 
 class _BusListener(can.Listener):
@@ -256,15 +272,9 @@ class DriveSystem:
             missing = [d for d in self._drives if not d.booted]
             for drive in missing:
                 drive.phase = Phase.ABSENT
+            self._pickup_enabled = True     # from now on a boot-up message brings a drive up
         self.start_sync()
-        errors: List[DriveError] = []
-        for drive in booted:
-            try:
-                self._configure_drive(drive)
-            except DriveError as exc:
-                errors.append(exc)
-        with self._lock:
-            self._pickup_enabled = True
+        errors = self._configure_parallel(booted)
         if missing:
             names = ', '.join(d.label() for d in missing)
             raise DriveTimeoutError(
@@ -527,6 +537,33 @@ class DriveSystem:
                 sync_running=self.sync_running, cycles=self._cycle_count,
                 cycle_overruns=self._cycle.overruns)
 
+    def probe(self) -> Tuple[DriveProbe, ...]:
+        """Read device type, statusword, mode, position and error code of each drive by SDO.
+
+        Changes nothing on the bus (no NMT command, no SYNC): safe next to a running driver.
+        Needs :meth:`open`; drives in NMT stopped do not answer SDO.
+        """
+        self._require_open()
+        results = []
+        for drive in self._drives:
+            try:
+                device_type = drive.sdo_read(cia402.OD_DEVICE_TYPE)
+                statusword = drive.sdo_read(cia402.OD_STATUSWORD)
+                results.append(DriveProbe(
+                    name=drive.name, node_id=drive.node_id, reachable=True,
+                    error=None if device_type & 0xFFFF == cia402.DEVICE_PROFILE_402
+                    else f'device type 0x{device_type:08X} is not CiA 402',
+                    device_type=device_type, statusword=statusword,
+                    state=cia402.state_from_statusword(statusword).value,
+                    mode=drive.sdo_read(cia402.OD_MODES_OF_OPERATION_DISPLAY),
+                    position=drive.scaling.counts_to_position(
+                        drive.sdo_read(cia402.OD_POSITION_ACTUAL_VALUE)),
+                    error_code=drive.sdo_read(cia402.OD_ERROR_CODE)))
+            except DriveError as exc:
+                results.append(DriveProbe(name=drive.name, node_id=drive.node_id,
+                                          reachable=False, error=str(exc)))
+        return tuple(results)
+
     # ------------------------------------------------------------------------------------
     # Internals: bring-up
 
@@ -577,6 +614,15 @@ class DriveSystem:
 
     def _configure_drive(self, drive: AxisDrive) -> None:
         """SDO configuration, NMT start, first TPDO, transitions to SWITCHED ON."""
+        try:
+            self._configure_steps(drive)
+        except ServoError as exc:
+            with self._lock:
+                drive.phase = Phase.ABSENT      # picked up again by its next boot-up
+                drive.fault = str(exc)
+            raise
+
+    def _configure_steps(self, drive: AxisDrive) -> None:
         network = self._require_open()
         with self._lock:
             drive.phase = Phase.CONFIGURING
@@ -602,7 +648,7 @@ class DriveSystem:
             drive.heartbeat_ok = True
             drive.pdo_ok = True
             drive.last_tpdo = None
-            drive.phase = Phase.READY
+            drive.phase = Phase.STARTING
             if not self._changed.wait_for(lambda: drive.position_counts is not None,
                                           self.config.timeouts.state):
                 raise DriveTimeoutError(
@@ -614,7 +660,28 @@ class DriveSystem:
                                       f'configuration; call reset_fault()',
                                       node_id=drive.node_id, axis=drive.name)
         self._walk([drive], State.SWITCHED_ON, self.config.timeouts.state)
+        with self._lock:
+            drive.phase = Phase.READY
+            self._changed.notify_all()
         LOGGER.info('%s configured, SWITCHED ON', drive.label())
+
+    def _configure_parallel(self, drives: Sequence[AxisDrive]) -> List[ServoError]:
+        """Configure drives concurrently (each has its own SDO channel); return the errors."""
+        errors: List[ServoError] = []
+
+        def configure(drive: AxisDrive) -> None:
+            try:
+                self._configure_drive(drive)
+            except ServoError as exc:
+                errors.append(exc)
+
+        threads = [threading.Thread(target=configure, args=(d,), name=f'ppm-config-{d.name}')
+                   for d in drives]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+        return errors
 
     def _bring_up_late(self, drive: AxisDrive) -> None:
         """Worker job: configure a drive whose boot-up arrived after configure()."""
@@ -622,9 +689,6 @@ class DriveSystem:
             self._configure_drive(drive)
         except ServoError as exc:
             LOGGER.error('late bring-up of %s failed: %s', drive.label(), exc)
-            with self._lock:
-                drive.phase = Phase.ABSENT
-                drive.fault = str(exc)
 
     def _set_mode(self, drive: AxisDrive, mode: OperationMode) -> None:
         drive.sdo_write(cia402.OD_MODES_OF_OPERATION, 0, int(mode))
@@ -675,7 +739,7 @@ class DriveSystem:
     def _command_next(self, drive: AxisDrive, goal: State, allow_fault_reset: bool,
                       patience_end: float) -> None:
         state = drive.state
-        if drive.phase is not Phase.READY:
+        if drive.phase not in EXCHANGING:
             raise DriveError(f'{drive.label()} is no longer configured ({drive.phase.value})',
                              node_id=drive.node_id, axis=drive.name)
         if state in FAULT_STATES and not allow_fault_reset:
@@ -805,7 +869,7 @@ class DriveSystem:
             drive.state = cia402.state_from_statusword(statusword)
             drive.position_counts = position
             drive.last_tpdo = now
-            if drive.phase is Phase.READY:
+            if drive.phase in EXCHANGING:
                 self._check_feedback(drive, previous_state)
             self._changed.notify_all()
 
@@ -853,7 +917,7 @@ class DriveSystem:
                 self._on_boot_up(drive)
             else:
                 drive.nmt_state = NMT_STATES.get(nmt_state, f'UNKNOWN {nmt_state}')
-                if drive.phase is Phase.READY and drive.nmt_state != NMT_OPERATIONAL:
+                if drive.phase in EXCHANGING and drive.nmt_state != NMT_OPERATIONAL:
                     self._drive_fault(drive, f'left NMT OPERATIONAL (now {drive.nmt_state})',
                                       'nmt')
             self._changed.notify_all()
@@ -861,7 +925,7 @@ class DriveSystem:
     def _on_boot_up(self, drive: AxisDrive) -> None:
         if drive.phase is Phase.BOOTING:
             drive.booted = True
-        elif drive.phase in (Phase.READY, Phase.CONFIGURING):
+        elif drive.phase in (Phase.READY, Phase.STARTING, Phase.CONFIGURING):
             self._drive_fault(drive, 'rebooted unexpectedly (boot-up message); it is '
                               'reconfigured to SWITCHED ON', 'reboot')
             drive.phase = Phase.ABSENT
@@ -878,7 +942,7 @@ class DriveSystem:
                                          time.monotonic())
             if entry.code & 0xFF00 == 0:
                 return   # error reset / no error
-            if drive.phase is not Phase.READY:
+            if drive.phase not in EXCHANGING:
                 LOGGER.warning('%s: %s during bring-up', drive.label(),
                                format_emcy(entry.code, entry.register))
                 return
@@ -909,7 +973,7 @@ class DriveSystem:
             return
         with self._lock:
             frames = [(d, d.controlword, d.target_counts) for d in self._drives
-                      if d.phase is Phase.READY]
+                      if d.phase in EXCHANGING]
         try:
             for drive, controlword, target in frames:
                 rpdo = drive.node.rpdo[1]
@@ -980,11 +1044,12 @@ class DriveSystem:
         sync_running = self.sync_running
         with self._lock:
             for drive in self._drives:
-                if drive.phase is not Phase.READY:
+                if drive.phase not in EXCHANGING:
                     continue
                 if drive.heartbeat_ok and drive.last_heartbeat is not None \
                         and now - drive.last_heartbeat > timeout:
                     drive.heartbeat_ok = False
+                    drive.state = State.UNKNOWN     # nothing heard: the state is not known
                     self._drive_fault(drive, f'heartbeat lost (none for {timeout:g} s = '
                                       f'{self.config.heartbeat_loss_periods:g} periods)',
                                       'heartbeat')
@@ -992,6 +1057,7 @@ class DriveSystem:
                     silent = now - drive.last_tpdo > pdo_timeout
                     if silent and drive.pdo_ok:
                         drive.pdo_ok = False
+                        drive.state = State.UNKNOWN
                         self._drive_fault(drive, f'no TPDO for {pdo_timeout:g} s', 'pdo')
                     elif not silent:
                         drive.pdo_ok = True

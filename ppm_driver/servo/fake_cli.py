@@ -1,0 +1,172 @@
+"""``ppm-fake-drive``: fake CiA 402 drives in their own process (e.g. on vcan0).
+
+Example::
+
+    ppm-fake-drive --interface socketcan --channel vcan0 --node-id 1 --node-id 2 --node-id 3
+
+It prints one ready line, ``ppm-fake-drive ready: nodes 1,2,3 on socketcan/vcan0``, then runs
+until SIGTERM or SIGINT (or ``--duration``) and prints ``ppm-fake-drive stopped``.
+
+Fault injection into the running process:
+
+* ``--fault-at SECONDS:KIND:NODE[:KEY=VALUE,...]`` (repeatable): inject KIND (a
+  :class:`~ppm_driver.servo.fake_drive.FaultKind` value such as ``emcy_fault``,
+  ``following_error``, ``heartbeat_stop``, ``refuse_enable``, ``slow_boot``, ``silent``,
+  ``bus_error``) into NODE that many seconds after start; keys: ``code`` (EMCY code, e.g.
+  ``0x2310``), ``amount`` (counts), ``delay`` / ``duration`` (seconds).
+* ``--stdin-control``: read commands from stdin, one per line, answered with one JSON line:
+  ``fault KIND NODE [KEY=VALUE ...]``, ``clear KIND NODE``, ``status``, ``quit``.
+"""
+
+import argparse
+import json
+import signal
+import sys
+import threading
+from typing import Dict, List, Optional, Sequence, Tuple
+
+from ppm_driver.servo.errors import ServoError
+from ppm_driver.servo.fake_drive import FakeDriveSet, FaultKind
+
+_INT_KEYS = ('code', 'amount')
+_FLOAT_KEYS = ('delay', 'duration')
+
+
+def parse_fault_options(text: str) -> Dict[str, object]:
+    """Parse ``code=0x2310,duration=0.5`` (comma or space separated) into keyword arguments."""
+    options: Dict[str, object] = {}
+    for item in text.replace(',', ' ').split():
+        key, sep, value = item.partition('=')
+        if not sep:
+            raise ValueError(f'fault option {item!r} is not KEY=VALUE')
+        if key in _INT_KEYS:
+            options[key] = int(value, 0)
+        elif key in _FLOAT_KEYS:
+            options[key] = float(value)
+        else:
+            raise ValueError(f'unknown fault option {key!r} (known: '
+                             f'{", ".join(_INT_KEYS + _FLOAT_KEYS)})')
+    return options
+
+
+def parse_fault_at(text: str) -> Tuple[float, FaultKind, int, Dict[str, object]]:
+    """Parse ``SECONDS:KIND:NODE[:OPTIONS]`` of ``--fault-at``."""
+    parts = text.split(':', 3)
+    if len(parts) < 3:
+        raise argparse.ArgumentTypeError(f'{text!r}: expected SECONDS:KIND:NODE[:KEY=VALUE]')
+    try:
+        return (float(parts[0]), FaultKind(parts[1]), int(parts[2]),
+                parse_fault_options(parts[3]) if len(parts) > 3 else {})
+    except ValueError as exc:
+        kinds = ', '.join(kind.value for kind in FaultKind)
+        raise argparse.ArgumentTypeError(f'{text!r}: {exc} (kinds: {kinds})') from exc
+
+
+def parse_node_value(text: str) -> Tuple[int, float]:
+    """Parse ``NODE:VALUE``."""
+    node, sep, value = text.partition(':')
+    try:
+        if not sep:
+            raise ValueError('missing ":"')
+        return int(node), float(value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f'{text!r}: expected NODE:VALUE ({exc})') from exc
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of ``ppm-fake-drive``."""
+    parser = argparse.ArgumentParser(prog='ppm-fake-drive', description='Fake CiA 402 slider '
+                                     'drives (CANopen) for simulation and tests.')
+    parser.add_argument('--interface', default='socketcan', help='python-can interface')
+    parser.add_argument('--channel', default='vcan0', help='CAN channel')
+    parser.add_argument('--node-id', type=int, action='append', required=True,
+                        help='node ID of a drive (repeat for several drives)')
+    parser.add_argument('--boot-delay', type=parse_node_value, action='append', default=[],
+                        metavar='NODE:SECONDS', help='boot-up message this late')
+    parser.add_argument('--initial-position', type=parse_node_value, action='append',
+                        default=[], metavar='NODE:COUNTS', help='physical start position')
+    parser.add_argument('--fault-at', type=parse_fault_at, action='append', default=[],
+                        metavar='SECONDS:KIND:NODE[:KEY=VALUE,...]', help='inject a fault')
+    parser.add_argument('--stdin-control', action='store_true',
+                        help='read fault/clear/status/quit commands from stdin')
+    parser.add_argument('--duration', type=float, default=None,
+                        help='exit after this many seconds (default: run until signalled)')
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run ``ppm-fake-drive``; return the exit status."""
+    args = build_parser().parse_args(argv)
+    for node_id in args.node_id:
+        if not 1 <= node_id <= 127:
+            print(f'ppm-fake-drive: node ID {node_id} outside 1..127', file=sys.stderr)
+            return 2
+    stop = threading.Event()
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(signum, lambda *_: stop.set())
+    try:
+        fakes = FakeDriveSet(
+            args.channel, args.node_id, interface=args.interface,
+            boot_delays={node: value for node, value in args.boot_delay},
+            initial_positions={node: round(value) for node, value in args.initial_position})
+    except ServoError as exc:
+        print(f'ppm-fake-drive: {type(exc).__name__}: {exc}', file=sys.stderr)
+        return 1
+    try:
+        for at, kind, node_id, options in args.fault_at:
+            fakes.schedule_fault(at, node_id, kind, **options)
+        print(f'ppm-fake-drive ready: nodes {",".join(map(str, args.node_id))} on '
+              f'{args.interface}/{args.channel}', flush=True)
+        if args.stdin_control:
+            threading.Thread(target=_control_loop, args=(fakes, stop), daemon=True).start()
+        stop.wait(args.duration)
+    except ServoError as exc:
+        print(f'ppm-fake-drive: {type(exc).__name__}: {exc}', file=sys.stderr)
+        return 1
+    finally:
+        fakes.close()
+    print('ppm-fake-drive stopped', flush=True)
+    return 0
+
+
+def _control_loop(fakes: FakeDriveSet, stop: threading.Event) -> None:
+    for line in sys.stdin:
+        words = line.split()
+        if not words:
+            continue
+        reply = handle_command(fakes, words)
+        print(json.dumps(reply), flush=True)
+        if words[0] == 'quit':
+            break
+    stop.set()
+
+
+def handle_command(fakes: FakeDriveSet, words: List[str]) -> Dict[str, object]:
+    """Execute one control command; return the JSON-able reply (``ok`` true or false)."""
+    command = words[0]
+    try:
+        if command in ('fault', 'clear') and len(words) >= 3:
+            kind, node_id = FaultKind(words[1]), int(words[2])
+            if node_id not in fakes.drives:
+                raise ValueError(f'no fake drive with node ID {node_id}')
+            if command == 'fault':
+                fakes.inject_fault(node_id, kind, **parse_fault_options(' '.join(words[3:])))
+            else:
+                fakes[node_id].clear_fault(kind)
+            return {'ok': True, 'command': command, 'kind': kind.value, 'node': node_id}
+        if command == 'status':
+            return {'ok': True, 'command': 'status', 'drives': {
+                str(drive.node_id): {'state': drive.state.value, 'nmt': drive.nmt_state,
+                                     'position': drive.position, 'online': drive.online,
+                                     'error_code': drive.error_code}
+                for drive in fakes}}
+        if command == 'quit':
+            return {'ok': True, 'command': 'quit'}
+        raise ValueError('expected: fault KIND NODE [KEY=VALUE ...] | clear KIND NODE | '
+                         'status | quit')
+    except (ValueError, KeyError) as exc:
+        return {'ok': False, 'command': command, 'error': str(exc)}
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,191 @@
+"""DriveSystem against fake drives on the virtual bus: bring-up, PDOs, SYNC, limits, boot."""
+
+import dataclasses
+import struct
+import time
+
+import pytest
+
+from ppm_driver.servo import (BusError, DriveError, DriveSystem, DriveTimeoutError, FakeDriveSet,
+                              FaultKind, LimitError, ServoConfig, State)
+from ppm_driver.servo.emcy import EMCY_HEARTBEAT_ERROR
+from vcan_scenarios import Capture, NODE_IDS, run_scenario, SCENARIOS, wait_until
+
+from conftest import TEST_TIME_SCALE
+
+
+def states(system: DriveSystem) -> list:
+    """Return the CiA 402 state names of the three axes."""
+    return [axis.state for axis in system.status().axes]
+
+
+def rpdo_targets(capture: Capture, node_id: int) -> list:
+    """Return the target positions [counts] of every RPDO1 sent to ``node_id``."""
+    return [struct.unpack('<Hl', data)[1] for can_id, data, _ in capture.frames()
+            if can_id == 0x200 + node_id]
+
+
+@pytest.mark.parametrize('name', sorted(SCENARIOS))
+def test_scenario_on_virtual_bus(name: str) -> None:
+    """The vcan scenarios pass on the in-process virtual bus too."""
+    result = run_scenario(name, 'virtual', f'ppm-scenario-{name}', TEST_TIME_SCALE)
+    failed = {key: value for key, value in result['checks'].items() if not value}
+    assert result['ok'], (failed, result['details'])
+
+
+def test_configure_enable_disable(system: DriveSystem) -> None:
+    """Configure ends in SWITCHED ON; enable -> OPERATION ENABLED; disable -> SWITCHED ON."""
+    assert states(system) == [State.SWITCHED_ON.value] * 3
+    assert all(axis.nmt_state == 'OPERATIONAL' for axis in system.status().axes)
+    system.enable()
+    assert states(system) == [State.OPERATION_ENABLED.value] * 3
+    system.disable()
+    assert states(system) == [State.SWITCHED_ON.value] * 3
+    assert not system.faulted
+
+
+def test_positions_follow_the_reversed_axis(enabled: DriveSystem, fakes: FakeDriveSet) -> None:
+    """Metres go through the scaling once: y2 (direction -1) counts down as it moves up."""
+    start = enabled.actual_positions()
+    goal = [p + 0.004 for p in start]
+    for step in range(1, 41):
+        enabled.wait_for_cycle(1.0)
+        enabled.send_setpoints([s + (g - s) * step / 40 for s, g in zip(start, goal)])
+    assert wait_until(lambda: all(abs(a - g) < 1e-5 for a, g in
+                                  zip(enabled.actual_positions(), goal)), 2.0)
+    assert [fakes[n].position for n in NODE_IDS] == [4000, -4000, 4000]
+    assert all(abs(v) < 0.01 for v in enabled.actual_velocities())
+
+
+def test_sync_producer_period_and_frame_count(system: DriveSystem, capture: Capture,
+                                              config: ServoConfig) -> None:
+    """The SYNC producer runs at the configured period; frames counted with wide bounds.
+
+    Not a timing test: the count only has to show that SYNC is produced periodically
+    (between a quarter and 1.5 times the nominal number over the window).
+    """
+    assert system.sync_running and system.sync_period == config.cycle_time
+    before = sum(1 for can_id, _, _ in capture.frames() if can_id == 0x080)
+    window = 1.0
+    time.sleep(window)
+    after = sum(1 for can_id, _, _ in capture.frames() if can_id == 0x080)
+    nominal = window / config.cycle_time
+    assert 0.25 * nominal <= after - before <= 1.5 * nominal
+    system.stop_sync()
+    time.sleep(0.05)
+    stopped = sum(1 for can_id, _, _ in capture.frames() if can_id == 0x080)
+    time.sleep(0.2)
+    assert sum(1 for can_id, _, _ in capture.frames() if can_id == 0x080) == stopped
+
+
+def test_setpoint_beyond_limit_never_reaches_the_bus(enabled: DriveSystem, capture: Capture,
+                                                     config: ServoConfig) -> None:
+    """A setpoint past a software limit raises LimitError and no RPDO ever carries it."""
+    axis = config.axes[0]
+    beyond = axis.upper_limit + 0.001
+    with pytest.raises(LimitError, match='y1'):
+        enabled.send_setpoints([beyond, 0.0, 0.0])
+    enabled.wait_for_cycle(1.0, cycles=5)
+    limit_counts = axis.scaling.position_to_counts(axis.upper_limit)
+    targets = rpdo_targets(capture, axis.node_id)
+    assert targets and max(targets) <= limit_counts
+    assert axis.scaling.position_to_counts(beyond) not in targets
+    assert not enabled.faulted
+
+
+@pytest.mark.parametrize('setpoints, message', [
+    ([0.0, 0.0], 'expected 3'), ([0.0, float('nan'), 0.0], 'y2'),
+    (['a', 0.0, 0.0], 'numbers'), ([0.1, 0.0, 0.0], 'jumps')])
+def test_bad_setpoints_refused(enabled: DriveSystem, capture: Capture, setpoints: list,
+                               message: str) -> None:
+    """Wrong count, non-finite, non-numeric or a jump: LimitError, targets unchanged."""
+    with pytest.raises(LimitError, match=message):
+        enabled.send_setpoints(setpoints)
+    enabled.wait_for_cycle(1.0, cycles=3)
+    assert set(rpdo_targets(capture, 1)) == {0}
+
+
+def test_setpoints_need_enable(system: DriveSystem) -> None:
+    """Configured but not enabled: setpoints are refused with a DriveError."""
+    with pytest.raises(DriveError, match='not enabled'):
+        system.send_setpoints([0.0, 0.0, 0.0])
+
+
+def test_homing_to_offset(channel: str, capture: Capture, config: ServoConfig) -> None:
+    """Homing (method 17, switch search) ends SWITCHED ON, in mode 8, at the home offset."""
+    axes = list(config.axes)
+    axes[0] = dataclasses.replace(axes[0], homing_method=17, homing_offset=0.05,
+                                  homing_speed=0.05)
+    homing_config = dataclasses.replace(config, axes=tuple(axes), homing_required=True)
+    with FakeDriveSet(channel, NODE_IDS, initial_positions={1: -960_000}) as fakes, \
+            DriveSystem(homing_config) as system:
+        system.configure()
+        with pytest.raises(DriveError, match='not homed'):
+            system.enable()
+        system.home()
+        status = system.status()
+        assert [a.state for a in status.axes] == [State.SWITCHED_ON.value] * 3
+        assert all(a.homed and a.mode == 8 for a in status.axes)
+        assert system.actual_positions()[0] == pytest.approx(0.05)
+        assert fakes[1].physical_position == pytest.approx(fakes[1].home_switch)
+        system.enable()
+        assert states(system) == [State.OPERATION_ENABLED.value] * 3
+
+
+def test_late_booting_drive_is_picked_up(channel: str, capture: Capture,
+                                         config: ServoConfig) -> None:
+    """A drive booting after configure() gave up is configured on its boot-up message."""
+    quick = dataclasses.replace(config, timeouts=dataclasses.replace(config.timeouts, boot=0.5))
+    with FakeDriveSet(channel, NODE_IDS) as fakes, DriveSystem(quick) as system:
+        fakes.inject_fault(3, FaultKind.SLOW_BOOT, delay=1.5)
+        with pytest.raises(DriveTimeoutError) as raised:
+            system.configure()
+        assert raised.value.node_id == 3
+        assert states(system)[:2] == [State.SWITCHED_ON.value] * 2
+        system.wait_configured(5.0 * TEST_TIME_SCALE)
+        assert states(system) == [State.SWITCHED_ON.value] * 3
+        system.enable()
+        assert states(system) == [State.OPERATION_ENABLED.value] * 3
+
+
+def test_rebooted_drive_is_a_fault_then_reconfigured(enabled: DriveSystem,
+                                                     fakes: FakeDriveSet) -> None:
+    """A drive rebooting mid-operation stops all axes and comes back SWITCHED ON."""
+    fakes[2].power_cycle()
+    assert wait_until(lambda: enabled.faulted, 2.0)
+    assert any('rebooted' in str(f) and f.node_id == 2 for f in enabled.faults())
+    enabled.wait_configured(5.0)
+    enabled.reset_fault()
+    assert states(enabled) == [State.SWITCHED_ON.value] * 3
+    enabled.enable()
+    assert states(enabled) == [State.OPERATION_ENABLED.value] * 3
+
+
+def test_missing_bus_gives_bus_error(config: ServoConfig) -> None:
+    """No such CAN interface: open() raises BusError, nothing half-open remains."""
+    system = DriveSystem(config.with_bus('socketcan', 'ppmnosuch0'))
+    with pytest.raises(BusError, match='ppmnosuch0'):
+        system.open()
+    with pytest.raises(BusError, match='not open'):
+        system.configure()
+
+
+def test_drives_stop_when_the_master_dies(enabled: DriveSystem, fakes: FakeDriveSet,
+                                          config: ServoConfig) -> None:
+    """Without the master's heartbeat (0x1016) every drive faults itself (EMCY 0x8130)."""
+    enabled.close()
+    assert wait_until(lambda: all(d.state is State.FAULT for d in fakes),
+                      3 * config.drive_consumer_timeout + 1.0)
+    assert all(d.error_code == EMCY_HEARTBEAT_ERROR for d in fakes)
+
+
+def test_probe_changes_nothing(channel: str, capture: Capture, config: ServoConfig) -> None:
+    """probe() reads every drive by SDO and sends no NMT, SYNC or PDO."""
+    with FakeDriveSet(channel, NODE_IDS) as fakes, DriveSystem(config) as system:
+        assert fakes.wait_booted(2.0)
+        probes = system.probe()
+        assert [p.reachable for p in probes] == [True] * 3
+        assert all(p.device_type == 0x00020192 and p.error is None for p in probes)
+        assert all(p.state == State.SWITCH_ON_DISABLED.value for p in probes)
+    sent = {can_id for can_id, _, _ in capture.frames()}
+    assert not sent & {0x000, 0x080, 0x201, 0x202, 0x203}

@@ -1,0 +1,456 @@
+"""Servo scenarios with the driver and the fake drives as separate processes on vcan0.
+
+Run with the venv python where vcan0 exists (natively, or inside the QEMU guest)::
+
+    python test/servo/vcan_scenarios.py SCENARIO [--interface socketcan] [--channel vcan0]
+                                        [--time-scale 4]
+
+It starts ``ppm-fake-drive`` (``python -m ppm_driver.servo.fake_cli``) as its own process
+on the channel, drives it with a :class:`~ppm_driver.servo.DriveSystem` in this process,
+watches the bus with a third endpoint, and prints one JSON line::
+
+    {"scenario": ..., "ok": true, "checks": {"name": true, ...}, "details": {...}}
+
+With ``--interface virtual`` the fake drives run in this process instead (python-can's
+virtual bus does not cross processes): the unit tests run every scenario that way.
+``--time-scale`` multiplies the cycle time, heartbeat periods and every timeout (the QEMU
+guest runs several times slower than the host).
+"""
+
+import argparse
+import dataclasses
+import json
+import os
+import pathlib
+import queue
+import subprocess
+import sys
+import threading
+import time
+from typing import Callable, Dict, List, Optional, Tuple
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+import can  # noqa: E402
+
+from ppm_driver.servo import (DriveFaultError, DriveSystem, FakeDriveSet, FaultKind,  # noqa: E402
+                              ServoConfig, ServoError, State, load_servo_config)
+from ppm_driver.servo.cli import trapezoid  # noqa: E402
+
+NODE_IDS = (1, 2, 3)
+MASTER_HEARTBEAT_COB = 0x77F
+#: How long the fake process may take to print its ready line [s] (times the time scale).
+FAKE_READY_TIMEOUT_S = 20.0
+#: Reply timeout of one control command to the fake process [s] (times the time scale).
+CONTROL_TIMEOUT_S = 5.0
+#: Move used by the scenarios [m], [m/s], [m/s^2].
+MOVE_BY = (0.03, -0.02, 0.04)
+MOVE_SPEED = 0.05
+MOVE_ACCELERATION = 0.5
+#: Largest distance from the target after a move [m].
+TARGET_TOLERANCE = 0.0005
+#: A mid-move fault is injected after this share of the setpoints.
+FAULT_AT_SHARE = 0.4
+
+Checks = Dict[str, bool]
+Details = Dict[str, object]
+
+
+def scaled_config(config: ServoConfig, scale: float) -> ServoConfig:
+    """Return ``config`` with cycle time, heartbeat periods and timeouts times ``scale``."""
+    if scale == 1.0:
+        return config
+    timeouts = dataclasses.replace(
+        config.timeouts, **{field.name: getattr(config.timeouts, field.name) * scale
+                            for field in dataclasses.fields(config.timeouts)})
+    return dataclasses.replace(
+        config, cycle_time=config.cycle_time * scale,
+        heartbeat_period=min(config.heartbeat_period * scale, 60.0),
+        master_heartbeat_period=min(config.master_heartbeat_period * scale, 60.0),
+        drive_consumer_timeout=min(config.drive_consumer_timeout * scale, 65.0),
+        pdo_timeout=config.pdo_timeout * scale, timeouts=timeouts)
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float, interval: float = 0.01) -> bool:
+    """Poll ``predicate`` until it is true or ``timeout`` [s] passes; return its last value."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(interval)
+    return True
+
+
+# ----------------------------------------------------------------------------------------
+# Endpoints: the fake drives (in-process or a process) and a frame capture
+
+
+class InProcessFakes:
+    """Fake drives in this process (virtual bus)."""
+
+    def __init__(self, channel: str, interface: str = 'virtual') -> None:
+        self.set = FakeDriveSet(channel, NODE_IDS, interface=interface)
+
+    def inject(self, kind: FaultKind, node_id: int, **options: object) -> None:
+        """Inject a fault now."""
+        self.set.inject_fault(node_id, kind, **options)
+
+    def clear(self, kind: FaultKind, node_id: int) -> None:
+        """Undo a lasting fault."""
+        self.set[node_id].clear_fault(kind)
+
+    def positions(self) -> Dict[int, int]:
+        """Position actual values of the fake drives [counts]."""
+        return {drive.node_id: drive.position for drive in self.set}
+
+    def close(self) -> None:
+        """Stop the fakes."""
+        self.set.close()
+
+
+class ProcessFakes:
+    """``ppm-fake-drive`` as a separate process, controlled through its stdin."""
+
+    def __init__(self, interface: str, channel: str, scale: float) -> None:
+        argv = [sys.executable, '-m', 'ppm_driver.servo.fake_cli', '--interface', interface,
+                '--channel', channel, '--stdin-control']
+        for node_id in NODE_IDS:
+            argv += ['--node-id', str(node_id)]
+        env = dict(os.environ, PYTHONPATH=str(REPO))
+        self._scale = scale
+        self._process = subprocess.Popen(argv, cwd=REPO, env=env, stdin=subprocess.PIPE,
+                                         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                         text=True, bufsize=1)
+        self._lines: 'queue.Queue[str]' = queue.Queue()
+        threading.Thread(target=self._read, daemon=True).start()
+        ready = self._next_line(FAKE_READY_TIMEOUT_S * scale)
+        if not ready.startswith('ppm-fake-drive ready'):
+            self.close()
+            raise RuntimeError(f'fake drive process not ready: {ready!r}; stderr: '
+                               f'{self.stderr()}')
+
+    def _read(self) -> None:
+        assert self._process.stdout is not None
+        for line in self._process.stdout:
+            self._lines.put(line.strip())
+        self._lines.put('<eof>')
+
+    def _next_line(self, timeout: float) -> str:
+        try:
+            return self._lines.get(timeout=timeout)
+        except queue.Empty:
+            return '<timeout>'
+
+    def command(self, text: str) -> dict:
+        """Send one control command, return its JSON reply."""
+        assert self._process.stdin is not None
+        self._process.stdin.write(text + '\n')
+        self._process.stdin.flush()
+        line = self._next_line(CONTROL_TIMEOUT_S * self._scale)
+        try:
+            return json.loads(line)
+        except ValueError:
+            return {'ok': False, 'error': f'no reply: {line!r}'}
+
+    def inject(self, kind: FaultKind, node_id: int, **options: object) -> None:
+        """Inject a fault now."""
+        extra = ' '.join(f'{key}={value}' for key, value in options.items())
+        reply = self.command(f'fault {kind.value} {node_id} {extra}'.strip())
+        if not reply.get('ok'):
+            raise RuntimeError(f'fault injection failed: {reply}')
+
+    def clear(self, kind: FaultKind, node_id: int) -> None:
+        """Undo a lasting fault."""
+        self.command(f'clear {kind.value} {node_id}')
+
+    def positions(self) -> Dict[int, int]:
+        """Position actual values of the fake drives [counts]."""
+        reply = self.command('status')
+        drives = reply.get('drives', {})
+        return {int(node): int(info['position']) for node, info in drives.items()}
+
+    def stderr(self) -> str:
+        """What the process wrote to stderr (after it ended)."""
+        if self._process.poll() is None or self._process.stderr is None:
+            return ''
+        return self._process.stderr.read()[-2000:]
+
+    def close(self) -> None:
+        """Ask the process to quit; terminate it if it does not."""
+        if self._process.poll() is None:
+            try:
+                self.command('quit')
+            except (BrokenPipeError, OSError):
+                pass
+            try:
+                self._process.wait(5.0 * self._scale)
+            except subprocess.TimeoutExpired:
+                self._process.terminate()
+                self._process.wait(5.0)
+
+
+class Capture:
+    """A third bus endpoint recording every frame (id, data, error frame flag)."""
+
+    def __init__(self, interface: str, channel: str) -> None:
+        self._bus = can.Bus(interface=interface, channel=channel)
+        self._frames: List[Tuple[int, bytes, bool]] = []
+        self._lock = threading.Lock()
+        self._notifier = can.Notifier(self._bus, [self._on_message])
+
+    def _on_message(self, msg: can.Message) -> None:
+        with self._lock:
+            self._frames.append((msg.arbitration_id, bytes(msg.data), msg.is_error_frame))
+
+    def frames(self) -> List[Tuple[int, bytes, bool]]:
+        """Frames so far, in order."""
+        with self._lock:
+            return list(self._frames)
+
+    def close(self) -> None:
+        """Stop capturing."""
+        self._notifier.stop(1.0)
+        self._bus.shutdown()
+
+
+@dataclasses.dataclass
+class Environment:
+    """What a scenario gets besides the DriveSystem."""
+
+    config: ServoConfig
+    fakes: object
+    capture: Capture
+    scale: float
+
+
+# ----------------------------------------------------------------------------------------
+# Scenarios: each returns (checks, details)
+
+
+def _states(system: DriveSystem) -> List[str]:
+    return [axis.state for axis in system.status().axes]
+
+
+def _move(system: DriveSystem, env: Environment, on_share: Optional[Callable[[], None]] = None,
+          share: float = FAULT_AT_SHARE) -> Tuple[List[float], int]:
+    """Stream a trapezoid move of every axis by MOVE_BY; return (targets, setpoints sent)."""
+    start = system.actual_positions()
+    targets = [p + d for p, d in zip(start, MOVE_BY)]
+    paths = [list(trapezoid(s, g, MOVE_SPEED, MOVE_ACCELERATION, env.config.cycle_time))
+             for s, g in zip(start, targets)]
+    length = max(len(path) for path in paths)
+    sent = 0
+    for step in range(length):
+        if on_share is not None and step == int(length * share):
+            on_share()
+        system.wait_for_cycle(1.0 * env.scale)
+        if system.faulted:
+            break
+        system.send_setpoints([path[min(step, len(path) - 1)] for path in paths])
+        sent += 1
+    return targets, sent
+
+
+def scenario_bringup(system: DriveSystem, env: Environment) -> Tuple[Checks, Details]:
+    """Configure (SWITCHED ON) then enable (OPERATION ENABLED) three drives."""
+    system.configure()
+    configured = _states(system)
+    system.enable()
+    enabled = _states(system)
+    checks = {
+        'configured_switched_on': configured == [State.SWITCHED_ON.value] * 3,
+        'enabled': enabled == [State.OPERATION_ENABLED.value] * 3,
+        'no_fault': not system.faulted,
+    }
+    return checks, {'configured': configured, 'enabled': enabled}
+
+
+def scenario_move(system: DriveSystem, env: Environment) -> Tuple[Checks, Details]:
+    """Stream a move; every axis ends at its target, and the fakes' counts agree."""
+    system.configure()
+    system.enable()
+    targets, _ = _move(system, env)
+    system.wait_for_cycle(1.0 * env.scale, cycles=100)
+    final = system.actual_positions()
+    counts = env.fakes.positions()
+    expected_counts = {axis.node_id: axis.scaling.position_to_counts(target)
+                       for axis, target in zip(env.config.axes, targets)}
+    checks = {
+        'no_fault': not system.faulted,
+        'at_target': all(abs(f - t) <= TARGET_TOLERANCE for f, t in zip(final, targets)),
+        'fake_counts_match': all(
+            abs(counts.get(node, 0) - value) <= env.config.axes[0].counts_per_metre
+            * TARGET_TOLERANCE for node, value in expected_counts.items()),
+    }
+    return checks, {'targets': targets, 'final': list(final), 'fake_counts': counts,
+                    'faults': [str(f) for f in system.faults()]}
+
+
+def _frames_with(frames: List[Tuple[int, bytes, bool]], cob_id: int) -> List[bytes]:
+    return [data for can_id, data, error in frames if can_id == cob_id and not error]
+
+
+def scenario_frames(system: DriveSystem, env: Environment) -> Tuple[Checks, Details]:
+    """Check the COB-IDs and payloads on the bus against CiA 301 / CiA 402."""
+    system.configure()
+    system.enable()
+    _move(system, env)
+    env.fakes.inject(FaultKind.EMCY_FAULT, 2, code=0x2310)
+    wait_until(lambda: system.faulted, 2.0 * env.scale)
+    time.sleep(0.1 * env.scale)
+    frames = env.capture.frames()
+    checks: Checks = {}
+    for node in NODE_IDS:
+        nmt = _frames_with(frames, 0x000)
+        checks[f'nmt_reset_{node}'] = bytes([0x81, node]) in nmt
+        checks[f'nmt_start_{node}'] = bytes([0x01, node]) in nmt
+        requests = _frames_with(frames, 0x600 + node)
+        responses = _frames_with(frames, 0x580 + node)
+        # First request: upload of 0x1000 device type; answer: 4 bytes 0x00020192.
+        checks[f'sdo_read_device_type_{node}'] = bool(requests) and \
+            requests[0][:4] == bytes([0x40, 0x00, 0x10, 0x00])
+        checks[f'sdo_device_type_answer_{node}'] = \
+            bytes([0x43, 0x00, 0x10, 0x00, 0x92, 0x01, 0x02, 0x00]) in responses
+        # Producer heartbeat time 0x1017 = 100 ms: expedited download of 2 bytes (0x2B).
+        period_ms = round(env.config.heartbeat_period * 1000)
+        checks[f'sdo_heartbeat_write_{node}'] = any(
+            r[:6] == bytes([0x2B, 0x17, 0x10, 0x00]) + period_ms.to_bytes(2, 'little')
+            for r in requests)
+        checks[f'sdo_all_8_bytes_{node}'] = all(len(r) == 8 for r in requests + responses)
+        heartbeats = _frames_with(frames, 0x700 + node)
+        checks[f'bootup_{node}'] = bytes([0x00]) in heartbeats
+        checks[f'heartbeat_operational_{node}'] = bytes([0x05]) in heartbeats
+        rpdo = _frames_with(frames, 0x200 + node)
+        checks[f'rpdo1_{node}'] = bool(rpdo) and all(len(d) == 6 for d in rpdo)
+        tpdo1 = _frames_with(frames, 0x180 + node)
+        checks[f'tpdo1_{node}'] = bool(tpdo1) and all(len(d) == 6 for d in tpdo1)
+        tpdo2 = _frames_with(frames, 0x280 + node)
+        checks[f'tpdo2_{node}'] = bool(tpdo2) and all(len(d) == 4 for d in tpdo2)
+        # Operation enabled seen in TPDO1's statusword (bits 0-3, 5, 6 coding 0x27).
+        checks[f'tpdo1_operation_enabled_{node}'] = any(
+            int.from_bytes(d[:2], 'little') & 0x6F == 0x27 for d in tpdo1)
+        # RPDO1 carries enable operation (0x000F) at some point.
+        checks[f'rpdo1_enable_operation_{node}'] = any(
+            int.from_bytes(d[:2], 'little') == 0x000F for d in rpdo)
+    sync = _frames_with(frames, 0x080)
+    checks['sync_empty'] = bool(sync) and all(len(d) == 0 for d in sync)
+    checks['master_heartbeat'] = bytes([0x05]) in _frames_with(frames, MASTER_HEARTBEAT_COB)
+    emcy = _frames_with(frames, 0x082)
+    checks['emcy_node2'] = any(len(d) == 8 and d[:2] == bytes([0x10, 0x23]) for d in emcy)
+    expected = {0x000, 0x080, MASTER_HEARTBEAT_COB}
+    for node in NODE_IDS:
+        expected |= {0x080 + node, 0x180 + node, 0x200 + node, 0x280 + node, 0x580 + node,
+                     0x600 + node, 0x700 + node}
+    seen = {can_id for can_id, _, error in frames if not error}
+    checks['only_expected_cob_ids'] = seen <= expected
+    return checks, {'frames': len(frames), 'unexpected': sorted(hex(c) for c in seen - expected),
+                    'sync_frames': len(sync)}
+
+
+def _fault_checks(system: DriveSystem, env: Environment, node: int) -> Checks:
+    """What every fault must give: detected, named, all axes stopped, motion refused."""
+    detected = wait_until(lambda: system.faulted, 3.0 * env.scale)
+    faults = system.faults()
+    stopped = wait_until(lambda: State.OPERATION_ENABLED.value not in _states(system),
+                         2.0 * env.scale)
+    try:
+        system.send_setpoints(system.actual_positions())
+        refused = False
+    except DriveFaultError:
+        refused = True
+    return {
+        'fault_detected': detected,
+        'fault_names_node': any(getattr(f, 'node_id', None) == node for f in faults),
+        'all_axes_stopped': stopped,
+        'setpoints_refused': refused,
+    }
+
+
+def scenario_fault(system: DriveSystem, env: Environment) -> Tuple[Checks, Details]:
+    """EMCY fault of drive 2 mid-move: detected, all stop, refused, reset, enable again."""
+    system.configure()
+    system.enable()
+    _move(system, env, on_share=lambda: env.fakes.inject(FaultKind.EMCY_FAULT, 2))
+    checks = _fault_checks(system, env, 2)
+    checks['emcy_code'] = any(getattr(f, 'emcy_code', None) == 0x2310 for f in system.faults())
+    faults = [str(f) for f in system.faults()]
+    wait_until(lambda: State.QUICK_STOP_ACTIVE.value not in _states(system), 2.0 * env.scale)
+    system.reset_fault()
+    checks['reset_to_switched_on'] = _states(system) == [State.SWITCHED_ON.value] * 3
+    system.enable()
+    checks['enabled_again'] = _states(system) == [State.OPERATION_ENABLED.value] * 3
+    return checks, {'faults': faults}
+
+
+def scenario_silent(system: DriveSystem, env: Environment) -> Tuple[Checks, Details]:
+    """Drive 3 goes silent mid-move: heartbeat loss detected, all stop, reset refused."""
+    system.configure()
+    system.enable()
+    _move(system, env, on_share=lambda: env.fakes.inject(FaultKind.SILENT, 3))
+    checks = _fault_checks(system, env, 3)
+    try:
+        system.reset_fault()
+        checks['reset_refused_while_silent'] = False
+    except ServoError:
+        checks['reset_refused_while_silent'] = True
+    # While silent the drive misses the master's heartbeat too and stops itself (0x1016).
+    time.sleep(env.config.drive_consumer_timeout + 0.2 * env.scale)
+    env.fakes.clear(FaultKind.SILENT, 3)
+    # Back on the bus, the drive reports the fault it took itself (no master heartbeat).
+    back = wait_until(lambda: system.status().axes[2].heartbeat_ok
+                      and system.status().axes[2].state == State.FAULT.value, 3.0 * env.scale)
+    checks['back_in_fault'] = back
+    faults = [str(f) for f in system.faults()]
+    if back:
+        system.reset_fault()
+        system.enable()
+        checks['enabled_after_reset'] = _states(system) == [State.OPERATION_ENABLED.value] * 3
+    return checks, {'faults': faults}
+
+
+SCENARIOS: Dict[str, Callable[[DriveSystem, Environment], Tuple[Checks, Details]]] = {
+    'bringup': scenario_bringup,
+    'move': scenario_move,
+    'frames': scenario_frames,
+    'fault': scenario_fault,
+    'silent': scenario_silent,
+}
+
+
+def run_scenario(name: str, interface: str = 'virtual', channel: str = 'ppm_scenario',
+                 scale: float = 1.0) -> dict:
+    """Run one scenario; return the result mapping (also what the script prints)."""
+    config = scaled_config(load_servo_config('servo_sim').with_bus(interface, channel), scale)
+    capture = Capture(interface, channel)
+    fakes = InProcessFakes(channel) if interface == 'virtual' else \
+        ProcessFakes(interface, channel, scale)
+    env = Environment(config=config, fakes=fakes, capture=capture, scale=scale)
+    try:
+        with DriveSystem(config) as system:
+            checks, details = SCENARIOS[name](system, env)
+    except ServoError as exc:
+        checks, details = {'no_servo_error': False}, {'error': f'{type(exc).__name__}: {exc}'}
+    finally:
+        fakes.close()
+        capture.close()
+    return {'scenario': name, 'interface': interface, 'channel': channel,
+            'ok': bool(checks) and all(checks.values()), 'checks': checks, 'details': details}
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Run the scenario named on the command line and print its JSON result line."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('scenario', choices=sorted(SCENARIOS))
+    parser.add_argument('--interface', default='socketcan')
+    parser.add_argument('--channel', default='vcan0')
+    parser.add_argument('--time-scale', type=float, default=1.0)
+    args = parser.parse_args(argv)
+    result = run_scenario(args.scenario, args.interface, args.channel, args.time_scale)
+    print(json.dumps(result), flush=True)
+    return 0 if result['ok'] else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
