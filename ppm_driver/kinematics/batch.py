@@ -92,40 +92,40 @@ def solve_inverse_batch(geometry: 'Geometry', poses,
 def solve_inverse_batch_all(geometry: 'Geometry', poses) -> Tuple[np.ndarray, np.ndarray]:
     """All 8 working modes for every row of ``poses`` (N, 3).
 
-    Returns ``(joints (N, 8, 3), valid (N, 8))``, modes in WorkingMode.all() order (Table 2).
+    Returns ``(joints (N, 8, 3), valid (N, 8))``, modes in WorkingMode.all() order (Table 2:
+    index = 4 [u = -1] + 2 [w = -1] + [v = -1]).
     """
     poses = _rows('poses', poses)
     k = geometry._k
-    y, z, beta = poses[:, 0], poses[:, 1], poses[:, 2]
+    y, z, beta = (np.ascontiguousarray(column) for column in poses.T)
     count = len(poses)
     joints = np.empty((count, 8, 3))
     valid = np.empty((count, 8), dtype=bool)
-    with np.errstate(invalid='ignore'):
-        dz = z - k.l1
-        dz2 = dz * dz
-        ok2 = dz2 <= min(k.l4sq + k.l4sq_eps, k.knee_sq)
-        root2 = np.sqrt(np.maximum(k.l4sq - dz2, 0.0))
-        h = k.two_a - k.l7 * np.cos(beta)
-        root6 = k.l6sq - h * h
-        ok6 = root6 >= -k.l6sq_eps
-        root6 = np.sqrt(np.maximum(root6, 0.0))
-        z_f = z + k.l7 * np.sin(beta)
-        y1 = y - k.l3
-        y2 = {1: y + k.l3 + root2, -1: y + k.l3 - root2}
-        y3 = {}
-        ok5 = {}
-        for w in (1, -1):
-            dc = z_f + w * root6 - k.l1
-            root5 = k.l5sq - dc * dc
-            ok5[w] = root5 >= -k.l5sq_eps
-            root5 = np.sqrt(np.maximum(root5, 0.0))
-            y3[w, 1], y3[w, -1] = y + root5, y - root5
-    for index, mode in enumerate(WorkingMode.all()):
-        joints[:, index, 0] = y1
-        joints[:, index, 1] = y2[mode.u]
-        joints[:, index, 2] = y3[mode.w, mode.v]
-        valid[:, index] = ok2 & ok6 & ok5[mode.w]
-    joints[~valid] = np.nan
+    by_mode = joints.reshape(count, 2, 2, 2, 3)          # [row, u, w, v, joint]
+    valid_by_mode = valid.reshape(count, 2, 2, 2)
+    dz = z - k.l1
+    dz *= dz
+    ok = dz <= min(k.l4sq + k.l4sq_eps, k.knee_sq)
+    root2 = np.sqrt(np.maximum(k.l4sq - dz, 0.0, out=dz), out=dz)
+    h = k.two_a - k.l7 * np.cos(beta)
+    root6 = k.l6sq - h * h
+    ok &= root6 >= -k.l6sq_eps
+    root6 = np.sqrt(np.maximum(root6, 0.0, out=root6), out=root6)
+    z_f = z + k.l7 * np.sin(beta)
+    by_mode[..., 0] = (y - k.l3)[:, None, None, None]                            # Eq. (14)
+    centre = y + k.l3
+    by_mode[:, 0, :, :, 1] = (centre + root2)[:, None, None]                      # Eq. (15)
+    by_mode[:, 1, :, :, 1] = (centre - root2)[:, None, None]
+    for index, w in enumerate((1.0, -1.0)):
+        dc = z_f + w * root6                                                     # Eq. (17)
+        dc -= k.l1
+        dc *= dc
+        root5 = k.l5sq - dc
+        valid_by_mode[:, :, index, :] = (ok & (root5 >= -k.l5sq_eps))[:, None, None]
+        root5 = np.sqrt(np.maximum(root5, 0.0, out=root5), out=root5)
+        by_mode[:, :, index, 0, 2] = (y + root5)[:, None]                         # Eq. (16)
+        by_mode[:, :, index, 1, 2] = (y - root5)[:, None]
+    np.copyto(joints, np.nan, where=~valid[..., None])
     return joints, valid
 
 
@@ -176,36 +176,35 @@ def solve_forward_batch(geometry: 'Geometry', joints,
 def solve_forward_batch_all(geometry: 'Geometry', joints) -> Tuple[np.ndarray, np.ndarray]:
     """All 8 assembly modes for every row of ``joints`` (N, 3).
 
-    Returns ``(poses (N, 8, 3), valid (N, 8))``, modes in AssemblyMode.all() order (Table 1).
+    Returns ``(poses (N, 8, 3), valid (N, 8))``, modes in AssemblyMode.all() order (Table 1:
+    index = 4 [m = -1] + 2 [n = -1] + [q = +1]).
     """
     joints = _rows('joints', joints)
     k = geometry._k
-    y1, y2, y3 = joints[:, 0], joints[:, 1], joints[:, 2]
+    y1, y2, y3 = (np.ascontiguousarray(column) for column in joints.T)
     count = len(joints)
     poses = np.empty((count, 8, 3))
     valid = np.empty((count, 8), dtype=bool)
-    with np.errstate(invalid='ignore'):
-        y = y1 + k.l3
-        e2 = y1 + k.two_l3 - y2
-        root2 = k.l4sq - e2 * e2
-        ok2 = (root2 >= -k.l4sq_eps) & (root2 <= k.knee_sq)
-        root2 = np.sqrt(np.maximum(root2, 0.0))
-        e3 = y - y3
-        root5 = k.l5sq - e3 * e3
-        ok5 = root5 >= -k.l5sq_eps
-        root5 = np.sqrt(np.maximum(root5, 0.0))
-        results = {}
-        for m in (1, -1):
-            for n in (1, -1):
-                z = k.l1 + m * root2
-                dz = z - (k.l1 + n * root5)
-                for q in (1, -1):
-                    results[m, n, q] = (z,) + _beta(k, dz, q)
-    for index, mode in enumerate(AssemblyMode.all()):
-        z, beta, ok = results[mode.m, mode.n, mode.q]
-        poses[:, index, 0] = y
-        poses[:, index, 1] = z
-        poses[:, index, 2] = beta
-        valid[:, index] = ok2 & ok5 & ok
-    poses[~valid] = np.nan
+    by_mode = poses.reshape(count, 2, 2, 2, 3)           # [row, m, n, q, coordinate]
+    valid_by_mode = valid.reshape(count, 2, 2, 2)
+    y = y1 + k.l3                                                                # Eq. (9)
+    by_mode[..., 0] = y[:, None, None, None]
+    e2 = y1 + k.two_l3 - y2
+    root2 = k.l4sq - e2 * e2
+    ok = (root2 >= -k.l4sq_eps) & (root2 <= k.knee_sq)
+    root2 = np.sqrt(np.maximum(root2, 0.0, out=root2), out=root2)
+    e3 = y - y3
+    root5 = k.l5sq - e3 * e3
+    ok &= root5 >= -k.l5sq_eps
+    root5 = np.sqrt(np.maximum(root5, 0.0, out=root5), out=root5)
+    for m_index, m in enumerate((1.0, -1.0)):
+        z = k.l1 + m * root2                                                     # Eq. (10)
+        by_mode[:, m_index, :, :, 1] = z[:, None, None]
+        for n_index, n in enumerate((1.0, -1.0)):
+            dz = z - (k.l1 + n * root5)                                          # Eq. (11)
+            for q_index, q in enumerate((-1.0, 1.0)):
+                beta, ok_beta = _beta(k, dz, q)                                  # Eq. (12)
+                by_mode[:, m_index, n_index, q_index, 2] = beta
+                valid_by_mode[:, m_index, n_index, q_index] = ok & ok_beta
+    np.copyto(poses, np.nan, where=~valid[..., None])
     return poses, valid

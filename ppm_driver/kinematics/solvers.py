@@ -22,8 +22,9 @@ import math
 from typing import TYPE_CHECKING, List, Optional, Tuple
 
 from ppm_driver.kinematics.errors import InvalidInputError, UnreachableError
-from ppm_driver.kinematics.types import (AssemblyMode, ForwardSolution, InverseSolution, Joints,
-                                         Pose, WorkingMode)
+from ppm_driver.kinematics.types import (_make_joints, _make_pose, AssemblyMode,
+                                         ForwardSolution, InverseSolution, Joints, Pose,
+                                         WorkingMode)
 
 if TYPE_CHECKING:  # pragma: no cover
     from ppm_driver.kinematics.geometry import Geometry
@@ -76,8 +77,10 @@ def solve_inverse(geometry: 'Geometry', pose: Pose,
     """Return the slider positions [m] of ``pose`` in working ``mode`` (None: the configured one).
 
     Eqs. (14)-(17). Raises UnreachableError naming the equation without a real root, and
-    InvalidInputError for a non-Pose argument.
+    InvalidInputError for a non-Pose argument (a Pose is finite by construction).
     """
+    if pose.__class__ is not Pose and not isinstance(pose, Pose):
+        raise InvalidInputError(f'solve_inverse needs a Pose, got {pose!r}')
     k = geometry._k
     try:
         if mode is None:
@@ -92,8 +95,7 @@ def solve_inverse(geometry: 'Geometry', pose: Pose,
         z = pose.z
         beta = pose.beta
     except AttributeError:
-        raise InvalidInputError(
-            f'solve_inverse needs a Pose and a WorkingMode, got {pose!r}, {mode!r}') from None
+        raise InvalidInputError(f'solve_inverse needs a WorkingMode, got {mode!r}') from None
     dz = z - k.l1
     root2 = k.l4sq - dz * dz
     if root2 < 0.0 or dz * dz > k.knee_sq:
@@ -115,9 +117,9 @@ def solve_inverse(geometry: 'Geometry', pose: Pose,
         if root5 < -k.l5sq_eps:
             raise UnreachableError(_unreachable_inverse(u, w, v, _reason_leg3(k, dc, w)))
         root5 = 0.0
-    return Joints(y - k.l3,                                                # Eq. (14)
-                  y + k.l3 + u * _sqrt(root2),                             # Eq. (15)
-                  y + v * _sqrt(root5))                                    # Eq. (16)
+    return _make_joints(y - k.l3,                                          # Eq. (14)
+                        y + k.l3 + u * _sqrt(root2),                       # Eq. (15)
+                        y + v * _sqrt(root5))                              # Eq. (16)
 
 
 def _unreachable_inverse(u: int, w: int, v: int, reason: str) -> str:
@@ -153,7 +155,8 @@ def solve_inverse_all(geometry: 'Geometry', pose: Pose) -> List[InverseSolution]
         if reason:
             solutions.append(InverseSolution(mode, None, False, reason))
             continue
-        joints = Joints(y - k.l3, y + k.l3 + mode.u * _sqrt(root2), y + mode.v * _sqrt(root5))
+        joints = _make_joints(y - k.l3, y + k.l3 + mode.u * _sqrt(root2),
+                              y + mode.v * _sqrt(root5))
         solutions.append(InverseSolution(mode, joints, True))
     return solutions
 
@@ -189,8 +192,11 @@ def solve_forward(geometry: 'Geometry', joints: Joints,
     """Return the platform pose of ``joints`` in assembly ``mode`` (None: the configured one).
 
     Eqs. (9)-(12); beta is in (-pi, pi). Raises UnreachableError naming the equation without
-    a real root, and InvalidInputError for a non-Joints argument.
+    a real root, and InvalidInputError for a non-Joints argument (Joints are finite by
+    construction).
     """
+    if joints.__class__ is not Joints and not isinstance(joints, Joints):
+        raise InvalidInputError(f'solve_forward needs Joints, got {joints!r}')
     k = geometry._k
     try:
         if mode is None:
@@ -205,8 +211,7 @@ def solve_forward(geometry: 'Geometry', joints: Joints,
         y2 = joints.y2
         y3 = joints.y3
     except AttributeError:
-        raise InvalidInputError(
-            f'solve_forward needs Joints and an AssemblyMode, got {joints!r}, {mode!r}') from None
+        raise InvalidInputError(f'solve_forward needs an AssemblyMode, got {mode!r}') from None
     y = y1 + k.l3                                                          # Eq. (9)
     e2 = y1 + k.two_l3 - y2
     root2 = k.l4sq - e2 * e2
@@ -232,7 +237,7 @@ def solve_forward(geometry: 'Geometry', joints: Joints,
                                                         _reason_fk_c3f(discriminant, m, n)))
         discriminant = 0.0
     beta = 2.0 * _atan((a_coef + q * _sqrt(discriminant)) / denominator)   # Eq. (12)
-    return Pose(y, z, beta)
+    return _make_pose(y, z, beta)
 
 
 def _unreachable_forward(m: int, n: int, q: int, reason: str) -> str:
@@ -270,7 +275,7 @@ def solve_forward_all(geometry: 'Geometry', joints: Joints) -> List[ForwardSolut
                 mode, None, False, _reason_fk_c3f(discriminant, mode.m, mode.n)))
             continue
         beta = 2.0 * _atan((a_coef + mode.q * _sqrt(discriminant)) / denominator)
-        solutions.append(ForwardSolution(mode, Pose(y, z, beta), True))
+        solutions.append(ForwardSolution(mode, _make_pose(y, z, beta), True))
     return solutions
 
 

@@ -153,6 +153,29 @@ class WorkingMode:
         return {'u': self.u, 'w': self.w, 'v': self.v}
 
 
+def _fast_constructor(cls):
+    """Return ``make(a, b, c)`` building ``cls`` without validation (solver outputs only).
+
+    The solvers' results are finite by construction (square roots of non-negative radicands,
+    atan of a ratio with a non-zero denominator), so they skip __post_init__'s checks; the
+    slot descriptors set the fields of the frozen instance directly.
+    """
+    setters = [cls.__dict__[field.name].__set__ for field in dataclasses.fields(cls)]
+    first, second, third = setters
+    new = object.__new__
+
+    def make(a: float, b: float, c: float):
+        instance = new(cls)
+        first(instance, a)
+        second(instance, b)
+        third(instance, c)
+        return instance
+    return make
+
+
+_make_pose = _fast_constructor(Pose)
+_make_joints = _fast_constructor(Joints)
+
 _ASSEMBLY_MODES = tuple(AssemblyMode(m, n, q)
                         for m, n, q in itertools.product((1, -1), (1, -1), (-1, 1)))
 _WORKING_MODES = tuple(WorkingMode(u, w, v)
