@@ -8,6 +8,7 @@ from ppm_driver.motion.errors import AxisFaultError, InvalidTargetError
 
 
 def test_simulated_axes_follow_setpoints_with_lag():
+    """Actual positions follow the setpoints, lag_cycles late."""
     axes = SimulatedAxes((0.0, 0.1, 0.2), lag_cycles=1)
     assert isinstance(axes, AxisInterface)
     axes.send_setpoints([1.0, 1.1, 1.2])
@@ -18,6 +19,7 @@ def test_simulated_axes_follow_setpoints_with_lag():
 
 
 def test_simulated_axes_refuse_bad_setpoints_and_inject_faults():
+    """Out-of-limit or NaN setpoints and injected faults raise and change nothing."""
     axes = SimulatedAxes(limits=[(-1.0, 1.0)] * 3)
     with pytest.raises(AxisFaultError, match='axis 2'):
         axes.send_setpoints([0.0, 1.5, 0.0])
@@ -32,6 +34,7 @@ def test_simulated_axes_refuse_bad_setpoints_and_inject_faults():
 
 
 def test_simulated_clock_moves_only_forward_when_told():
+    """Simulated time moves only by advance() and sleep_until()."""
     clock = SimulatedClock(1.0)
     assert clock.now() == 1.0
     assert clock.advance(0.5) == 1.5

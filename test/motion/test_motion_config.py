@@ -16,6 +16,7 @@ def _shipped_mapping():
 
 
 def test_shipped_config_loads_with_defaults():
+    """config/motion.yaml loads with a 250 Hz default rate."""
     config = load_motion_config('motion')
     assert config.control_rate == 250.0
     assert config.cycle_time == pytest.approx(0.004)
@@ -25,6 +26,7 @@ def test_shipped_config_loads_with_defaults():
 
 
 def test_millimetre_lengths_scale_but_angles_do_not():
+    """length_unit mm scales lengths by 1e-3 and leaves radians alone."""
     data = _shipped_mapping()
     data['length_unit'] = 'mm'
     data['joint_limits']['max_velocity'] = [2000.0, 2000.0, 2000.0]
@@ -46,6 +48,7 @@ def test_millimetre_lengths_scale_but_angles_do_not():
     (('length_unit',), 'inch', 'length_unit'),
 ])
 def test_bad_values_name_the_key(path, value, key):
+    """Every bad value is refused with its key in the message."""
     data = copy.deepcopy(_shipped_mapping())
     node = data
     for part in path[:-1]:
@@ -56,6 +59,7 @@ def test_bad_values_name_the_key(path, value, key):
 
 
 def test_missing_and_unknown_keys_are_refused():
+    """Missing and misspelt keys are refused by name."""
     data = _shipped_mapping()
     del data['joint_limits']['max_jerk']
     with pytest.raises(MotionConfigError, match='joint_limits.max_jerk'):
@@ -67,11 +71,13 @@ def test_missing_and_unknown_keys_are_refused():
 
 
 def test_unknown_name_is_a_config_error():
+    """An unknown config name is a MotionConfigError naming it."""
     with pytest.raises(MotionConfigError, match='no_such_motion_config'):
         load_motion_config('no_such_motion_config')
 
 
 def test_time_scaling_scales_each_derivative_by_its_power():
+    """Time scaling s gives v*s, a*s^2, j*s^3."""
     limits = Limits((2.0, 2.0, 2.0), (10.0, 10.0, 10.0), (100.0, 100.0, 100.0))
     scaled = limits.time_scaled(0.5)
     assert scaled.max_velocity == pytest.approx((1.0,) * 3)
@@ -81,6 +87,7 @@ def test_time_scaling_scales_each_derivative_by_its_power():
 
 @pytest.mark.parametrize('value', [0.0, -0.1, 1.01, float('nan'), True, '0.5'])
 def test_speed_scaling_outside_zero_one_is_refused(value):
+    """Speed scaling outside (0, 1] (or not a number) is refused."""
     with pytest.raises(InvalidTargetError):
         check_speed_scaling(value)
     assert check_speed_scaling(0.25) == 0.25

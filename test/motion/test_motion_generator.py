@@ -23,6 +23,7 @@ def _run(generator):
 
 @pytest.mark.parametrize('cycle', [0.004, 0.002, 0.001, 1.0 / 300.0])
 def test_update_stream_equals_offline_samples_and_ends_on_the_target(cycle):
+    """Cycle-by-cycle update() equals the offline samples and ends on the target."""
     rng = np.random.default_rng(7)
     generator = JerkLimitedGenerator(cycle)
     for _ in range(20):
@@ -40,6 +41,7 @@ def test_update_stream_equals_offline_samples_and_ends_on_the_target(cycle):
 
 
 def test_axes_are_time_synchronised_and_within_limits():
+    """All moving axes arrive together, within every limit."""
     generator = JerkLimitedGenerator(CYCLE)
     generator.set_position_target(MotionState.at_rest([0, 0, 0]), [0.8, -0.1, 0.05], LIMITS)
     states = _run(generator)
@@ -55,6 +57,7 @@ def test_axes_are_time_synchronised_and_within_limits():
 
 
 def test_stop_from_motion_reaches_rest_within_limits():
+    """The velocity-interface stop reaches rest within the limits."""
     generator = JerkLimitedGenerator(CYCLE)
     start = MotionState(np.zeros(3), np.array([0.9, -0.4, 1.5]), np.array([3.0, 0.0, -6.0]),
                         np.zeros(3))
@@ -66,6 +69,7 @@ def test_stop_from_motion_reaches_rest_within_limits():
 
 
 def test_invalid_input_is_reported_by_result_name():
+    """Input Ruckig refuses raises RuckigError named ErrorInvalidInput."""
     generator = JerkLimitedGenerator(CYCLE)
     generator.set_position_target(MotionState.at_rest([0, 0, 0]), [0.1, 0.1, 0.1], LIMITS,
                                   target_velocity=[5.0, 0.0, 0.0])
@@ -77,6 +81,7 @@ def test_invalid_input_is_reported_by_result_name():
 
 
 def test_minimum_duration_stretches_the_move():
+    """minimum_duration stretches a short move to that duration."""
     generator = JerkLimitedGenerator(CYCLE)
     generator.set_position_target(MotionState.at_rest([0, 0, 0]), [0.01, 0, 0], LIMITS,
                                   minimum_duration=1.0)

@@ -19,16 +19,19 @@ SORTING = ['chute_left', 'pick', 'chute_right', 'pick']
 
 @pytest.fixture(scope='module')
 def sorting():
+    """Return the sorting cell geometry."""
     return load_geometry('sorting_cell')
 
 
 @pytest.fixture(scope='module')
 def paper():
+    """Return the paper example geometry."""
     return load_geometry('paper_example')
 
 
 @pytest.mark.parametrize('space', ['joint', 'cartesian'])
 def test_sorting_cycle_plans_and_ends_on_each_named_pose(sorting, space):
+    """The sorting cycle plans in both spaces and chains at rest on each named pose."""
     planner = Planner(sorting, config())
     plan = planner.plan(joints_of(sorting, 'pick'), SORTING, space)
     assert plan.ok, plan.report.reason
@@ -46,6 +49,7 @@ def test_sorting_cycle_plans_and_ends_on_each_named_pose(sorting, space):
 
 
 def test_cartesian_motion_moves_the_platform_on_a_straight_line(paper):
+    """A Cartesian segment moves the platform on a straight line, monotonically."""
     planner = Planner(paper, config())
     start, goal = paper.named_poses['pick'], paper.named_poses['home']
     plan = planner.plan(solve_inverse(paper, start), [goal], MotionSpace.CARTESIAN)
@@ -59,6 +63,7 @@ def test_cartesian_motion_moves_the_platform_on_a_straight_line(paper):
 
 
 def test_cartesian_segment_is_slowed_down_until_the_sliders_keep_their_limits(sorting):
+    """Cartesian motion is slowed down so that the sliders keep their limits."""
     motion = config()
     plan = Planner(sorting, motion).plan(joints_of(sorting, 'pick'), ['chute_left'],
                                          'cartesian')
@@ -80,6 +85,7 @@ def test_cartesian_segment_is_slowed_down_until_the_sliders_keep_their_limits(so
 
 
 def test_warn_band_slows_down_or_rejects_as_configured(sorting):
+    """Inside a warning band the plan slows down, or is rejected if so configured."""
     motion = config()
     joint_plan = Planner(sorting, motion).plan(joints_of(sorting, 'pick'), ['chute_left'])
     # pick -> chute_left passes theta < 0.21 rad (warn) but > 0.2 rad (reject).
@@ -96,6 +102,7 @@ def test_warn_band_slows_down_or_rejects_as_configured(sorting):
 
 
 def test_joint_motion_in_the_warn_band_keeps_the_platform_within_task_limits(sorting):
+    """Joint motion in a warning band is slowed to keep the platform speed limits."""
     motion = config()
     slow_task = dataclasses.replace(motion.task_limits, max_velocity=(2.0, 2.0, 1.0))
     planner = Planner(sorting, dataclasses.replace(motion, task_limits=slow_task))
@@ -108,6 +115,7 @@ def test_joint_motion_in_the_warn_band_keeps_the_platform_within_task_limits(sor
 
 
 def test_cartesian_move_through_the_efc3_alignment_is_rejected():
+    """A Cartesian tilt through theta = 0 (E, F, C3 aligned) is rejected."""
     geometry = lower_loop_geometry()
     start = geometry.named_poses['pick']              # beta = -0.45, theta = 0.45 rad
     target = Pose(start.y, start.z, -0.72)            # theta = 0.35 rad, on the far side
@@ -129,6 +137,7 @@ def test_cartesian_move_through_the_efc3_alignment_is_rejected():
 
 
 def test_joint_move_taking_leg_b2c2_past_the_workspace_boundary_is_rejected(paper):
+    """A joint move that takes leg B2C2 beyond its reach is rejected."""
     start = joints_of(paper, 'pick')
     # |y1 + 2 l3 - y2| grows past l4: Eq. (10) has no real root at the end of this move.
     target = Joints(start[0], start[0] + 2 * paper.l3 + paper.l4 + 0.05, start[2])
@@ -140,6 +149,7 @@ def test_joint_move_taking_leg_b2c2_past_the_workspace_boundary_is_rejected(pape
 
 
 def test_joint_move_into_the_other_working_mode_is_rejected(paper):
+    """A joint move into working mode u = -1 is rejected, also by the mode check alone."""
     start = joints_of(paper, 'pick')
     # Table 2 #8: the same pose in working mode u = -1 (y2 = -152.5 mm). On the way leg
     # B2C2 passes the vertical (serial singularity g22 = 0).
@@ -159,6 +169,7 @@ def test_joint_move_into_the_other_working_mode_is_rejected(paper):
 
 
 def test_cartesian_move_that_needs_another_assembly_mode_is_rejected(sorting):
+    """A Cartesian move that needs loop II in its lower branch is rejected."""
     # -45 deg is the paper's right chute; in this geometry it needs C3 below B3 (n = -1).
     target = Pose(0.0, 0.5, -np.pi / 4)
     plan = Planner(sorting, config()).plan(joints_of(sorting, 'pick'), [target], 'cartesian')
@@ -170,6 +181,7 @@ def test_cartesian_move_that_needs_another_assembly_mode_is_rejected(sorting):
 
 
 def test_joint_position_limits_are_guarded(paper):
+    """A joint move past a stroke end is rejected naming the slider."""
     start = joints_of(paper, 'pick')
     narrow = dataclasses.replace(paper, joint_limits=((-0.30, 0.30), (-0.8, 0.8), (-0.8, 0.8)))
     target = Joints(start[0] + 0.06, start[1] + 0.06, start[2] + 0.06)  # y1 stays inside
@@ -183,6 +195,7 @@ def test_joint_position_limits_are_guarded(paper):
 
 
 def test_speed_scaling_is_time_scaling(sorting):
+    """Half speed scaling doubles the duration and halves the velocity limits."""
     planner = Planner(sorting, config())
     full = planner.plan(joints_of(sorting, 'pick'), ['chute_right'], 'joint')
     half = planner.plan(joints_of(sorting, 'pick'), ['chute_right'], 'joint', speed_scaling=0.5)
@@ -192,6 +205,7 @@ def test_speed_scaling_is_time_scaling(sorting):
 
 
 def test_waypoint_velocity_and_time_from_start_are_honoured(paper):
+    """Waypoint velocities carry over and time_from_start stretches a segment."""
     planner = Planner(paper, config())
     start = joints_of(paper, 'pick')
     middle = Joints(start[0] + 0.02, start[1] + 0.02, start[2] + 0.02)
@@ -215,11 +229,13 @@ def test_waypoint_velocity_and_time_from_start_are_honoured(paper):
     ([42], 'joint', 'Joints, Pose or a pose name'),
 ])
 def test_bad_targets_are_refused_clearly(sorting, waypoints, space, message):
+    """Malformed or unreachable targets raise InvalidTargetError with a clear message."""
     with pytest.raises(InvalidTargetError, match=message):
         Planner(sorting, config()).plan(joints_of(sorting, 'pick'), waypoints, space)
 
 
 def test_ruckig_refusal_is_reported_by_result_name(sorting):
+    """A waypoint velocity beyond the limits is Ruckig ErrorInvalidInput."""
     too_fast = Waypoint('chute_left', velocity=(50.0, 0.0, 0.0))
     with pytest.raises(RuckigError) as caught:
         Planner(sorting, config()).plan(joints_of(sorting, 'pick'), [too_fast])

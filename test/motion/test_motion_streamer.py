@@ -96,7 +96,7 @@ def test_feedback_reports_progress_and_time_remaining(sorting):
 
 
 def _assert_at_rest(rig):
-    """The last setpoints come to rest: the last cycle's mean velocity is of order j dt^2."""
+    """Assert the setpoints came to rest (last mean velocity of order j dt^2)."""
     velocity, _, _ = rates(rig.history, rig.config.cycle_time)
     bound = max(rig.config.joint_limits.max_jerk) * rig.config.cycle_time ** 2
     assert np.all(np.abs(velocity[-1]) <= bound)
@@ -354,7 +354,7 @@ def test_step_follows_the_clock(sorting):
 
 
 def test_runner_thread_streams_on_a_simulated_clock(sorting):
-    """StreamerRunner loops step() on its clock until shut down (simulated time)."""
+    """The runner thread loops step() on its clock until shut down (simulated time)."""
     rig = Rig(sorting)
     runner = StreamerRunner(rig.streamer, rig.clock).start()
     try:

@@ -7,6 +7,7 @@ from ppm_driver.motion.trapezoid import sample_trapezoids, trapezoid_duration
 
 
 def test_trapezoid_and_triangle_durations():
+    """Trapezoid and triangle durations match the closed forms."""
     # Reaches 1 m/s after 0.5 s and 0.25 m: 1 m takes 0.5 + 0.75 / 1 + 0.5 = 1.5 s.
     assert trapezoid_duration(1.0, 1.0, 2.0) == pytest.approx(1.5)
     # 0.2 m never reaches 1 m/s: 2 * sqrt(0.2 / 2).
@@ -15,6 +16,7 @@ def test_trapezoid_and_triangle_durations():
 
 
 def test_sampled_trapezoids_respect_velocity_and_end_unsynchronised():
+    """Sampled trapezoids keep the velocity limit and end at different times."""
     dt = 0.001
     times, positions = sample_trapezoids([0, 0, 0], [1.0, -0.2, 0.0], [1.0, 1.0, 1.0],
                                          [2.0, 2.0, 2.0], dt)
