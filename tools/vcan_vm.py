@@ -20,9 +20,12 @@ Subcommands::
 Environment: ``PPM_VCAN_CACHE`` overrides the cache directory (default ``.cache/vcan_vm`` in the
 repository), ``PPM_VCAN_DISABLE_QEMU=1`` / ``PPM_VCAN_DISABLE_NATIVE=1`` rule a mode out.
 
-Inside the guest the host's ``/`` is mounted read-only; ``/tmp``, ``/run`` and ``/dev/shm`` are
-guest-private tmpfs; the environment's ``shared_dir`` is writable and visible at the same path
-on the host and in the guest.
+Inside the guest the host's ``/`` is mounted read-only; ``/tmp`` shows the host's /tmp with a
+guest-private writable layer (overlayfs over tmpfs); ``/run`` and ``/dev/shm`` are guest tmpfs;
+the environment's ``shared_dir`` is writable and visible at the same path on the host and in
+the guest. The guest has one vCPU (a second one made everything slower on the 2 shared host
+cores), 1 GiB and no network device. It boots in about 10 s on an idle host (20-28 s with the
+cores busy); a venv python that imports python-can takes 5-10 s there, several times the host.
 """
 
 import argparse
@@ -65,13 +68,15 @@ GUEST_MODULES = ('virtio_ring', 'virtio', 'virtio_pci', '9pnet_virtio', '9p', 'o
 GUEST_MEMORY_MIB = 1024
 GUEST_CPUS = 1
 QEMU_CPU_MODEL = 'max'
-# Page-table isolation and the other mitigations flush QEMU's software TLB on every syscall.
+# Speculation mitigations only cost time in an emulated guest (they shortened the boot here).
 GUEST_KERNEL_TUNING = ('mitigations=off', 'tsc=reliable')
 NINEP_MSIZE_BYTES = 262144
 BOOT_TIMEOUT_S = 180.0           # TCG boot is ~10 s alone; the 2 host cores are shared
 RESULT_GRACE_S = 30.0            # host waits this long past a job's own timeout
 POLL_INTERVAL_S = 0.02
 QEMU_STOP_TIMEOUT_S = 5.0
+IP_COMMAND_TIMEOUT_S = 10.0      # modprobe / ip link on the host (native mode)
+APT_TIMEOUT_S = 600.0            # apt-cache, apt-get update/download, dpkg -x
 CONSOLE_TAIL_CHARS = 3000
 
 JOBS_SUBDIR = '.jobs'
@@ -205,7 +210,8 @@ def native_vcan_status(create: bool) -> tuple[bool, str]:
                         ['ip', 'link', 'add', 'dev', CHANNEL, 'type', 'vcan']]
     for command in commands:
         try:
-            done = subprocess.run(command, capture_output=True, text=True, timeout=10.0)
+            done = subprocess.run(command, capture_output=True, text=True,
+                                  timeout=IP_COMMAND_TIMEOUT_S)
         except (OSError, subprocess.TimeoutExpired) as error:
             return False, f'cannot create {CHANNEL}: {" ".join(command)}: {error}'
         if done.returncode != 0:
@@ -233,7 +239,8 @@ class NativeVcan:
         """Remove the shared directory, and vcan0 if this object created it."""
         shutil.rmtree(self.shared_dir, ignore_errors=True)
         if self._created:
-            subprocess.run(['ip', 'link', 'delete', CHANNEL], capture_output=True, timeout=10.0)
+            subprocess.run(['ip', 'link', 'delete', CHANNEL], capture_output=True,
+                           timeout=IP_COMMAND_TIMEOUT_S)
             self._created = False
 
     def __enter__(self) -> 'NativeVcan':
@@ -275,7 +282,7 @@ def resolve_kernel_package() -> str:
     """Return the exact name of Debian's current amd64 kernel image package."""
     try:
         done = subprocess.run(['apt-cache', 'depends', KERNEL_META_PACKAGE],
-                              capture_output=True, text=True, timeout=60.0)
+                              capture_output=True, text=True, timeout=APT_TIMEOUT_S)
     except (OSError, subprocess.TimeoutExpired) as error:
         raise PrepareError(f'apt-cache depends {KERNEL_META_PACKAGE}: {error}') from error
     for line in done.stdout.splitlines():
@@ -290,7 +297,7 @@ def _apt_download(package: str, directory: Path) -> Path:
     command = ['apt-get', '-q', '-o', 'APT::Sandbox::User=root', 'download', package]
     try:
         done = subprocess.run(command, cwd=directory, capture_output=True, text=True,
-                              timeout=600.0)
+                              timeout=APT_TIMEOUT_S)
     except (OSError, subprocess.TimeoutExpired) as error:
         raise PrepareError(f'{" ".join(command)}: {error}') from error
     debs = sorted(directory.glob(f'{package}_*.deb'))
@@ -303,7 +310,7 @@ def _apt_download(package: str, directory: Path) -> Path:
 def _dpkg_extract(deb: Path, directory: Path) -> None:
     try:
         done = subprocess.run(['dpkg', '-x', str(deb), str(directory)], capture_output=True,
-                              text=True, timeout=600.0)
+                              text=True, timeout=APT_TIMEOUT_S)
     except (OSError, subprocess.TimeoutExpired) as error:
         raise PrepareError(f'dpkg -x {deb.name}: {error}') from error
     if done.returncode != 0:
@@ -388,12 +395,12 @@ def module_load_order(modules_dir: Path, targets: Iterable[str]) -> list[Path]:
     return order
 
 
-def _cpio_entry(name: str, mode: int, data: bytes = b'', rdev: tuple[int, int] = (0, 0),
-                inode: int = 0) -> bytes:
+def _cpio_entry(inode: int, name: str, mode: int, data: bytes = b'',
+                rdev: tuple[int, int] = (0, 0)) -> bytes:
+    """One member of a newc ("070701") cpio archive, owned by root."""
     encoded = name.encode() + b'\0'
     fields = (inode, mode, 0, 0, 1, 0, len(data), 0, 0, rdev[0], rdev[1], len(encoded), 0)
-    header = b'070701' + b''.join(b'%08x' % field for field in fields)
-    entry = header + encoded
+    entry = b'070701' + b''.join(b'%08x' % field for field in fields) + encoded
     entry += b'\0' * (-len(entry) % 4)
     return entry + data + b'\0' * (-len(data) % 4)
 
@@ -402,17 +409,16 @@ def build_initramfs(busybox: Path, modules: list[Path], target: Path) -> None:
     """Write a gzip'd newc cpio archive with busybox, the modules and the guest's /init."""
     init = INIT_TEMPLATE.replace('@MODULES@', ' '.join(module.name for module in modules))
     init = init.replace('@MSIZE@', str(NINEP_MSIZE_BYTES))
-    directories = ('bin', 'dev', 'lib', 'lib/modules', 'proc', 'sys', 'host', 'overlay')
-    entries = [_cpio_entry(name, stat.S_IFDIR | 0o755) for name in directories]
-    entries.append(_cpio_entry('dev/console', stat.S_IFCHR | 0o600, rdev=(5, 1)))
-    entries.append(_cpio_entry('bin/busybox', stat.S_IFREG | 0o755, busybox.read_bytes()))
-    entries.append(_cpio_entry('init', stat.S_IFREG | 0o755, init.encode()))
-    for module in modules:
-        entries.append(_cpio_entry(f'lib/modules/{module.name}', stat.S_IFREG | 0o644,
-                                   module.read_bytes()))
-    entries = [entry[:6] + b'%08x' % (number + 1) + entry[14:]
-               for number, entry in enumerate(entries)]  # distinct inode numbers
-    entries.append(_cpio_entry('TRAILER!!!', 0))
+    members = [(name, stat.S_IFDIR | 0o755, b'') for name in
+               ('bin', 'dev', 'lib', 'lib/modules', 'proc', 'sys', 'host', 'overlay')]
+    members += [('bin/busybox', stat.S_IFREG | 0o755, busybox.read_bytes()),
+                ('init', stat.S_IFREG | 0o755, init.encode())]
+    members += [(f'lib/modules/{module.name}', stat.S_IFREG | 0o644, module.read_bytes())
+                for module in modules]
+    entries = [_cpio_entry(inode, *member) for inode, member in enumerate(members, start=1)]
+    entries.append(_cpio_entry(len(members) + 1, 'dev/console', stat.S_IFCHR | 0o600,
+                               rdev=(5, 1)))  # the kernel opens it for init's stdio
+    entries.append(_cpio_entry(0, 'TRAILER!!!', 0))
     partial = target.with_suffix('.partial')
     with gzip.open(partial, 'wb', compresslevel=6) as archive:
         archive.write(b''.join(entries))
@@ -448,7 +454,7 @@ def _fetch_packages(work_dir: Path, log: Callable[[str], None]) -> tuple[str, Pa
     except PrepareError as error:
         log(f'{error}\nrunning apt-get update (package lists stale or missing)')
         done = subprocess.run(['apt-get', '-q', 'update'], capture_output=True, text=True,
-                              timeout=600.0)
+                              timeout=APT_TIMEOUT_S)
         if done.returncode != 0:
             raise PrepareError(f'apt-get update failed: {done.stderr.strip()}') from error
     return fetch()
@@ -530,11 +536,11 @@ class QemuGuest:
         self._job_numbers = itertools.count(1)
         self._lock = threading.Lock()
         self._process: Optional[subprocess.Popen] = None
-        for path in (self.shared_dir, Path(sys.executable), Path(__file__).resolve()):
-            if any(character.isspace() or character == '"' for character in str(path)):
-                raise GuestError(f'path unusable on the kernel command line: {path}')
         atexit.register(self.close)
         try:
+            for path in (self.shared_dir, Path(sys.executable), Path(__file__).resolve()):
+                if any(character.isspace() or character == '"' for character in str(path)):
+                    raise GuestError(f'path unusable on the kernel command line: {path}')
             self._boot(directory, boot_timeout)
         except BaseException:
             self.close()
