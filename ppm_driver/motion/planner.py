@@ -21,8 +21,8 @@ The scale is uniform over a segment; a segment is slowed down as a whole.
 A plan that starts while moving (preemption) first tries to go straight to the new target;
 if that fails a guard it tries again with a jerk-limited stop of the sliders first (Ruckig's
 velocity interface in joint space, which keeps the drive limits by construction), then the
-move from rest. Either way the plan starts from the
-current position, velocity and acceleration.
+move from rest. Either way the plan starts from the current position, velocity and
+acceleration.
 """
 
 import dataclasses
@@ -123,7 +123,8 @@ class Plan:
         """Return the segment executing control cycle ``cycle`` and its state there.
 
         Cycle 1 is the first setpoint; the state is in the segment's space, its jerk from
-        differences of the acceleration. Raises :class:`InvalidTargetError` if ``cycle`` is not inside the plan.
+        differences of the acceleration. Raises :class:`InvalidTargetError` if ``cycle`` is
+        not inside the plan.
         """
         dt = self.cycle_time
         for segment in self.segments:

@@ -5,8 +5,9 @@
 :class:`StreamerRunner` thread (real clock) or a test loop (:class:`~ppm_driver.motion.clock
 .SimulatedClock`) can drive it. Commands (:meth:`~TrajectoryStreamer.start`, ``stop``,
 ``pause``, ...) may come from other threads; they take the same lock as a cycle. A command that
-plans (start, preempt, resume, speed scaling) holds the lock while it plans, which can delay the
-cycle after it by the planning time (see bench/bench_motion.py).
+plans (start, preempt, resume, speed scaling) holds the lock while it plans, which delays the
+next cycle by the planning time (see bench/bench_motion.py), except a preemption with
+``lookahead_cycles`` > 0, which plans outside the lock.
 
 One cycle while moving: Ruckig ``update`` -> the other space (IK of the working mode or FK of
 the assembly mode) -> :class:`~ppm_driver.motion.guards.CycleGuard` and the path tolerance ->
@@ -117,7 +118,6 @@ class _Goal:
     space: MotionSpace
     plan: Plan
     segment_index: int = 0
-    plan_time: float = 0.0      # time executed in the current plan [s]
     plan_cycles: int = 0        # cycles executed in the current plan
     plan_history: Optional[np.ndarray] = None  # the 3 setpoints before the plan [m]
     goal_time: float = 0.0      # time executed since the goal started [s]
@@ -241,7 +241,7 @@ class TrajectoryStreamer:
         with self._lock:
             plan = self._plan_from_here(points, space, scaling)
             self._drop_pending(ResultCode.PREEMPTED, 'replaced before it started')
-            self._replace_goal()
+            self._replace_goal(self._next_goal_id)
             goal = self._new_goal(points, space, plan)
             self._speed_scaling = scaling
             self._begin_plan(goal)
@@ -252,16 +252,16 @@ class TrajectoryStreamer:
         self._next_goal_id += 1
         return goal
 
-    def _replace_goal(self) -> None:
-        """End the running goal (if any) because another one takes over."""
+    def _replace_goal(self, new_id: int) -> None:
+        """End the running goal (if any) because goal ``new_id`` takes over."""
         old = self._goal
         if old is None:
             self._joints = None  # the new goal starts from rest at the measured position
             return
         code = old.stop_code if old.stop_code not in (None, ResultCode.CANCELED) \
             else ResultCode.PREEMPTED
-        self._finish(code, f'goal {old.goal_id} replaced by goal {self._next_goal_id}',
-                     old.stop_error, keep_state=True)
+        self._finish(code, f'goal {old.goal_id} replaced by goal {new_id}', old.stop_error,
+                     keep_state=True)
 
     def _look_ahead(self, cycles: int):
         """Return (goal, switch cycle, planned state, its space, joint history) or None."""
@@ -283,7 +283,7 @@ class TrajectoryStreamer:
 
     def _install_pending(self) -> None:
         pending, self._pending = self._pending, None
-        self._replace_goal()
+        self._replace_goal(pending.goal.goal_id)
         self._speed_scaling = pending.speed_scaling
         self._begin_plan(pending.goal)
 
@@ -367,7 +367,11 @@ class TrajectoryStreamer:
             self.stats.cycles += 1
             if self._goal is None or self._state is StreamerState.PAUSED:
                 return None
-            actual = np.asarray(self.axes.actual_positions(), dtype=float)
+            try:
+                actual = np.asarray(self.axes.actual_positions(), dtype=float)
+            except Exception as error:  # drive faults pass through unchanged (see errors.py)
+                self._finish(ResultCode.AXIS_FAULT, f'axes gave no position: {error}', error)
+                raise
             if self._state is StreamerState.SETTLING:
                 return self._settle(actual)
             return self._move(actual)
@@ -406,7 +410,6 @@ class TrajectoryStreamer:
             return None
         self._send(check.joints)
         self._motion = state
-        goal.plan_time += self._dt
         goal.plan_cycles += 1
         goal.goal_time += self._dt
         feedback = self._publish(actual, check)
@@ -519,7 +522,6 @@ class TrajectoryStreamer:
         goal.waypoints = rest
         goal.plan = plan
         goal.segment_index = 0
-        goal.plan_time = 0.0
         goal.plan_cycles = 0
         self._begin_plan(goal)
 
@@ -569,7 +571,8 @@ class TrajectoryStreamer:
     def _publish(self, actual: np.ndarray, check) -> Feedback:
         goal = self._goal
         total = goal.plan.duration
-        remaining = max(0.0, total - goal.plan_time)
+        executed = goal.plan_cycles * self._dt
+        remaining = max(0.0, total - executed)
         if self._state in (StreamerState.STOPPING, StreamerState.PAUSING):
             remaining = max(0.0, self._generator.duration - self._generator.time)
         desired = self._joints
@@ -577,7 +580,7 @@ class TrajectoryStreamer:
         feedback = Feedback(
             goal_id=goal.goal_id, state=self._state, cycle=self.stats.cycles,
             time_from_start=goal.goal_time, time_remaining=remaining,
-            progress=1.0 if total <= 0.0 else min(1.0, goal.plan_time / total),
+            progress=1.0 if total <= 0.0 else min(1.0, executed / total),
             waypoint_index=goal.plan.segments[min(goal.segment_index,
                                                   len(goal.plan.segments) - 1)].waypoint_index,
             desired_joints=tuple(map(float, desired)), actual_joints=tuple(map(float, actual)),

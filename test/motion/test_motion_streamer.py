@@ -240,6 +240,21 @@ def test_axis_fault_passes_through_and_ends_the_goal(sorting):
     assert rig.streamer.state is StreamerState.IDLE
 
 
+def test_position_read_fault_passes_through_too(sorting):
+    """An exception from actual_positions() also ends the goal as AXIS_FAULT, unchanged."""
+    rig = Rig(sorting)
+    rig.streamer.start(['chute_left'])
+    rig.cycles(3)
+
+    def lost():
+        raise AxisFaultError('heartbeat lost')
+    rig.axes.actual_positions = lost
+    with pytest.raises(AxisFaultError, match='heartbeat'):
+        rig.cycles(1)
+    assert rig.results[-1].code is ResultCode.AXIS_FAULT
+    assert rig.streamer.active_goal_id is None
+
+
 class FailingAfter:
     """Wraps the streamer's generator and makes update() fail after some calls."""
 
