@@ -12,8 +12,7 @@ from typing import TYPE_CHECKING, Dict, Tuple
 import numpy as np
 
 from ppm_driver.kinematics.errors import InvalidInputError
-from ppm_driver.kinematics.types import (ANGLE_FIELDS, Joints, MARGIN_FIELDS, Pose,
-                                         SingularityMargins, SingularityReport,
+from ppm_driver.kinematics.types import (Joints, Pose, SingularityMargins, SingularityReport,
                                          SingularityThresholds)
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -195,10 +194,3 @@ def classify_batch(margins: Dict[str, np.ndarray],
         level[~(margin >= reject)] = 2
         ratio = np.minimum(ratio, margin / reject)
     return level, ratio
-
-
-def threshold_unit(name: str) -> str:
-    """Return ``'rad'`` for angle fields and ``'m'`` for length fields."""
-    if name not in MARGIN_FIELDS:
-        raise InvalidInputError(f'unknown singularity margin {name!r}')
-    return 'rad' if name in ANGLE_FIELDS else 'm'
