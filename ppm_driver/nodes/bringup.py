@@ -43,6 +43,13 @@ EXECUTOR_THREADS = 8
 #: Python's thread switch interval in bringup [s] (default 5 ms): the SYNC, CAN and streaming
 #: threads must not wait several milliseconds for the interpreter lock.
 SWITCH_INTERVAL = 0.0005
+#: SYNC and streaming rate with --sim [Hz]: half the cell's 500 Hz, since the fake drives' CAN
+#: traffic shares this process's interpreter.
+SIM_RATE = 250.0
+#: Following error window of the fake drives with --sim [m]: the master compares its newest
+#: setpoint with the last position it received, which on a loaded machine is several cycles
+#: old when the fake drives' thread waits for the interpreter (servo_sim.yaml has 5 mm).
+SIM_FOLLOWING_ERROR = 0.02
 #: Default speed scaling with --sim: the fake drives share this process's interpreter with the
 #: CAN traffic of three CiA 402 drives at the SYNC rate; on a loaded machine they fall behind
 #: full-speed setpoints (following error), at half speed they keep up.
@@ -89,8 +96,12 @@ def node_overrides(options: argparse.Namespace) -> Dict[str, List[Parameter]]:
         servo += [Parameter('servo_config', value='servo_sim'),
                   Parameter('bus.interface', value='virtual'),
                   Parameter('bus.channel', value=f'ppm_sim_{options.namespace}'),
-                  Parameter('sim.enabled', value=True)]
+                  Parameter('sim.enabled', value=True),
+                  Parameter('rates.sync_hz', value=SIM_RATE),
+                  Parameter('drives.following_error_limit', value=SIM_FOLLOWING_ERROR)]
     streamer: List[Parameter] = list(geometry)
+    if options.sim:
+        streamer.append(Parameter('rates.stream_hz', value=SIM_RATE))
     scaling = options.speed_scaling
     if scaling is None and options.sim:
         scaling = SIM_SPEED_SCALING

@@ -55,6 +55,12 @@ PARAMETERS = (
     ParamSpec('drives.node_ids', [1, 2, 3],
               'CANopen node IDs of the drives of sliders y1, y2, y3 (1..127, distinct).',
               value_range=(1, 127), length=3),
+    ParamSpec('drives.following_error_limit', 0.0,
+              'Following error window [m] of every drive (0x6065, and the master\'s own check); '
+              '0: as in servo_config.', value_range=(0.0, 1.0)),
+    ParamSpec('rates.sync_hz', 0.0,
+              'SYNC rate [Hz] of the bus (cyclic synchronous position: one setpoint per SYNC); '
+              '0: 1 / cycle_time of servo_config.', value_range=(0.0, 4000.0)),
     STATE_RATE,
     ParamSpec('autostart', False,
               'Configure and activate (enable) the drives at start instead of waiting for a '
@@ -73,12 +79,15 @@ def servo_config_from_parameters(values: dict) -> 'servo.ServoConfig':
     node_ids = values['drives.node_ids']
     if len(set(node_ids)) != len(node_ids):
         raise ParameterError(f"parameter 'drives.node_ids': IDs must differ, got {node_ids}")
-    axes = tuple(dataclasses.replace(axis, node_id=int(node_id))
+    window = values['drives.following_error_limit'] or None
+    axes = tuple(dataclasses.replace(axis, node_id=int(node_id),
+                                     following_error_limit=window or axis.following_error_limit)
                  for axis, node_id in zip(config.axes, node_ids))
-    config = dataclasses.replace(
+    sync_rate = values['rates.sync_hz']
+    return dataclasses.replace(
         config.with_bus(values['bus.interface'] or None, values['bus.channel'] or None),
-        axes=axes, bitrate=values['bus.bitrate'] or config.bitrate)
-    return config
+        axes=axes, bitrate=values['bus.bitrate'] or config.bitrate,
+        cycle_time=1.0 / sync_rate if sync_rate else config.cycle_time)
 
 
 class ServoInterfaceNode(LifecycleNode):

@@ -200,9 +200,9 @@ def ros_executor():
     thread.join(5.0)
 
 
-@pytest.fixture(scope='session')
+@pytest.fixture(scope='module')
 def start_node_process(tmp_path_factory):
-    """Return a function starting a node module as a subprocess; stops all of them at the end."""
+    """Return a function starting a node module as a subprocess; stops them after the module."""
     started: List[NodeProcess] = []
 
     def start(module: str, *args: str) -> NodeProcess:
@@ -216,9 +216,9 @@ def start_node_process(tmp_path_factory):
         process.stop()
 
 
-@pytest.fixture(scope='session')
+@pytest.fixture(scope='module')
 def make_supervisor(ros_executor):
-    """Return a function making a Supervisor in a namespace; closes them at the end."""
+    """Return a function making a Supervisor in a namespace; closes them after the module."""
     made: List[Supervisor] = []
 
     def make(namespace: str) -> Supervisor:
@@ -229,3 +229,16 @@ def make_supervisor(ros_executor):
     yield make
     for supervisor in made:
         supervisor.close()
+
+
+@pytest.fixture(scope='module')
+def start_bringup(start_node_process):
+    """Return a function starting ``bringup --sim --no-demo-cycle ARGS``, drives enabled."""
+    def start(*args: str) -> NodeProcess:
+        process = start_node_process('bringup', '--sim', '--no-demo-cycle', *args)
+        if not process.wait_for_log('bringup ready', STARTUP_TIMEOUT):
+            pytest.fail(f'bringup did not come up:\n{process.log()[-3000:]}')
+        if 'drives enabled' not in process.log():
+            pytest.fail(f'bringup drives not enabled:\n{process.log()[-3000:]}')
+        return process
+    return start

@@ -1,0 +1,159 @@
+"""In-process tests of the node helpers: parameters, parameter files, message conversions."""
+
+import math
+import pathlib
+from types import SimpleNamespace
+
+import pytest
+import rclpy
+from builtin_interfaces.msg import Duration
+from rclpy.parameter import Parameter
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ppm_driver import kinematics, servo
+from ppm_driver.nodes import bringup, trajectory_streamer_node
+from ppm_driver.nodes._convert import quaternion_about_y
+from ppm_driver.nodes._drives import drive_states_from_status
+from ppm_driver.nodes._params import (NODE_OPTIONS, ParamSpec, check_parameter_file,
+                                      declare_parameters, parameter_file_names,
+                                      shipped_parameter_file)
+from ppm_driver.nodes.errors import ParameterError
+
+RATE = ParamSpec('rates.state_hz', 50.0, 'rate [Hz]', value_range=(1.0, 1000.0))
+IDS = ParamSpec('drives.node_ids', [1, 2, 3], 'node IDs', value_range=(1, 127), length=3)
+NAME = ParamSpec('kind', 'a', 'a kind', choices=('a', 'b'))
+
+
+@pytest.fixture
+def make_node(ros_executor):
+    """Return a function creating a node with the package's options and given overrides."""
+    made = []
+
+    def make(*overrides: Parameter):
+        node = rclpy.create_node(f'helper_test_{len(made)}', parameter_overrides=list(overrides),
+                                 **NODE_OPTIONS)
+        made.append(node)
+        return node
+
+    yield make
+    for node in made:
+        node.destroy_node()
+
+
+def test_declared_values_and_descriptors(make_node):
+    """Defaults and overrides come back validated; descriptors carry ranges and read-only."""
+    node = make_node(Parameter('rates.state_hz', value=20.0))
+    values = declare_parameters(node, (RATE, IDS, NAME))
+    assert values == {'rates.state_hz': 20.0, 'drives.node_ids': (1, 2, 3), 'kind': 'a'}
+    descriptor = node.describe_parameter('rates.state_hz')
+    assert descriptor.read_only and 'Hz' in descriptor.description
+    assert descriptor.floating_point_range[0].to_value == 1000.0
+    assert 'exactly 3 values' in node.describe_parameter('drives.node_ids').additional_constraints
+
+
+@pytest.mark.parametrize('override, fragment', [
+    (Parameter('rates.state_hz', value=5000.0), 'rates.state_hz'),
+    (Parameter('rates.state_hz', value=float('nan')), 'rates.state_hz'),
+    (Parameter('rates.state_hz', value='fast'), 'rates.state_hz'),
+    (Parameter('drives.node_ids', value=[1, 2]), "'drives.node_ids': needs 3 values"),
+    (Parameter('drives.node_ids', value=[1, 2, 300]), "'drives.node_ids': 300 outside"),
+    (Parameter('kind', value='c'), "'kind': 'c' is not one of a, b"),
+])
+def test_bad_values_are_refused_naming_the_parameter(make_node, override, fragment):
+    """A wrong type, an out-of-range or non-finite value, a wrong length: refused by name."""
+    node = make_node(override)
+    with pytest.raises(ParameterError, match=fragment.replace('(', r'\(')):
+        declare_parameters(node, (RATE, IDS, NAME))
+
+
+def test_undeclared_overrides_do_not_become_parameters(make_node):
+    """Overrides nobody declares stay undeclared (no auto-declaration)."""
+    node = make_node(Parameter('not_declared', value=1.0))
+    declare_parameters(node, (RATE,))
+    assert not node.has_parameter('not_declared')
+
+
+def test_shipped_parameter_file_sets_only_known_parameters():
+    """Every name in config/ppm_driver.yaml is declared by some node of bringup."""
+    path = shipped_parameter_file()
+    assert path is not None and path.name == 'ppm_driver.yaml'
+    names = parameter_file_names(path)
+    assert {'geometry', 'bus.interface', 'drives.node_ids', 'limits.max_velocity',
+            'rates.stream_hz'} <= set(names)
+    check_parameter_file(path, bringup.known_parameter_names(), ('named_poses.',))
+
+
+def test_parameter_file_with_a_typo_is_refused(tmp_path: pathlib.Path):
+    """A misspelt parameter in a parameter file is refused by name."""
+    path = tmp_path / 'bad.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    rates:\n      stream_rate: 100.0\n')
+    with pytest.raises(ParameterError, match="'rates.stream_rate'"):
+        check_parameter_file(path, bringup.known_parameter_names(), ('named_poses.',))
+    path.write_text('just text\n')
+    with pytest.raises(ParameterError, match='mapping'):
+        parameter_file_names(path)
+
+
+def test_quaternion_is_a_rotation_about_y():
+    """Beta maps to (0, sin(beta/2), 0, cos(beta/2)), a unit quaternion."""
+    q = quaternion_about_y(0.6)
+    assert (q.x, q.z) == (0.0, 0.0)
+    assert q.y == pytest.approx(math.sin(0.3)) and q.w == pytest.approx(math.cos(0.3))
+
+
+def _axis(name, node_id, state='OPERATION ENABLED', fault=None, position=0.1):
+    return SimpleNamespace(name=name, node_id=node_id, state=state, fault=fault,
+                           last_emcy=None, heartbeat_ok=True, position=position, velocity=0.0,
+                           enabled=state == 'OPERATION ENABLED')
+
+
+def test_drive_states_mark_the_faulted_drive():
+    """Only the faulted drive is marked; a latched fault means not enabled for motion."""
+    status = SimpleNamespace(axes=(_axis('y1', 1), _axis('y2', 2, 'FAULT', 'EMCY 0x2310'),
+                                   _axis('y3', 3, position=None)),
+                             faulted=True, faults=('y2: EMCY 0x2310',), bus_ok=True)
+    message = drive_states_from_status(status)
+    assert [d.fault for d in message.drives] == [False, True, False]
+    assert message.drives[1].fault_message == 'EMCY 0x2310'
+    assert math.isnan(message.drives[2].position)
+    assert not message.enabled and list(message.faults) == ['y2: EMCY 0x2310']
+    healthy = SimpleNamespace(axes=(_axis('y1', 1), _axis('y2', 2), _axis('y3', 3)),
+                              faulted=False, faults=(), bus_ok=True)
+    assert drive_states_from_status(healthy).enabled
+
+
+def test_joint_trajectory_becomes_waypoints_in_slider_order():
+    """Joint names in any order, cumulative times turned into per-segment durations."""
+    message = JointTrajectory(joint_names=['slider_3', 'slider_1', 'slider_2'])
+    message.points = [
+        JointTrajectoryPoint(positions=[0.3, 0.1, 0.2], time_from_start=Duration(sec=1)),
+        JointTrajectoryPoint(positions=[0.6, 0.4, 0.5], velocities=[0.0, 0.0, 0.0],
+                             time_from_start=Duration(sec=3))]
+    first, second = trajectory_streamer_node.trajectory_waypoints(message)
+    assert first.target == kinematics.Joints(0.1, 0.2, 0.3)
+    assert first.time_from_start == pytest.approx(1.0)
+    assert second.time_from_start == pytest.approx(2.0) and second.velocity == [0.0] * 3
+    message.joint_names = ['slider_1', 'slider_2', 'elbow']
+    with pytest.raises(trajectory_streamer_node.GoalError, match='joint_names'):
+        trajectory_streamer_node.trajectory_waypoints(message)
+    message.joint_names = []
+    message.points[1].time_from_start = Duration(sec=0)
+    with pytest.raises(trajectory_streamer_node.GoalError, match='goes back'):
+        trajectory_streamer_node.trajectory_waypoints(message)
+
+
+def test_bringup_refuses_a_stream_rate_other_than_the_sync_rate():
+    """Streaming below the SYNC rate or above the drives' limits is refused by name."""
+    axis = servo.load_servo_config('servo_sim').axes[0]
+    servo_node = SimpleNamespace(config=SimpleNamespace(cycle_time=0.002, axes=(axis,) * 3,
+                                                        source='servo_sim.yaml'))
+    limits = SimpleNamespace(max_velocity=(0.4,) * 3, max_acceleration=(4.0,) * 3)
+    streamer = SimpleNamespace(config=SimpleNamespace(control_rate=250.0, joint_limits=limits))
+    with pytest.raises(ParameterError, match="'rates.stream_hz'"):
+        bringup.check_consistency(streamer, servo_node)
+    streamer.config.control_rate = 500.0
+    bringup.check_consistency(streamer, servo_node)
+    streamer.config.joint_limits = SimpleNamespace(max_velocity=(0.4, 9.0, 0.4),
+                                                   max_acceleration=(4.0,) * 3)
+    with pytest.raises(ParameterError, match="'limits.max_velocity'"):
+        bringup.check_consistency(streamer, servo_node)
