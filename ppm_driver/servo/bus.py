@@ -42,10 +42,11 @@ def open_bus(interface: str, channel: str, bitrate: int) -> can.BusABC:
         return can.Bus(**kwargs)
     except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
         hint = ''
-        if interface == 'socketcan':
-            hint = (f' (is the interface up?  `ip link set {channel} up type can bitrate '
-                    f'{bitrate}`, or for simulation `modprobe vcan; ip link add {channel} '
-                    f'type vcan; ip link set {channel} up`)')
+        if interface == 'socketcan' and channel.startswith('vcan'):
+            hint = (f' (create it: `modprobe vcan; ip link add {channel} type vcan; '
+                    f'ip link set {channel} up`)')
+        elif interface == 'socketcan':
+            hint = (f' (is it up?  `ip link set {channel} up type can bitrate {bitrate}`)')
         raise BusError(f'cannot open CAN bus {interface}/{channel}: {exc}{hint}') from exc
 
 

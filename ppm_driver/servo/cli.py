@@ -15,6 +15,7 @@ usage, 130 on Ctrl-C.
 """
 
 import argparse
+import logging
 import math
 import sys
 import time
@@ -76,6 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='length unit of POS and of the printed positions')
     parser.add_argument('--reset-faults', action='store_true',
                         help='reset drive faults found after configuration')
+    parser.add_argument('-v', '--verbose', action='store_true', help='log bus events')
     commands = parser.add_subparsers(dest='command', required=True)
     commands.add_parser('status', help='read the drives by SDO; changes nothing')
     commands.add_parser('disable', help='configure; drives end in SWITCHED ON (no torque)')
@@ -100,6 +102,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     unit = _UNITS[args.units]
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format='%(name)s: %(message)s')
+    if not args.verbose:
+        logging.getLogger('canopen').setLevel(logging.CRITICAL)   # our errors say it better
     try:
         config = load_servo_config(args.config).with_bus(args.interface, args.channel)
         if args.command == 'move':

@@ -102,8 +102,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f'ppm-fake-drive: node ID {node_id} outside 1..127', file=sys.stderr)
             return 2
     stop = threading.Event()
-    for signum in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(signum, lambda *_: stop.set())
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(signum, lambda *_: stop.set())
     try:
         fakes = FakeDriveSet(
             args.channel, args.node_id, interface=args.interface,

@@ -779,6 +779,7 @@ class FakeDriveSet:
         else:
             bus, self._own_bus = open_bus(interface, bus_or_channel, 1_000_000), True
         self.network = _FakeNetwork(bus, self.drives)
+        self.network.NOTIFIER_CYCLE = HOUSEKEEPING_PERIOD_S * 20
         for drive in self.drives.values():
             drive.attach(self.network)
         self.network.subscribe(0x080, self._on_sync)

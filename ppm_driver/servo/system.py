@@ -64,6 +64,8 @@ SETPOINT_STEP_MARGIN = 2.0
 FAULT_RESET_EDGE_CYCLES = 2
 #: Cycles the drive needs to see a new homing start before its statusword counts.
 HOMING_ACK_CYCLES = 2
+#: Receive timeout of the Notifier thread, bounding how long close() waits for it [s].
+NOTIFIER_CYCLE_S = 0.1
 #: Poll interval of the waits, bounding how late a wait notices its deadline [s].
 WAIT_SLICE_S = 0.05
 #: States a drive takes on a fault.
@@ -170,7 +172,7 @@ class DriveSystem:
         self._cycle = PeriodicThread(config.cycle_time, self._on_cycle, 'ppm-servo-cycle',
                                      config.cycle_thread_priority)
         self._cycle_count = 0
-        self._heartbeat_task = None
+        self._next_heartbeat = 0.0
         self._threads: List[threading.Thread] = []
         self._eds = str(config.eds_path())
 
@@ -187,6 +189,7 @@ class DriveSystem:
         bus = self._given_bus or open_bus(self.config.interface, self.config.channel,
                                           self.config.bitrate)
         network = canopen.Network(bus)
+        network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
         network.listeners.append(self._listener)
         drives = []
         for axis in self.config.axes:
@@ -203,7 +206,6 @@ class DriveSystem:
         self._drives = tuple(drives)
         self._closing.clear()
         self._bus_ok = True
-        self._start_master_heartbeat()
         for target, name in ((self._supervise, 'ppm-servo-supervisor'),
                              (self._work, 'ppm-servo-worker')):
             thread = threading.Thread(target=target, name=name, daemon=True)
@@ -220,7 +222,6 @@ class DriveSystem:
             return
         self._closing.set()
         self._cycle.stop()
-        self._stop_master_heartbeat()
         self._jobs.put(None)
         for thread in self._threads:
             thread.join(2.0)
@@ -1001,30 +1002,32 @@ class DriveSystem:
 
     # Master heartbeat -------------------------------------------------------------------
 
-    def _start_master_heartbeat(self) -> None:
-        network = self._require_open()
-        try:
-            self._heartbeat_task = network.send_periodic(
-                COB_HEARTBEAT + self.config.master_node_id, [MASTER_HEARTBEAT_STATE],
-                self.config.master_heartbeat_period)
-        except (can.CanError, OSError) as exc:
-            raise BusError(f'cannot start the master heartbeat: {exc}') from exc
+    def _send_master_heartbeat(self, now: float) -> None:
+        """Send the master's heartbeat when due (from the supervisor: it means "supervising").
 
-    def _stop_master_heartbeat(self) -> None:
-        task, self._heartbeat_task = self._heartbeat_task, None
-        if task is not None:
-            try:
-                task.stop()
-            except (can.CanError, OSError) as exc:
-                LOGGER.warning('stopping the master heartbeat: %s', exc)
+        Sent by the supervisor thread rather than a kernel cyclic task on purpose: a hung
+        driver process must stop its heartbeat so that the drives stop themselves (0x1016).
+        """
+        network = self._network
+        if network is None or now < self._next_heartbeat:
+            return
+        self._next_heartbeat = max(self._next_heartbeat + self.config.master_heartbeat_period,
+                                   now)
+        try:
+            network.send_message(COB_HEARTBEAT + self.config.master_node_id,
+                                 [MASTER_HEARTBEAT_STATE])
+        except (can.CanError, OSError, RuntimeError) as exc:
+            LOGGER.warning('master heartbeat not sent: %s', exc)
 
     # Supervisor and worker threads -----------------------------------------------------
 
     def _supervise(self) -> None:
-        period = min(SUPERVISION_PERIOD_MAX_S, self.config.heartbeat_period / 5)
+        period = min(SUPERVISION_PERIOD_MAX_S, self.config.heartbeat_period / 5,
+                     self.config.master_heartbeat_period / 5)
         next_reconnect = 0.0
         while not self._closing.wait(period):
             now = time.monotonic()
+            self._send_master_heartbeat(now)
             self._check_timeouts(now)
             network = self._network
             if network is not None and network.notifier is not None \
@@ -1067,13 +1070,11 @@ class DriveSystem:
         try:
             if network.notifier is not None:
                 network.notifier.stop(1.0)
-            self._stop_master_heartbeat()
             if network.bus is not None:
                 network.bus.shutdown()
             network.bus = open_bus(self.config.interface, self.config.channel,
                                    self.config.bitrate)
             network.connect()
-            self._start_master_heartbeat()
         except BusError as exc:
             LOGGER.error('%s', exc)
             network.notifier = None

@@ -62,6 +62,6 @@ def system(config: ServoConfig, fakes: FakeDriveSet) -> Iterator[DriveSystem]:
 
 @pytest.fixture
 def enabled(system: DriveSystem) -> DriveSystem:
-    """Return the configured DriveSystem, enabled (OPERATION ENABLED)."""
+    """Return the configured DriveSystem after enable() (OPERATION ENABLED)."""
     system.enable()
     return system

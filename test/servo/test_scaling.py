@@ -13,7 +13,7 @@ DIRECTION = st.sampled_from([1, -1])
 
 @given(COUNTS_PER_METRE, DIRECTION, st.integers(min_value=-2_000_000, max_value=2_000_000))
 def test_counts_round_trip_exactly(counts_per_metre: float, direction: int, counts: int) -> None:
-    """counts -> metres -> counts gives the same count."""
+    """Converting counts -> metres -> counts gives the same count."""
     scaling = AxisScaling(counts_per_metre, direction)
     assert scaling.position_to_counts(scaling.counts_to_position(counts)) == counts
 
@@ -21,7 +21,7 @@ def test_counts_round_trip_exactly(counts_per_metre: float, direction: int, coun
 @given(COUNTS_PER_METRE, DIRECTION, st.floats(min_value=-1.0, max_value=1.0))
 def test_metres_round_trip_within_half_a_count(counts_per_metre: float, direction: int,
                                                metres: float) -> None:
-    """metres -> counts -> metres is off by at most half a count (rounding)."""
+    """Converting metres -> counts -> metres is off by at most half a count (rounding)."""
     scaling = AxisScaling(counts_per_metre, direction)
     back = scaling.counts_to_position(scaling.position_to_counts(metres))
     assert abs(back - metres) <= 0.5 * scaling.resolution * (1 + 1e-9)

@@ -172,7 +172,7 @@ class ProcessFakes:
         return {int(node): int(info['position']) for node, info in drives.items()}
 
     def stderr(self) -> str:
-        """What the process wrote to stderr (after it ended)."""
+        """Return the end of the process's standard error (once it has ended)."""
         if self._process.poll() is None or self._process.stderr is None:
             return ''
         return self._process.stderr.read()[-2000:]
@@ -198,7 +198,7 @@ class Capture:
         self._bus = can.Bus(interface=interface, channel=channel)
         self._frames: List[Tuple[int, bytes, bool]] = []
         self._lock = threading.Lock()
-        self._notifier = can.Notifier(self._bus, [self._on_message])
+        self._notifier = can.Notifier(self._bus, [self._on_message], timeout=0.1)
 
     def _on_message(self, msg: can.Message) -> None:
         with self._lock:
@@ -350,7 +350,7 @@ def scenario_frames(system: DriveSystem, env: Environment) -> Tuple[Checks, Deta
 
 
 def _fault_checks(system: DriveSystem, env: Environment, node: int) -> Checks:
-    """What every fault must give: detected, named, all axes stopped, motion refused."""
+    """Check what every fault must give: detected, named, all axes stopped, refused."""
     detected = wait_until(lambda: system.faulted, 3.0 * env.scale)
     faults = system.faults()
     stopped = wait_until(lambda: State.OPERATION_ENABLED.value not in _states(system),

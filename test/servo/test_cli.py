@@ -1,0 +1,103 @@
+"""``ppm-servo``: commands against in-process fake drives; clear errors, exit codes."""
+
+import subprocess
+import sys
+from typing import List
+
+import pytest
+
+from ppm_driver.servo import cli, FakeDriveSet
+from vcan_scenarios import Capture
+
+
+def run_cli(capsys: pytest.CaptureFixture, channel: str, args: List[str]) -> tuple:
+    """Run ppm-servo in this process on the test's virtual channel; return (rc, out, err)."""
+    code = cli.main(['--config', 'servo_sim', '--interface', 'virtual', '--channel', channel]
+                    + args)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def nmt_frames(capture: Capture) -> list:
+    """Return the NMT frames seen."""
+    return [data for can_id, data, _ in capture.frames() if can_id == 0x000]
+
+
+def test_status_reads_and_changes_nothing(capsys: pytest.CaptureFixture, channel: str,
+                                          capture: Capture, fakes: FakeDriveSet) -> None:
+    """The status command lists each drive's state by SDO and sends no NMT command."""
+    assert fakes.wait_booted(2.0)
+    code, out, _ = run_cli(capsys, channel, ['status'])
+    assert code == 0
+    assert out.count('SWITCH ON DISABLED') == 3 and 'error code 0x0000' in out
+    assert nmt_frames(capture) == []
+
+
+def test_move_one_axis(capsys: pytest.CaptureFixture, channel: str, capture: Capture,
+                       fakes: FakeDriveSet) -> None:
+    """Moving y2 by 10 mm: the reversed drive ends 10000 counts down, the others stay."""
+    code, out, err = run_cli(capsys, channel, ['--units', 'mm', 'move', 'y2', '10',
+                                               '--speed', '0.05'])
+    assert code == 0, err
+    assert abs(fakes[2].position + 10_000) <= 20
+    assert fakes[1].position == 0 and fakes[3].position == 0
+    assert 'y2' in out and '10.0' in out
+
+
+def test_move_beyond_limit_sends_nothing(capsys: pytest.CaptureFixture, channel: str,
+                                         capture: Capture, fakes: FakeDriveSet) -> None:
+    """A target outside the software limits is refused before the bus is opened."""
+    code, _, err = run_cli(capsys, channel, ['move', 'y1', '5'])
+    assert code == 1
+    assert 'LimitError' in err and 'outside the software limits' in err
+    assert nmt_frames(capture) == [] and all(d.position == 0 for d in fakes)
+
+
+@pytest.mark.parametrize('args, words', [
+    (['move', 'y7', '0.1'], 'no axis'),
+    (['move', 'y1', '0.1', '--speed', '3'], 'max_velocity'),
+])
+def test_bad_arguments_are_clear(capsys: pytest.CaptureFixture, channel: str, args: List[str],
+                                 words: str) -> None:
+    """Unknown axis or too fast: exit 1 with a one-line reason."""
+    code, _, err = run_cli(capsys, channel, args)
+    assert code == 1 and words in err and 'Traceback' not in err
+
+
+def test_home_enable_disable(capsys: pytest.CaptureFixture, channel: str,
+                             fakes: FakeDriveSet) -> None:
+    """Homing leaves the drives homed and switched on; enable holds; disable switches off."""
+    code, out, err = run_cli(capsys, channel, ['home'])
+    assert code == 0, err
+    assert out.count('homed yes') == 3 and out.count('SWITCHED ON') == 3
+    code, out, err = run_cli(capsys, channel, ['enable', '--hold', '0.3'])
+    assert code == 0, err
+    assert 'holding position' in out
+    code, out, err = run_cli(capsys, channel, ['disable'])
+    assert code == 0 and out.count('SWITCHED ON') == 3
+
+
+def test_no_drives_on_the_bus(capsys: pytest.CaptureFixture, channel: str) -> None:
+    """The status command without drives: every one reported unreachable, exit 1."""
+    code, out, _ = run_cli(capsys, channel, ['status'])
+    assert code == 1 and out.count('not reachable') == 3
+
+
+def test_no_bus_is_a_message_not_a_traceback() -> None:
+    """A missing CAN interface: exit 1, 'BusError' and the channel, no traceback."""
+    result = subprocess.run(
+        [sys.executable, '-m', 'ppm_driver.servo.cli', '--interface', 'socketcan', '--channel',
+         'ppmnosuch0', 'status'], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 1
+    assert 'BusError' in result.stderr and 'ppmnosuch0' in result.stderr
+    assert 'Traceback' not in result.stderr
+
+
+def test_trapezoid_ends_at_goal_within_limits() -> None:
+    """The commissioning ramp is monotonic, ends exactly at the goal, respects the speed."""
+    dt = 0.002
+    path = list(cli.trapezoid(0.0, -0.05, 0.02, 0.2, dt))
+    assert path[-1] == -0.05
+    steps = [b - a for a, b in zip([0.0] + path, path)]
+    assert all(step <= 1e-12 for step in steps)
+    assert max(abs(step) for step in steps) <= 0.02 * dt * (1 + 1e-9)
