@@ -26,7 +26,7 @@ def test_fault_at_parsing() -> None:
 
 
 def test_control_commands(channel: str, fakes: FakeDriveSet) -> None:
-    """Commands fault, clear, status and bad ones go through the control channel's command handler."""
+    """Commands fault, clear, status and bad ones, through the command handler."""
     assert fakes.wait_booted(2.0)
     reply = fake_cli.handle_command(fakes, ['fault', 'emcy_fault', '2', 'code=0x3210'])
     assert reply['ok'] and fakes[2].error_code == 0x3210
