@@ -30,6 +30,7 @@ cores busy); a venv python that imports python-can takes 5-10 s there, several t
 
 import argparse
 import atexit
+import compileall
 import ctypes
 import fcntl
 import gzip
@@ -503,6 +504,16 @@ def qemu_status() -> tuple[bool, str]:
     return True, f'{binary} present; guest kernel {manifest["kernel_release"]} prepared'
 
 
+def precompile_repository_packages(root: Path = REPO_ROOT) -> None:
+    """Write the bytecode caches of the repository's own packages on the host.
+
+    The guest sees / read-only, so without them every guest process compiles these modules
+    again, which took seconds per process under TCG (PYTHONDONTWRITEBYTECODE is set here).
+    """
+    for package_init in sorted(root.glob('*/__init__.py')):
+        compileall.compile_dir(package_init.parent, quiet=2)
+
+
 def _die_with_parent() -> None:
     """Run in the QEMU child before exec: SIGTERM it when the process that started it dies."""
     try:
@@ -541,6 +552,7 @@ class QemuGuest:
             for path in (self.shared_dir, Path(sys.executable), Path(__file__).resolve()):
                 if any(character.isspace() or character == '"' for character in str(path)):
                     raise GuestError(f'path unusable on the kernel command line: {path}')
+            precompile_repository_packages()
             self._boot(directory, boot_timeout)
         except BaseException:
             self.close()
