@@ -38,6 +38,10 @@
       max_acceleration: [4.5, 4.5, 4.5]          # m/s^2
       max_jerk: [100.0, 100.0, 100.0]            # m/s^3
     speed_scaling: 1.0         # default velocity scaling of move_to goals that give 0
+    tolerances:                # joint_trajectory_controller's meaning, per slider
+      path: [0.005, 0.005, 0.005]      # m, |actual - commanded| in motion (0: off)
+      goal: [0.0005, 0.0005, 0.0005]   # m, |actual - goal| at the end (0: off)
+      goal_time: 0.1                   # s after the trajectory end to meet `goal`
 
     frame_id: ppm_base         # frame of platform_pose, platform_state and markers
 

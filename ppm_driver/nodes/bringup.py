@@ -46,9 +46,9 @@ SWITCH_INTERVAL = 0.0005
 #: SYNC and streaming rate with --sim [Hz]: half the cell's 500 Hz, since the fake drives' CAN
 #: traffic shares this process's interpreter.
 SIM_RATE = 250.0
-#: Following error window of the fake drives with --sim [m]: the master compares its newest
-#: setpoint with the last position it received, which on a loaded machine is several cycles
-#: old when the fake drives' thread waits for the interpreter (servo_sim.yaml has 5 mm).
+#: Following error window of the fake drives and path tolerance with --sim [m]: the newest
+#: setpoint is compared with the last position received, which on a loaded machine is several
+#: cycles old when the fake drives' thread waits for the interpreter (the configs have 5 mm).
 SIM_FOLLOWING_ERROR = 0.02
 #: Default speed scaling with --sim: the fake drives share this process's interpreter with the
 #: CAN traffic of three CiA 402 drives at the SYNC rate; on a loaded machine they fall behind
@@ -101,7 +101,8 @@ def node_overrides(options: argparse.Namespace) -> Dict[str, List[Parameter]]:
                   Parameter('drives.following_error_limit', value=SIM_FOLLOWING_ERROR)]
     streamer: List[Parameter] = list(geometry)
     if options.sim:
-        streamer.append(Parameter('rates.stream_hz', value=SIM_RATE))
+        streamer += [Parameter('rates.stream_hz', value=SIM_RATE),
+                     Parameter('tolerances.path', value=[SIM_FOLLOWING_ERROR] * 3)]
     scaling = options.speed_scaling
     if scaling is None and options.sim:
         scaling = SIM_SPEED_SCALING

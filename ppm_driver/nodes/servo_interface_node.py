@@ -264,8 +264,10 @@ class ServoInterfaceNode(LifecycleNode):
                 response.success = True
             except servo.ServoError as error:
                 response.message = f'{name} refused: {error}'
-            log = self.get_logger().info if response.success else self.get_logger().warning
-            log(response.message)
+            if response.success:
+                self.get_logger().info(response.message)
+            else:
+                self.get_logger().warning(response.message)
             return response
         return callback
 

@@ -88,6 +88,15 @@ def motion_parameters(config: 'motion.MotionConfig') -> Tuple[ParamSpec, ...]:
         ParamSpec('limits.max_jerk', [float(v) for v in limits.max_jerk],
                   'Slider jerk limits y1, y2, y3 [m/s^3].', value_range=(1e-6, 1e6),
                   length=3),
+        ParamSpec('tolerances.path', [float(v) for v in config.tolerances.path],
+                  'Path tolerance per slider [m]: largest |actual - commanded| in motion before '
+                  'a jerk-limited stop (0: not checked).', value_range=(0.0, 1.0), length=3),
+        ParamSpec('tolerances.goal', [float(v) for v in config.tolerances.goal],
+                  'Goal tolerance per slider [m] to count a goal as reached (0: not checked).',
+                  value_range=(0.0, 1.0), length=3),
+        ParamSpec('tolerances.goal_time', float(config.tolerances.goal_time),
+                  'Time [s] after the trajectory end to meet the goal tolerance (0: no limit).',
+                  value_range=(0.0, 60.0)),
         ParamSpec('speed_scaling', float(config.speed_scaling),
                   'Default velocity scaling in (0, 1] of goals that give 0 (time scaling: '
                   'v*s, a*s^2, j*s^3).', value_range=(1e-3, 1.0)),
@@ -121,6 +130,8 @@ class TrajectoryStreamerNode(Node):
         self.config = dataclasses.replace(
             config.with_control_rate(values['rates.stream_hz']),
             speed_scaling=values['speed_scaling'],
+            tolerances=motion.Tolerances(values['tolerances.path'], values['tolerances.goal'],
+                                         values['tolerances.goal_time']),
             joint_limits=motion.Limits(values['limits.max_velocity'],
                                        values['limits.max_acceleration'],
                                        values['limits.max_jerk']))

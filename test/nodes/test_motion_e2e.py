@@ -1,0 +1,333 @@
+"""End to end: the sorting supervisor (this test process) drives ``bringup --sim`` over DDS.
+
+One bringup of the sorting cell in namespace ``sim_cell`` for the module; the fake CiA 402
+drives run in that process on a python-can virtual bus, the setpoints reach them as CAN frames,
+and their own positions come back on ``sim/drive_positions``. The tests run in file order and
+each starts from where the previous one left the platform; the fault test comes last.
+"""
+
+import math
+import time
+from types import SimpleNamespace
+
+import pytest
+from action_msgs.msg import GoalStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from ppm_interfaces.action import MoveTo
+from ppm_interfaces.msg import PlatformState
+from ppm_interfaces.srv import InjectFault
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from visualization_msgs.msg import MarkerArray
+
+from ppm_driver import kinematics
+
+NAMESPACE = '/sim_cell'
+#: Goal tolerance of the motion config is 0.5 mm; the drives report whole micrometres.
+POSITION_TOLERANCE = 1e-3
+#: Motion here is slow enough for the fake drives on a loaded machine (see bringup --sim).
+SLOW = 0.3
+#: Largest slider acceleration [m/s^2] of the trajectories (config/ppm_driver.yaml) ...
+MAX_ACCELERATION = 4.5
+#: ... and the slack allowed for sampling over DDS when checking continuity.
+ACCELERATION_SLACK = 3.0
+MOTION_TIMEOUT = 30.0
+
+
+@pytest.fixture(scope='module')
+def geometry():
+    """Return the sorting cell geometry."""
+    return kinematics.load_geometry('sorting_cell')
+
+
+@pytest.fixture(scope='module')
+def cell(start_bringup, make_supervisor):
+    """Start one simulated cell and subscribe to everything the tests look at."""
+    process = start_bringup('--namespace', NAMESPACE.strip('/'))
+    supervisor = make_supervisor(NAMESPACE)
+    supervisor.wait_for_service(Trigger, 'enable')
+    return SimpleNamespace(
+        process=process, supervisor=supervisor,
+        move_to=supervisor.action(MoveTo, 'move_to'),
+        joint_states=supervisor.record(JointState, 'joint_states', depth=500),
+        sim_positions=supervisor.record(JointState, 'sim/drive_positions', depth=500),
+        platform_state=supervisor.record(PlatformState, 'platform_state'),
+        platform_pose=supervisor.record(PoseStamped, 'platform_pose'),
+        markers=supervisor.record(MarkerArray, 'markers'),
+        diagnostics=supervisor.record(DiagnosticArray, '/diagnostics'),
+        trajectory=supervisor.node.create_publisher(JointTrajectory, 'joint_trajectory', 10))
+
+
+def ik(geometry, name: str):
+    """Return the joints [m] of a named pose."""
+    return list(kinematics.solve_inverse(geometry, geometry.named_poses[name]).as_array())
+
+
+def fresh(recorder, timeout: float = 10.0):
+    """Return a message received after this call."""
+    recorder.clear()
+    message = recorder.wait_for(lambda _: True, timeout)
+    assert message is not None, 'no message within the timeout'
+    return message
+
+
+def wait_until_at(recorder, joints, timeout: float = MOTION_TIMEOUT):
+    """Wait for a JointState within POSITION_TOLERANCE of ``joints``; return it (or None)."""
+    return recorder.wait_for(
+        lambda m: all(abs(a - b) <= POSITION_TOLERANCE for a, b in zip(m.position, joints)),
+        timeout)
+
+
+def move(cell, feedback=None, **fields):
+    """Send a MoveTo goal; return its goal handle (accepted)."""
+    future = cell.move_to.send_goal_async(MoveTo.Goal(**fields),
+                                          feedback_callback=feedback)
+    handle = _wait(future, 10.0)
+    assert handle.accepted
+    return handle
+
+
+def result_of(handle, timeout: float = MOTION_TIMEOUT):
+    """Wait for a goal's end; return (status, MoveTo.Result)."""
+    answer = _wait(handle.get_result_async(), timeout)
+    return answer.status, answer.result
+
+
+def _wait(future, timeout: float):
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f'no answer within {timeout} s')
+        time.sleep(0.01)
+    return future.result()
+
+
+def wait_for_progress(feedback: list, progress: float, timeout: float = MOTION_TIMEOUT):
+    """Wait until a feedback message reports at least ``progress``."""
+    deadline = time.monotonic() + timeout
+    while not any(f.feedback.progress >= progress for f in list(feedback)):
+        assert time.monotonic() < deadline, f'progress {progress} not reached'
+        time.sleep(0.01)
+
+
+def standing_still(recorder, seconds: float = 0.5) -> bool:
+    """Whether the positions of two messages ``seconds`` apart agree to 10 um."""
+    first = fresh(recorder).position
+    time.sleep(seconds)
+    second = fresh(recorder).position
+    return all(abs(a - b) < 1e-5 for a, b in zip(first, second))
+
+
+def continuity_violations(messages) -> list:
+    """Samples whose velocity change exceeds the acceleration limit (with DDS slack)."""
+    bad = []
+    for before, after in zip(messages, messages[1:]):
+        dt = (after.header.stamp.sec - before.header.stamp.sec
+              + (after.header.stamp.nanosec - before.header.stamp.nanosec) * 1e-9)
+        if dt <= 0.0:
+            continue
+        allowed = ACCELERATION_SLACK * MAX_ACCELERATION * dt + 0.01
+        for v0, v1 in zip(before.velocity, after.velocity):
+            if abs(v1 - v0) > allowed:
+                bad.append((dt, v0, v1))
+    return bad
+
+
+def drive_status(diagnostics: DiagnosticArray, axis: str) -> DiagnosticStatus:
+    """Return the /diagnostics status of one drive of this cell."""
+    return next(s for s in diagnostics.status
+                if s.name.startswith(NAMESPACE) and s.name.endswith(f'drive {axis}'))
+
+
+def trigger(cell, name: str) -> Trigger.Response:
+    """Call a std_srvs/Trigger service of the cell."""
+    return cell.supervisor.call(Trigger, name, timeout=20.0)
+
+
+# ----------------------------------------------------------------------------------- tests
+
+def test_state_topics_show_the_start_pose(cell, geometry):
+    """joint_states, platform_pose, platform_state, markers, diagnostics at the start pose."""
+    home = ik(geometry, 'home')
+    joints = fresh(cell.joint_states)
+    assert list(joints.name) == ['slider_1', 'slider_2', 'slider_3']
+    assert list(joints.position) == pytest.approx(home, abs=POSITION_TOLERANCE)
+    pose = geometry.named_poses['home']
+    message = fresh(cell.platform_pose)
+    assert (message.pose.position.y, message.pose.position.z) == pytest.approx(
+        (pose.y, pose.z), abs=POSITION_TOLERANCE)
+    assert message.pose.orientation.y == pytest.approx(math.sin(pose.beta / 2), abs=1e-3)
+    state = fresh(cell.platform_state)
+    assert (state.working_mode.u, state.working_mode.w, state.working_mode.v) == (
+        geometry.working_mode.u, geometry.working_mode.w, geometry.working_mode.v)
+    assert state.margins.level in ('ok', 'warn') and state.margins.stroke > 0.0
+    assert [d.state for d in state.drives] == ['OPERATION ENABLED'] * 3
+    markers = fresh(cell.markers)
+    assert {m.ns for m in markers.markers} == {'rails', 'links', 'joints'}
+    assert all(m.points for m in markers.markers)
+    diagnostics = cell.diagnostics.wait_for(
+        lambda m: any(s.name.startswith(NAMESPACE) for s in m.status), 10.0)
+    assert diagnostics is not None
+    assert all(drive_status(diagnostics, axis).level == DiagnosticStatus.OK
+               for axis in ('y1', 'y2', 'y3'))
+
+
+def test_lifecycle_node_is_active(cell):
+    """servo_interface is a managed node in state active."""
+    state = cell.supervisor.call(GetState, 'servo_interface/get_state')
+    assert state.current_state.label == 'active'
+
+
+def test_move_to_named_pose_reaches_the_ik_joints(cell, geometry):
+    """move_to pick: feedback arrives, the action succeeds, joint_states and drives end there."""
+    feedback = []
+    handle = move(cell, feedback=feedback.append, named_pose='pick')
+    status, result = result_of(handle)
+    assert status == GoalStatus.STATUS_SUCCEEDED, result.error_string
+    assert result.error_code == MoveTo.Result.SUCCESSFUL and result.duration > 0.0
+    pick = ik(geometry, 'pick')
+    assert list(result.final_joints) == pytest.approx(pick, abs=POSITION_TOLERANCE)
+    assert feedback, 'no feedback'
+    progress = [f.feedback.progress for f in feedback]
+    assert progress == sorted(progress) and 0.0 < progress[-1] <= 1.0
+    assert feedback[0].feedback.time_remaining >= feedback[-1].feedback.time_remaining
+    assert all(math.isfinite(f.feedback.z) for f in feedback)
+    assert wait_until_at(cell.joint_states, pick) is not None
+    assert wait_until_at(cell.sim_positions, pick) is not None
+
+
+def test_second_goal_preempts_the_first_smoothly(cell, geometry):
+    """A new goal mid-motion replaces the first; no fault, continuous velocities, at target."""
+    cell.joint_states.clear()
+    feedback = []
+    first = move(cell, feedback=feedback.append, named_pose='chute_left',
+                 velocity_scaling=SLOW)
+    wait_for_progress(feedback, 0.3)
+    home = geometry.named_poses['home']
+    second = move(cell, target_type=MoveTo.Goal.TARGET_POSE, y=home.y, z=home.z,
+                  beta=home.beta, velocity_scaling=SLOW)
+    first_status, first_result = result_of(first)
+    assert first_status == GoalStatus.STATUS_ABORTED
+    assert first_result.error_code == MoveTo.Result.PREEMPTED, first_result.error_string
+    status, result = result_of(second)
+    assert status == GoalStatus.STATUS_SUCCEEDED, result.error_string
+    target = ik(geometry, 'home')
+    assert wait_until_at(cell.sim_positions, target) is not None
+    assert not fresh(cell.platform_state).drives[0].fault
+    assert continuity_violations(list(cell.joint_states.messages)) == []
+
+
+def test_unreachable_goal_is_rejected_and_nothing_moves(cell):
+    """A pose outside the workspace: aborted with the reason, the drives stay put."""
+    before = fresh(cell.sim_positions).position
+    status, result = result_of(move(cell, target_type=MoveTo.Goal.TARGET_POSE, y=0.0, z=5.0,
+                                    beta=0.0))
+    assert status == GoalStatus.STATUS_ABORTED
+    assert result.error_code == MoveTo.Result.INVALID_GOAL
+    assert 'outside the workspace' in result.error_string
+    time.sleep(0.3)
+    assert list(fresh(cell.sim_positions).position) == pytest.approx(list(before), abs=1e-6)
+
+
+def test_goal_through_a_singularity_is_rejected_and_nothing_moves(cell):
+    """A Cartesian tilt to -45 deg crosses a parallel singularity: rejected before motion."""
+    before = fresh(cell.sim_positions).position
+    status, result = result_of(move(cell, target_type=MoveTo.Goal.TARGET_POSE, y=0.0, z=0.5,
+                                    beta=-math.pi / 4, space=MoveTo.Goal.SPACE_CARTESIAN))
+    assert status == GoalStatus.STATUS_ABORTED
+    assert result.error_code == MoveTo.Result.REJECTED
+    assert 'singularity' in result.error_string and 'plan rejected at t=' in result.error_string
+    time.sleep(0.3)
+    assert list(fresh(cell.sim_positions).position) == pytest.approx(list(before), abs=1e-6)
+
+
+def test_malformed_goals_are_refused(cell):
+    """An unknown named pose or a bad scaling is refused with a reason."""
+    status, result = result_of(move(cell, named_pose='no_such_pose'))
+    assert status == GoalStatus.STATUS_ABORTED and 'unknown named pose' in result.error_string
+    status, result = result_of(move(cell, named_pose='pick', velocity_scaling=2.0))
+    assert result.error_code == MoveTo.Result.INVALID_GOAL
+    assert 'velocity_scaling' in result.error_string
+
+
+def test_cancel_mid_motion_stops_jerk_limited(cell, geometry):
+    """Cancel: the action reports canceled, the sliders decelerate and stop short of it."""
+    start = fresh(cell.sim_positions).position
+    target = ik(geometry, 'chute_left')
+    cell.joint_states.clear()
+    feedback = []
+    handle = move(cell, feedback=feedback.append, named_pose='chute_left',
+                  velocity_scaling=SLOW)
+    wait_for_progress(feedback, 0.3)
+    _wait(handle.cancel_goal_async(), 10.0)
+    status, result = result_of(handle)
+    assert status == GoalStatus.STATUS_CANCELED
+    assert result.error_code == MoveTo.Result.CANCELED
+    assert standing_still(cell.sim_positions)
+    stopped = fresh(cell.sim_positions).position
+    moving = max(range(3), key=lambda i: abs(target[i] - start[i]))
+    low, high = sorted((start[moving], target[moving]))
+    assert low + POSITION_TOLERANCE < stopped[moving] < high - POSITION_TOLERANCE
+    assert continuity_violations(list(cell.joint_states.messages)) == []
+    state = fresh(cell.platform_state)
+    assert [d.state for d in state.drives] == ['OPERATION ENABLED'] * 3
+
+
+def test_joint_trajectory_topic_moves_through_its_points(cell, geometry):
+    """A JointTrajectory on joint_trajectory is executed to its last point."""
+    message = JointTrajectory(joint_names=['slider_1', 'slider_2', 'slider_3'])
+    message.points = [JointTrajectoryPoint(positions=ik(geometry, 'pick')),
+                      JointTrajectoryPoint(positions=ik(geometry, 'home'))]
+    cell.trajectory.publish(message)
+    assert wait_until_at(cell.sim_positions, ik(geometry, 'home')) is not None
+
+
+def test_deactivated_drives_refuse_motion(cell):
+    """After the lifecycle deactivate transition move_to answers NOT_READY; activate again."""
+    change = cell.supervisor.call(
+        ChangeState, 'servo_interface/change_state',
+        ChangeState.Request(transition=Transition(id=Transition.TRANSITION_DEACTIVATE)),
+        timeout=20.0)
+    assert change.success
+    status, result = result_of(move(cell, named_pose='pick'))
+    assert result.error_code == MoveTo.Result.NOT_READY and 'enable' in result.error_string
+    change = cell.supervisor.call(
+        ChangeState, 'servo_interface/change_state',
+        ChangeState.Request(transition=Transition(id=Transition.TRANSITION_ACTIVATE)),
+        timeout=20.0)
+    assert change.success
+
+
+def test_fault_mid_motion_aborts_stops_and_blocks_enable_until_reset(cell, geometry):
+    """A fault injected into drive 2 mid-motion: abort, all axes stop, ERROR, reset needed."""
+    feedback = []
+    handle = move(cell, feedback=feedback.append, named_pose='chute_right',
+                  velocity_scaling=SLOW)
+    wait_for_progress(feedback, 0.2)
+    injected = cell.supervisor.call(InjectFault, 'sim/inject_fault',
+                                    InjectFault.Request(node_id=2, kind='emcy_fault'))
+    assert injected.success, injected.message
+    status, result = result_of(handle)
+    assert status == GoalStatus.STATUS_ABORTED
+    assert result.error_code == MoveTo.Result.DRIVE_FAULT, result.error_string
+    time.sleep(0.5)
+    assert standing_still(cell.sim_positions)
+    diagnostics = cell.diagnostics.wait_for(
+        lambda m: any(s.name.startswith(NAMESPACE) and s.name.endswith('drive y2')
+                      and s.level == DiagnosticStatus.ERROR for s in m.status), 10.0)
+    assert diagnostics is not None, 'no ERROR for drive y2 on /diagnostics'
+    assert drive_status(diagnostics, 'y1').level != DiagnosticStatus.ERROR
+    refused = trigger(cell, 'enable')
+    assert not refused.success and 'reset_fault' in refused.message
+    status, result = result_of(move(cell, named_pose='home'))
+    assert result.error_code == MoveTo.Result.NOT_READY
+    reset = trigger(cell, 'reset_fault')
+    assert reset.success, reset.message
+    enabled = trigger(cell, 'enable')
+    assert enabled.success, enabled.message
+    status, result = result_of(move(cell, named_pose='home', velocity_scaling=SLOW))
+    assert status == GoalStatus.STATUS_SUCCEEDED, result.error_string
