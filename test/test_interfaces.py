@@ -4,7 +4,10 @@ The modules are the ones `tools/dev setup` builds with cmake into the venv.
 """
 
 import dataclasses
+import importlib
 import math
+import pathlib
+import re
 import threading
 from typing import Dict
 
@@ -18,6 +21,7 @@ from ppm_interfaces.msg import (AssemblyMode, AssemblyModeSolution, DriveState, 
                                 SingularityMargins, WorkingMode, WorkingModeSolution)
 from ppm_interfaces.srv import SolveFK, SolveIK
 
+INTERFACES_DIR = pathlib.Path(__file__).resolve().parent.parent / 'ppm_interfaces'
 MARGIN_FIELDS = ('serial_leg2', 'serial_leg3', 'serial_c3f', 'parallel_leg2',
                  'parallel_theta', 'knee', 'stroke', 'parallel_leg3')
 ROUND_TRIP_TIMEOUT = 10.0  # [s] for discovery and one service call
@@ -58,6 +62,20 @@ EXPECTED_FIELDS: Dict[type, Dict[str, str]] = {
     MoveTo.Feedback: {'progress': 'double', 'time_remaining': 'double', 'y': 'double',
                       'z': 'double', 'beta': 'double', 'joints': 'double[3]'},
 }
+
+
+def test_every_interface_file_is_generated_and_importable() -> None:
+    """Each msg/srv/action file is listed in CMakeLists.txt and its Python type imports."""
+    files = sorted(str(path.relative_to(INTERFACES_DIR)) for kind in ('msg', 'srv', 'action')
+                   for path in (INTERFACES_DIR / kind).glob(f'*.{kind}'))
+    listed = sorted(re.findall(r'"((?:msg|srv|action)/\w+\.(?:msg|srv|action))"',
+                               (INTERFACES_DIR / 'CMakeLists.txt').read_text()))
+    assert files == listed
+    for name in files:
+        kind, type_name = name.split('.')[0].split('/')
+        module = importlib.import_module(f'ppm_interfaces.{kind}')
+        assert hasattr(module, type_name), f'{name} not generated; run tools/dev setup'
+    assert 'msg/PlatformState.msg' in files and 'action/MoveTo.action' in files
 
 
 @pytest.mark.parametrize('message_type', list(EXPECTED_FIELDS), ids=lambda t: t.__qualname__)

@@ -26,6 +26,7 @@ import re
 import shutil
 import subprocess
 import sys
+import time
 from typing import Dict, Iterable, List, Optional, Sequence, Set
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
@@ -80,12 +81,14 @@ def log(message: str) -> None:
 def run_checked(command: Sequence[str], what: str, env: Optional[Dict[str, str]] = None,
                 cwd: Optional[pathlib.Path] = None) -> str:
     """Run ``command`` capturing its output; raise SetupError with the output if it fails."""
+    start = time.monotonic()
     result = subprocess.run([str(part) for part in command], cwd=cwd or REPO, env=env,
                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     if result.returncode != 0:
         raise SetupError(f'{what} failed (exit status {result.returncode}): '
                          f'{" ".join(map(str, command))}\n{result.stdout}')
+    log(f'{what}: done in {time.monotonic() - start:.0f} s')
     return result.stdout
 
 
