@@ -233,7 +233,7 @@ def ensure_interfaces(stamp: Dict[str, str]) -> bool:
     key = hash_files(interface_sources(), extra=stamp.get('requirements', ''))
     if stamp.get('interfaces') == key and (VENV / 'share' / 'ppm_interfaces').is_dir():
         return False
-    log('building ppm_interfaces with cmake into .venv (about a minute)')
+    log('building ppm_interfaces with cmake into .venv (1-4 minutes)')
     env = venv_env()
     env['CMAKE_PREFIX_PATH'] = str(VENV)
     env['AMENT_PREFIX_PATH'] = str(VENV)
