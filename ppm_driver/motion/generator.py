@@ -54,8 +54,9 @@ class MotionState:
     @classmethod
     def at_rest(cls, position: Sequence[float]) -> 'MotionState':
         """Return the state resting at ``position``."""
-        zeros = np.zeros(DOFS)
-        return cls(np.asarray(position, dtype=float).copy(), zeros, zeros.copy(), zeros.copy())
+        position = np.asarray(position, dtype=float).copy()
+        zeros = np.zeros(len(position))
+        return cls(position, zeros, zeros.copy(), zeros.copy())
 
     def is_at_rest(self, velocity_tolerance: float = 1e-9,
                    acceleration_tolerance: float = 1e-6) -> bool:
@@ -74,15 +75,16 @@ def check_result(result: 'ruckig.Result', what: str) -> bool:
 
 
 class JerkLimitedGenerator:
-    """One Ruckig instance for 3 DoF at a fixed cycle time [s]."""
+    """One Ruckig instance at a fixed cycle time [s] (3 DoF; 1 DoF for stops along a path)."""
 
-    def __init__(self, cycle_time: float):
+    def __init__(self, cycle_time: float, dofs: int = DOFS):
         if not cycle_time > 0.0:
             raise InvalidTargetError(f'cycle_time must be > 0, got {cycle_time}')
         self.cycle_time = float(cycle_time)
-        self._ruckig = ruckig.Ruckig(DOFS, self.cycle_time)
-        self._input = ruckig.InputParameter(DOFS)
-        self._output = ruckig.OutputParameter(DOFS)
+        self.dofs = dofs
+        self._ruckig = ruckig.Ruckig(dofs, self.cycle_time)
+        self._input = ruckig.InputParameter(dofs)
+        self._output = ruckig.OutputParameter(dofs)
         self._input.duration_discretization = ruckig.DurationDiscretization.Discrete
         # Phase synchronisation: rest-to-rest moves follow a straight line in their space
         # (the platform on a line in Cartesian motion) in the time-optimal duration; Ruckig
@@ -104,9 +106,9 @@ class JerkLimitedGenerator:
         self._set_start(start, limits)
         self._input.control_interface = ruckig.ControlInterface.Position
         self._input.target_position = [float(v) for v in target_position]
-        velocity = np.zeros(DOFS) if target_velocity is None else target_velocity
+        velocity = np.zeros(self.dofs) if target_velocity is None else target_velocity
         self._input.target_velocity = [float(v) for v in velocity]
-        self._input.target_acceleration = [0.0] * DOFS
+        self._input.target_acceleration = [0.0] * self.dofs
         self._input.minimum_duration = minimum_duration
         self._settle_profile(limits)
 
@@ -115,14 +117,14 @@ class JerkLimitedGenerator:
         self._ruckig.reset()
         self._set_start(start, limits)
         self._input.control_interface = ruckig.ControlInterface.Velocity
-        self._input.target_velocity = [0.0] * DOFS
-        self._input.target_acceleration = [0.0] * DOFS
+        self._input.target_velocity = [0.0] * self.dofs
+        self._input.target_acceleration = [0.0] * self.dofs
         self._input.minimum_duration = None
         self._settle_profile(limits)
 
     def calculate(self) -> ruckig.Trajectory:
         """Return the whole trajectory of the prepared move (offline; the input is unchanged)."""
-        trajectory = ruckig.Trajectory(DOFS)
+        trajectory = ruckig.Trajectory(self.dofs)
         result = self._call(lambda: self._ruckig.calculate(self._input, trajectory))
         check_result(result, 'calculate')
         return trajectory

@@ -12,8 +12,10 @@ next cycle by the planning time (see bench/bench_motion.py), except a preemption
 One cycle while moving: Ruckig ``update`` -> the other space (IK of the working mode or FK of
 the assembly mode) -> :class:`~ppm_driver.motion.guards.CycleGuard` and the path tolerance ->
 ``send_setpoints``. A guard trip, a negative Ruckig result, ``stop()`` or ``pause()`` switch to a
-jerk-limited, time-synchronised stop of all three sliders (Ruckig's velocity interface, target
-velocity 0, the full drive limits) from the current position, velocity and acceleration.
+jerk-limited stop from the current position, velocity and acceleration (Ruckig's velocity
+interface, target velocity 0): along the running segment's straight line where the state lies
+on it, so the stop stays on the path the guards checked, else of the three sliders in joint
+space with the full drive limits.
 Semantics follow joint_trajectory_controller: path and goal tolerances, goal time tolerance,
 decelerate on cancel, a speed-scaling input.
 """
@@ -28,7 +30,7 @@ import numpy as np
 from ppm_driver.kinematics import KinematicsError, SingularityMargins
 from ppm_driver.motion.axes import AxisInterface
 from ppm_driver.motion.clock import Clock, MonotonicClock
-from ppm_driver.motion.config import check_speed_scaling
+from ppm_driver.motion.config import check_speed_scaling, Limits
 from ppm_driver.motion.errors import (
     GoalToleranceError, GuardTripError, InvalidTargetError, MotionError, RuckigError)
 from ppm_driver.motion.generator import JerkLimitedGenerator, MotionState
@@ -37,6 +39,7 @@ from ppm_driver.motion.planner import Plan, Planner, Waypoint
 from ppm_driver.motion.spaces import convert_state, MotionSpace, Target
 
 LATE_CYCLE_FACTOR = 1.5        # a cycle later than this many periods counts as late
+COLLINEAR_TOLERANCE = 1e-9     # relative: a state this close to its segment's line is on it
 EARLY_CYCLE_FRACTION = 0.5     # step() ignores calls earlier than this fraction of a period
 
 
@@ -167,6 +170,9 @@ class TrajectoryStreamer:
         self._dt = config.cycle_time
         self._tolerances = config.tolerances
         self._generator = JerkLimitedGenerator(self._dt)
+        self._line = JerkLimitedGenerator(self._dt, dofs=1)   # stops along a segment's line
+        self._stop_mode: Optional[str] = None   # None, 'line', 'finish' or 'sliders'
+        self._stop_origin = self._stop_unit = None
         self._guard = CycleGuard(planner.geometry)
         self._lock = threading.RLock()
         self._state = StreamerState.IDLE
@@ -383,7 +389,14 @@ class TrajectoryStreamer:
         goal = self._goal
         check = None
         try:
-            state, finished = self._generator.update()
+            if self._stop_mode == 'line':
+                along, finished = self._line.update()
+                unit = self._stop_unit
+                state = MotionState(self._stop_origin + unit * along.position[0],
+                                    unit * along.velocity[0], unit * along.acceleration[0],
+                                    unit * along.jerk[0])
+            else:
+                state, finished = self._generator.update()
         except RuckigError as error:
             if self._state is StreamerState.MOVING:
                 self._begin_stop(ResultCode.RUCKIG_ERROR, error, StreamerState.STOPPING)
@@ -496,6 +509,7 @@ class TrajectoryStreamer:
     def _begin_plan(self, goal: _Goal) -> None:
         self._goal = goal
         self._state = StreamerState.MOVING
+        self._stop_mode = None
         if self._joints is None:
             start = convert_state(self.planner.geometry, goal.plan.segments[0].start,
                                   goal.space, MotionSpace.JOINT).position
@@ -527,10 +541,22 @@ class TrajectoryStreamer:
 
     def _begin_stop(self, code: Optional[ResultCode], error: Optional[BaseException],
                     state: StreamerState) -> None:
+        """Switch to a jerk-limited stop; it stays on the checked path where it can.
+
+        During a rest-to-rest segment whose state lies on the segment's straight line (every
+        phase-synchronised segment) the stop runs along that line (1-DoF Ruckig, velocity
+        interface, limits projected on the line) or, if that would pass the segment's target,
+        the segment itself runs to its end. Otherwise the three sliders stop with the velocity
+        interface in joint space, which may leave the planned line by a few millimetres.
+        """
         self._drop_pending(ResultCode.CANCELED, 'the running goal stopped before the switch')
         goal = self._goal
         goal.stop_code = code
         goal.stop_error = error
+        moving = self._state is StreamerState.MOVING
+        self._state = state
+        if moving and self._begin_path_stop():
+            return
         current = self._current_state()
         try:
             joint_state = convert_state(self.planner.geometry, current, self._space,
@@ -539,8 +565,45 @@ class TrajectoryStreamer:
             joint_state = self._state_from_history()
         self._space = MotionSpace.JOINT
         self._motion = joint_state
+        self._stop_mode = 'sliders'
         self._generator.set_stop(joint_state, self.planner.config.joint_limits)
-        self._state = state
+
+    def _begin_path_stop(self) -> bool:
+        goal = self._goal
+        if goal.segment_index >= len(goal.plan.segments):
+            return False
+        segment = goal.plan.segments[goal.segment_index]
+        direction = segment.target_position - segment.start.position
+        length = float(np.linalg.norm(direction))
+        if segment.is_stop or np.any(segment.target_velocity) or length == 0.0:
+            return False
+        unit = direction / length
+        current = self._motion
+        along = [float(vector @ unit) for vector in (current.velocity, current.acceleration)]
+        for vector, value in zip((current.velocity, current.acceleration), along):
+            if np.linalg.norm(vector - value * unit) > COLLINEAR_TOLERANCE * (
+                    1.0 + np.linalg.norm(vector)):
+                return False
+        limits = (self.planner.config.joint_limits if segment.space is MotionSpace.JOINT
+                  else segment.limits)
+
+        def on_line(values) -> Tuple[float]:
+            return (min(v / abs(u) for v, u in zip(values, unit) if abs(u) > 1e-12),)
+        line_limits = Limits(on_line(limits.max_velocity), on_line(limits.max_acceleration),
+                             on_line(limits.max_jerk))
+        start = MotionState(np.zeros(1), np.array([along[0]]), np.array([along[1]]),
+                            np.array([float(current.jerk @ unit)]))
+        self._line.set_stop(start, line_limits)
+        trajectory = self._line.calculate()
+        stop_distance = trajectory.at_time(trajectory.duration)[0][0]
+        remaining = length - float((current.position - segment.start.position) @ unit)
+        if stop_distance > remaining:
+            self._stop_mode = 'finish'    # the segment itself is the shorter way to rest
+        else:
+            self._stop_mode = 'line'
+            self._stop_origin = current.position.copy()
+            self._stop_unit = unit
+        return True
 
     def _state_from_history(self) -> MotionState:
         h = self._history[-3:]
@@ -556,6 +619,7 @@ class TrajectoryStreamer:
         joints = tuple(float(v) for v in (self._joints if self._joints is not None
                                           else self.axes.actual_positions()))
         self._goal = None
+        self._stop_mode = None
         if not keep_state:
             self._drop_pending(code, f'canceled before it started: {message}')
             self._state = StreamerState.IDLE
@@ -574,7 +638,8 @@ class TrajectoryStreamer:
         executed = goal.plan_cycles * self._dt
         remaining = max(0.0, total - executed)
         if self._state in (StreamerState.STOPPING, StreamerState.PAUSING):
-            remaining = max(0.0, self._generator.duration - self._generator.time)
+            generator = self._line if self._stop_mode == 'line' else self._generator
+            remaining = max(0.0, generator.duration - generator.time)
         desired = self._joints
         pose = None if check is None or check.pose is None else tuple(map(float, check.pose))
         feedback = Feedback(

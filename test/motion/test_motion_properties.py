@@ -2,7 +2,8 @@
 
 import numpy as np
 import pytest
-from hypothesis import assume, event, given, HealthCheck, settings, strategies as st
+from hypothesis import (
+    assume, event, example, given, HealthCheck, settings, strategies as st)
 
 from ppm_driver.kinematics import (
     classify, identify_modes, KinematicsError, load_geometry, Pose, singularity_margins,
@@ -39,6 +40,9 @@ def _usable(pose: Pose) -> bool:
 @given(first=poses, second=poses, space=st.sampled_from(['joint', 'cartesian']),
        interrupt_after=st.integers(1, 80), stop=st.booleans(),
        scaling=st.sampled_from([1.0, 0.6]))
+# Found by this test: a stop of the three sliders next to the B3C3 reach left the checked line.
+@example(first=Pose(0.0, 0.5, -0.140625), second=Pose(0.0, 0.5, 0.0), space='joint',
+         interrupt_after=12, stop=True, scaling=1.0)
 def test_random_motions_keep_limits_and_guards(first, second, space, interrupt_after, stop,
                                                scaling):
     """Whatever is commanded, every executed setpoint is within limits and passes the guards."""
@@ -70,10 +74,7 @@ def test_random_motions_keep_limits_and_guards(first, second, space, interrupt_a
     assert result.code in expected, result.message
     event(f'{space}: {result.code.value}')
     history = np.array(axes.history)
-    # A stop after Cartesian motion starts from a state mapped through the kinematics
-    # (central differences, O(h^2)): allow that rounding in the jerk of its first cycles.
-    slack = 1e-3 if stop and space == 'cartesian' else 1e-6
-    assert_within_joint_limits(history, CONFIG, jerk_slack=slack)
+    assert_within_joint_limits(history, CONFIG)
     assert_setpoints_pass_guards(GEOMETRY, history)
 
 

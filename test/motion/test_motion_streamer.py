@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ppm_driver.kinematics import load_geometry, Pose
+from ppm_driver.kinematics import Joints, load_geometry, Pose, solve_forward
 from ppm_driver.motion.axes import SimulatedAxes
 from ppm_driver.motion.clock import SimulatedClock
 from ppm_driver.motion.config import Tolerances
@@ -145,8 +145,30 @@ def test_stop_decelerates_to_rest_jerk_limited(sorting, space):
     assert result.code is ResultCode.CANCELED and 'at rest' in result.message
     _assert_at_rest(rig)
     assert not np.allclose(rig.history[-1], joints_of(sorting, 'chute_right'))
-    _assert_continuous(rig, jerk_slack=1e-3 if space == 'cartesian' else 1e-6)
+    _assert_continuous(rig)
     assert_setpoints_pass_guards(sorting, rig.history)
+
+
+@pytest.mark.parametrize('space', ['joint', 'cartesian'])
+def test_stop_stays_on_the_planned_line(sorting, space):
+    """A stop inside a segment runs along the segment's straight line and ends before its end."""
+    rig = Rig(sorting)
+    rig.streamer.start(['chute_right'], space)
+    segment = rig.streamer._goal.plan.segments[0]
+    rig.cycles(25)
+    rig.streamer.stop()
+    assert rig.finish().code is ResultCode.CANCELED
+    if space == 'joint':
+        points = rig.history
+    else:
+        points = np.array([solve_forward(sorting, Joints(*row)).as_array()
+                           for row in rig.history])
+    start, end = segment.start.position, segment.target_position
+    along = (points - start) @ (end - start) / np.dot(end - start, end - start)
+    off_line = points - start - np.outer(along, end - start)
+    assert np.max(np.abs(off_line)) < 1e-9
+    assert 0.0 < along[-1] < 1.0 and np.all(np.diff(along) >= -1e-12)
+    _assert_continuous(rig)
 
 
 def test_pause_holds_then_resume_reaches_the_goal(sorting):
@@ -301,6 +323,7 @@ def test_ruckig_failure_during_the_stop_holds_and_reports(sorting):
     rig.streamer.start(['chute_left'])
     rig.cycles(20)
     rig.streamer._generator = FailingAfter(rig.streamer._generator, 0, 'Error')
+    rig.streamer._line = FailingAfter(rig.streamer._line, 0, 'Error')
     result = rig.finish()
     assert result.code is ResultCode.RUCKIG_ERROR and 'stop failed too' in result.message
     sent = rig.axes.sent
