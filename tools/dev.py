@@ -6,7 +6,8 @@ Called through the shim ``tools/dev``::
     tools/dev run [args...]       # the main job (RUN_TARGET below), extra args appended
     tools/dev test [pytest args]  # the whole test suite; `pytest test/` without args
 
-The set-up installs the Debian packages in DEBIAN_PACKAGES, creates ``.venv`` with a Python
+The set-up installs the Debian packages in DEBIAN_PACKAGES (for `setup` and `test` also
+VCAN_VM_DEBIAN_PACKAGES, and it prepares the QEMU vcan guest), creates ``.venv`` with a Python
 3.11 interpreter, installs ``tools/requirements.txt`` (ROS 2 Jazzy PyPI wheels, our
 dependencies, test tools), builds the ``ppm_interfaces`` package with cmake into the venv
 prefix and installs ppm_driver editable (``pip install -e .``). Each step is skipped while a
@@ -44,8 +45,9 @@ VENV_PYTHON_VERSION = (3, 11)
 
 # Debian packages needed by the set-up and the tests (checked with dpkg, installed by apt-get).
 DEBIAN_PACKAGES = ('cmake', 'make', 'g++')
-# Debian packages of the QEMU vcan harness (tools/vcan_vm*): append its packages here.
-VCAN_VM_DEBIAN_PACKAGES: tuple = ()
+# Debian packages of the QEMU vcan harness (tools/vcan_vm.py), installed for the tests only.
+# The kernel and busybox it boots are fetched by `tools/vcan_vm.py prepare` (apt-get download).
+VCAN_VM_DEBIAN_PACKAGES = ('qemu-system-x86',)
 
 # ===== The main job of `tools/dev run`: console script and its default arguments. =====
 RUN_TARGET = ('bringup', ['--sim'])
@@ -114,14 +116,8 @@ def write_stamp(stamp: Dict[str, str]) -> None:
     STAMP.write_text(json.dumps(stamp, indent=1, sort_keys=True) + '\n')
 
 
-def all_debian_packages() -> List[str]:
-    """Return the Debian packages every part of the project needs."""
-    return list(DEBIAN_PACKAGES) + list(VCAN_VM_DEBIAN_PACKAGES)
-
-
-def ensure_debian_packages() -> None:
+def ensure_debian_packages(packages: Sequence[str]) -> None:
     """Install the missing Debian packages (apt-get update only when something is missing)."""
-    packages = all_debian_packages()
     if not packages:
         return
     query = subprocess.run(['dpkg-query', '-W', '-f=${Package} ${db:Status-Status}\n']
@@ -273,18 +269,26 @@ def ensure_editable_install(stamp: Dict[str, str]) -> bool:
     return True
 
 
-def setup() -> None:
-    """Bring .venv up to date; each step only when its inputs changed."""
+def setup(for_tests: bool = False) -> None:
+    """Bring .venv up to date; each step only when its inputs changed.
+
+    ``for_tests`` also installs QEMU and prepares the vcan guest (kernel, initramfs) that the
+    vcan tests boot where this kernel has no SocketCAN.
+    """
     with open(__file__) as lock:
         # Serialise concurrent set-ups in the same checkout.
         fcntl.flock(lock, fcntl.LOCK_EX)
-        ensure_debian_packages()
+        ensure_debian_packages(DEBIAN_PACKAGES + (VCAN_VM_DEBIAN_PACKAGES if for_tests else ()))
         ensure_venv()
         stamp = read_stamp()
         ensure_requirements(stamp)
         fix_wheel_cmake_exports()
         ensure_interfaces(stamp)
         ensure_editable_install(stamp)
+        if for_tests:
+            run_checked([str(VENV_PYTHON), str(REPO / 'tools' / 'vcan_vm.py'), 'prepare'],
+                        'tools/vcan_vm.py prepare (vcan guest for the vcan tests)',
+                        env=venv_env())
 
 
 def ros_env(domain_id: str) -> Dict[str, str]:
@@ -342,7 +346,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         print(__doc__, file=sys.stderr)
         return 2
     try:
-        setup()
+        setup(for_tests=argv[0] in ('setup', 'test'))
         if argv[0] in commands:
             return commands[argv[0]](argv[1:])
     except SetupError as error:
