@@ -40,6 +40,16 @@ from ppm_driver.nodes.errors import ParameterError
 NODE_NAME = 'servo_interface'
 JOINT_NAMES = ('slider_1', 'slider_2', 'slider_3')
 
+#: Supervision timing in simulation. The fake drives run in this interpreter next to the
+#: driver, so on a loaded machine all their threads can stall together for half a second;
+#: a real drive does not. Silence is still detected, within 1.5 s instead of 0.25 s.
+SIM_SUPERVISION = {
+    'heartbeat_period': 0.5,         # s, drives' heartbeat producer time (x 3 = lost)
+    'heartbeat_loss_periods': 3.0,
+    'pdo_timeout': 1.5,              # s without a TPDO while SYNC runs
+    'drive_consumer_timeout': 1.5,   # s, drives stop without the driver's heartbeat
+}
+
 PARAMETERS = (
     ParamSpec('servo_config', 'servo',
               'Servo configuration: a shipped name (config/<name>.yaml: servo, servo_sim) or a '
@@ -101,6 +111,8 @@ class ServoInterfaceNode(LifecycleNode):
         super().__init__(NODE_NAME, **NODE_OPTIONS, **kwargs)
         values = declare_parameters(self, PARAMETERS)
         self.config = servo_config_from_parameters(values)
+        if values['sim.enabled']:
+            self.config = dataclasses.replace(self.config, **SIM_SUPERVISION)
         self.autostart = values['autostart']
         self.hub = hub if hub is not None else DriveHub()
         self.system: Optional[servo.DriveSystem] = None
@@ -167,6 +179,8 @@ class ServoInterfaceNode(LifecycleNode):
         return response
 
     def _publish_sim_positions(self) -> None:
+        if not self.context.ok():
+            return
         message = JointState(name=list(JOINT_NAMES))
         message.header.stamp = self.get_clock().now().to_msg()
         message.position = [axis.scaling.counts_to_position(self.fake_drives[axis.node_id]
@@ -298,6 +312,8 @@ class ServoInterfaceNode(LifecycleNode):
 
     # ------------------------------------------------------------------ topic interface
     def _publish_states(self) -> None:
+        if not self.context.ok():
+            return
         system = self.system
         if system is None:
             message = DriveStates()

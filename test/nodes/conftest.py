@@ -172,6 +172,25 @@ class Supervisor:
             pytest.fail(f'action {name} not offered within {STARTUP_TIMEOUT} s')
         return client
 
+    def send_goal(self, action_type, name: str, goal, feedback=None,
+                  timeout: float = CALL_TIMEOUT):
+        """Send an action goal; return its accepted goal handle."""
+        handle = wait_future(self.action(action_type, name).send_goal_async(
+            goal, feedback_callback=feedback), timeout)
+        assert handle.accepted, f'goal for {name} not accepted'
+        return handle
+
+    @staticmethod
+    def result(handle, timeout: float = 60.0):
+        """Wait for a goal's end; return (status, result)."""
+        answer = wait_future(handle.get_result_async(), timeout)
+        return answer.status, answer.result
+
+    @staticmethod
+    def cancel(handle, timeout: float = CALL_TIMEOUT):
+        """Request the cancellation of a goal and wait for the answer."""
+        return wait_future(handle.cancel_goal_async(), timeout)
+
     def record(self, message_type, topic: str, depth: int = 100) -> Recorder:
         """Subscribe to ``topic`` and return the recorder of what arrives."""
         recorder = Recorder()

@@ -84,26 +84,18 @@ def wait_until_at(recorder, joints, timeout: float = MOTION_TIMEOUT):
 
 def move(cell, feedback=None, **fields):
     """Send a MoveTo goal; return its goal handle (accepted)."""
-    future = cell.move_to.send_goal_async(MoveTo.Goal(**fields),
-                                          feedback_callback=feedback)
-    handle = _wait(future, 10.0)
-    assert handle.accepted
-    return handle
+    return cell.supervisor.send_goal(MoveTo, 'move_to', MoveTo.Goal(**fields), feedback)
 
 
 def result_of(handle, timeout: float = MOTION_TIMEOUT):
     """Wait for a goal's end; return (status, MoveTo.Result)."""
-    answer = _wait(handle.get_result_async(), timeout)
-    return answer.status, answer.result
-
-
-def _wait(future, timeout: float):
+    future = handle.get_result_async()
     deadline = time.monotonic() + timeout
     while not future.done():
         if time.monotonic() > deadline:
-            raise TimeoutError(f'no answer within {timeout} s')
+            raise TimeoutError(f'no result within {timeout} s')
         time.sleep(0.01)
-    return future.result()
+    return future.result().status, future.result().result
 
 
 def wait_for_progress(feedback: list, progress: float, timeout: float = MOTION_TIMEOUT):
@@ -123,7 +115,7 @@ def standing_still(recorder, seconds: float = 0.5) -> bool:
 
 
 def continuity_violations(messages) -> list:
-    """Samples whose velocity change exceeds the acceleration limit (with DDS slack)."""
+    """Return the samples whose velocity change exceeds the acceleration limit (+ slack)."""
     bad = []
     for before, after in zip(messages, messages[1:]):
         dt = (after.header.stamp.sec - before.header.stamp.sec
@@ -263,7 +255,7 @@ def test_cancel_mid_motion_stops_jerk_limited(cell, geometry):
     handle = move(cell, feedback=feedback.append, named_pose='chute_left',
                   velocity_scaling=SLOW)
     wait_for_progress(feedback, 0.3)
-    _wait(handle.cancel_goal_async(), 10.0)
+    cell.supervisor.cancel(handle)
     status, result = result_of(handle)
     assert status == GoalStatus.STATUS_CANCELED
     assert result.error_code == MoveTo.Result.CANCELED
