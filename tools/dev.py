@@ -121,7 +121,7 @@ def ensure_debian_packages(packages: Sequence[str]) -> None:
     if not packages:
         return
     query = subprocess.run(['dpkg-query', '-W', '-f=${Package} ${db:Status-Status}\n']
-                           + packages, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                           + list(packages), stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                            text=True)
     installed = {line.split()[0].split(':')[0] for line in query.stdout.splitlines()
                  if line.endswith(' installed')}
