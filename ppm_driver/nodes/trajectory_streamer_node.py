@@ -20,7 +20,7 @@ is published at ``rates.feedback_hz``.
 import dataclasses
 import math
 import threading
-from typing import Dict, List, Optional, Tuple
+from typing import Dict, List, Optional, Set, Tuple
 
 from ppm_interfaces.action import MoveTo
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
@@ -139,6 +139,7 @@ class TrajectoryStreamerNode(Node):
             self, values['rates.state_hz'])
         self._feedback_period = 1.0 / values['rates.feedback_hz']
         self._results: Dict[int, MotionResult] = {}
+        self._topic_goals: Set[int] = set()
         self._results_changed = threading.Condition()
         self._command_lock = threading.Lock()
         self.streamer = TrajectoryStreamer(Planner(self.geometry, self.config), self.drives,
@@ -162,6 +163,21 @@ class TrajectoryStreamerNode(Node):
         with self._results_changed:
             self._results[result.goal_id] = result
             self._results_changed.notify_all()
+            topic_goal = result.goal_id in self._topic_goals
+        if topic_goal:
+            self._log_topic_result(result.goal_id)
+
+    def _log_topic_result(self, goal_id: int) -> None:
+        with self._results_changed:
+            result = self._results.pop(goal_id, None)
+            self._topic_goals.discard(goal_id)
+        if result is None:
+            return
+        if result.succeeded:
+            self.get_logger().info(f'joint_trajectory goal {goal_id} done')
+        else:
+            self.get_logger().warning(f'joint_trajectory goal {goal_id} ended: '
+                                      f'{result.code.value}: {result.message}')
 
     def _on_fault(self, error: Exception) -> None:
         self.streamer.abort(f'drive fault: {error}')
@@ -302,9 +318,13 @@ class TrajectoryStreamerNode(Node):
         goal_id, _, reason = self.start_motion(waypoints, MotionSpace.JOINT, None)
         if goal_id is None:
             self.get_logger().error(f'joint_trajectory refused (nothing moved): {reason}')
-        else:
-            self.get_logger().info(f'joint_trajectory with {len(waypoints)} points: goal '
-                                   f'{goal_id}')
+            return
+        self.get_logger().info(f'joint_trajectory with {len(waypoints)} points: goal {goal_id}')
+        with self._results_changed:
+            self._topic_goals.add(goal_id)
+            finished = goal_id in self._results
+        if finished:
+            self._log_topic_result(goal_id)
 
     def destroy_node(self) -> None:
         """Stop the streaming thread, then destroy the node."""
