@@ -159,7 +159,9 @@ def handle_command(fakes: FakeDriveSet, words: List[str]) -> Dict[str, object]:
             return {'ok': True, 'command': 'status', 'drives': {
                 str(drive.node_id): {'state': drive.state.value, 'nmt': drive.nmt_state,
                                      'position': drive.position, 'online': drive.online,
-                                     'error_code': drive.error_code}
+                                     'error_code': drive.error_code,
+                                     'statusword': drive.statusword,
+                                     'controlword': drive.controlword}
                 for drive in fakes}}
         if command == 'quit':
             return {'ok': True, 'command': 'quit'}

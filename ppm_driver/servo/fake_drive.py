@@ -173,6 +173,12 @@ class FakeDrive:
             return self._statusword()
 
     @property
+    def controlword(self) -> int:
+        """Last controlword 0x6040 applied."""
+        with self.lock:
+            return self._controlword
+
+    @property
     def error_code(self) -> int:
         """Error code 0x603F of the latest fault (0 when none)."""
         with self.lock:

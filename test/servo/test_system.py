@@ -9,7 +9,7 @@ import pytest
 from ppm_driver.servo import (BusError, DriveError, DriveSystem, DriveTimeoutError, FakeDriveSet,
                               FaultKind, LimitError, ServoConfig, State)
 from ppm_driver.servo.emcy import EMCY_HEARTBEAT_ERROR
-from vcan_scenarios import Capture, NODE_IDS, run_scenario, SCENARIOS, wait_until
+from vcan_scenarios import Capture, NODE_IDS, run_scenarios, SCENARIOS, wait_until
 
 from conftest import TEST_TIME_SCALE
 
@@ -28,9 +28,10 @@ def rpdo_targets(capture: Capture, node_id: int) -> list:
 @pytest.mark.parametrize('name', sorted(SCENARIOS))
 def test_scenario_on_virtual_bus(name: str) -> None:
     """The vcan scenarios pass on the in-process virtual bus too."""
-    result = run_scenario(name, 'virtual', f'ppm-scenario-{name}', TEST_TIME_SCALE)
-    failed = {key: value for key, value in result['checks'].items() if not value}
-    assert result['ok'], (failed, result['details'])
+    result = run_scenarios([name], 'virtual', f'ppm-scenario-{name}', TEST_TIME_SCALE)
+    scenario = result['scenarios'][name]
+    failed = [key for key, value in scenario['checks'].items() if not value]
+    assert scenario['ok'] and result['ok'], (failed, scenario['details'])
 
 
 def test_configure_enable_disable(system: DriveSystem) -> None:

@@ -2,14 +2,15 @@
 
 Run with the venv python where vcan0 exists (natively, or inside the QEMU guest)::
 
-    python test/servo/vcan_scenarios.py SCENARIO [--interface socketcan] [--channel vcan0]
-                                        [--time-scale 4]
+    python test/servo/vcan_scenarios.py SCENARIO [SCENARIO ...] [--interface socketcan]
+                                        [--channel vcan0] [--time-scale 4]
 
 It starts ``ppm-fake-drive`` (``python -m ppm_driver.servo.fake_cli``) as its own process
 on the channel, drives it with a :class:`~ppm_driver.servo.DriveSystem` in this process,
-watches the bus with a third endpoint, and prints one JSON line::
+watches the bus with a third endpoint, runs the scenarios one after the other (each starts
+with an NMT reset of the drives, so they share the fake process), and prints one JSON line::
 
-    {"scenario": ..., "ok": true, "checks": {"name": true, ...}, "details": {...}}
+    {"ok": true, "scenarios": {"bringup": {"ok": true, "checks": {...}, "details": {...}}}}
 
 With ``--interface virtual`` the fake drives run in this process instead (python-can's
 virtual bus does not cross processes): the unit tests run every scenario that way.
@@ -124,7 +125,9 @@ class ProcessFakes:
                                          stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                          text=True, bufsize=1)
         self._lines: 'queue.Queue[str]' = queue.Queue()
+        self._errors: List[str] = []
         threading.Thread(target=self._read, daemon=True).start()
+        threading.Thread(target=self._drain_stderr, daemon=True).start()
         ready = self._next_line(FAKE_READY_TIMEOUT_S * scale)
         if not ready.startswith('ppm-fake-drive ready'):
             self.close()
@@ -136,6 +139,13 @@ class ProcessFakes:
         for line in self._process.stdout:
             self._lines.put(line.strip())
         self._lines.put('<eof>')
+
+    def _drain_stderr(self) -> None:
+        """Keep reading stderr, so that a chatty process never blocks on a full pipe."""
+        assert self._process.stderr is not None
+        for line in self._process.stderr:
+            self._errors.append(line)
+            del self._errors[:-50]
 
     def _next_line(self, timeout: float) -> str:
         try:
@@ -172,10 +182,8 @@ class ProcessFakes:
         return {int(node): int(info['position']) for node, info in drives.items()}
 
     def stderr(self) -> str:
-        """Return the end of the process's standard error (once it has ended)."""
-        if self._process.poll() is None or self._process.stderr is None:
-            return ''
-        return self._process.stderr.read()[-2000:]
+        """Return the last lines the process wrote to its standard error."""
+        return ''.join(self._errors)[-2000:]
 
     def close(self) -> None:
         """Ask the process to quit; terminate it if it does not."""
@@ -197,6 +205,7 @@ class Capture:
     def __init__(self, interface: str, channel: str) -> None:
         self._bus = can.Bus(interface=interface, channel=channel)
         self._frames: List[Tuple[int, bytes, bool]] = []
+        self._start = 0
         self._lock = threading.Lock()
         self._notifier = can.Notifier(self._bus, [self._on_message], timeout=0.1)
 
@@ -205,9 +214,14 @@ class Capture:
             self._frames.append((msg.arbitration_id, bytes(msg.data), msg.is_error_frame))
 
     def frames(self) -> List[Tuple[int, bytes, bool]]:
-        """Frames so far, in order."""
+        """Return the frames since the last :meth:`restart`, in order."""
         with self._lock:
-            return list(self._frames)
+            return self._frames[self._start:]
+
+    def restart(self) -> None:
+        """Forget the frames so far (for the next scenario)."""
+        with self._lock:
+            self._start = len(self._frames)
 
     def close(self) -> None:
         """Stop capturing."""
@@ -419,35 +433,56 @@ SCENARIOS: Dict[str, Callable[[DriveSystem, Environment], Tuple[Checks, Details]
 }
 
 
-def run_scenario(name: str, interface: str = 'virtual', channel: str = 'ppm_scenario',
-                 scale: float = 1.0) -> dict:
-    """Run one scenario; return the result mapping (also what the script prints)."""
+def run_scenarios(names: List[str], interface: str = 'virtual', channel: str = 'ppm_scenario',
+                  scale: float = 1.0, cycle_time: Optional[float] = None) -> dict:
+    """Run scenarios one after the other on one set of fakes; return the result mapping.
+
+    ``cycle_time`` [s] overrides the scaled SYNC period (an emulated guest needs a slow one).
+    """
+    unknown = [name for name in names if name not in SCENARIOS]
+    if unknown:
+        raise ValueError(f'unknown scenarios {unknown}; known: {sorted(SCENARIOS)}')
     config = scaled_config(load_servo_config('servo_sim').with_bus(interface, channel), scale)
+    if cycle_time is not None:
+        config = dataclasses.replace(config, cycle_time=cycle_time)
     capture = Capture(interface, channel)
     fakes = InProcessFakes(channel) if interface == 'virtual' else \
         ProcessFakes(interface, channel, scale)
     env = Environment(config=config, fakes=fakes, capture=capture, scale=scale)
+    results = {}
     try:
-        with DriveSystem(config) as system:
-            checks, details = SCENARIOS[name](system, env)
-    except ServoError as exc:
-        checks, details = {'no_servo_error': False}, {'error': f'{type(exc).__name__}: {exc}'}
+        for name in names:
+            capture.restart()
+            try:
+                with DriveSystem(config) as system:
+                    checks, details = SCENARIOS[name](system, env)
+            except ServoError as exc:
+                checks = {'no_servo_error': False}
+                details = {'error': f'{type(exc).__name__}: {exc}'}
+            results[name] = {'ok': bool(checks) and all(checks.values()), 'checks': checks,
+                             'details': details}
     finally:
         fakes.close()
         capture.close()
-    return {'scenario': name, 'interface': interface, 'channel': channel,
-            'ok': bool(checks) and all(checks.values()), 'checks': checks, 'details': details}
+    return {'interface': interface, 'channel': channel, 'time_scale': scale,
+            'cycle_time': config.cycle_time,
+            'ok': all(result['ok'] for result in results.values()), 'scenarios': results}
 
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Run the scenario named on the command line and print its JSON result line."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('scenario', choices=sorted(SCENARIOS))
+    parser.add_argument('scenarios', nargs='+', choices=sorted(SCENARIOS), metavar='SCENARIO',
+                        help=f'one or more of {", ".join(sorted(SCENARIOS))}')
     parser.add_argument('--interface', default='socketcan')
     parser.add_argument('--channel', default='vcan0')
-    parser.add_argument('--time-scale', type=float, default=1.0)
+    parser.add_argument('--time-scale', type=float, default=1.0,
+                        help='factor on cycle time, heartbeat periods and timeouts')
+    parser.add_argument('--cycle-time', type=float, default=None,
+                        help='SYNC period [s], overriding the scaled one')
     args = parser.parse_args(argv)
-    result = run_scenario(args.scenario, args.interface, args.channel, args.time_scale)
+    result = run_scenarios(args.scenarios, args.interface, args.channel, args.time_scale,
+                           args.cycle_time)
     print(json.dumps(result), flush=True)
     return 0 if result['ok'] else 1
 
