@@ -30,8 +30,10 @@ from ppm_driver.servo import BusError
 DRIVE_STATES_TOPIC = 'servo/drive_states'
 #: Topic of the position setpoints servo_interface applies (relative to the namespace).
 SETPOINTS_TOPIC = 'servo/setpoints'
-#: A DriveStates snapshot older than this many publishing periods counts as lost.
+#: A DriveStates snapshot older than this many publishing periods, and at least
+#: STALE_MIN_S, counts as lost (DDS delivery on a loaded machine can pause that long).
 STALE_PERIODS = 5.0
+STALE_MIN_S = 1.0
 
 Vector3 = Tuple[float, float, float]
 FAULT_STATES = ('FAULT', 'FAULT REACTION ACTIVE')
@@ -125,7 +127,7 @@ class TopicDrives:
     def __init__(self, node: Node, state_rate: float) -> None:
         self._latest: Optional[DriveStates] = None
         self._received = 0.0
-        self._stale_after = STALE_PERIODS / state_rate
+        self._stale_after = max(STALE_PERIODS / state_rate, STALE_MIN_S)
         self._listeners: List[Callable] = []
         self._publisher = node.create_publisher(JointTrajectoryPoint, SETPOINTS_TOPIC, 10)
         node.create_subscription(DriveStates, DRIVE_STATES_TOPIC, self._on_states, 10)

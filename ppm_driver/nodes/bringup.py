@@ -18,6 +18,7 @@ keep serving until Ctrl-C.
 import argparse
 import sys
 import threading
+import time
 from typing import Dict, List, Optional, Sequence
 
 from ppm_interfaces.action import MoveTo
@@ -54,6 +55,8 @@ SIM_FOLLOWING_ERROR = 0.02
 #: CAN traffic of three CiA 402 drives at the SYNC rate; on a loaded machine they fall behind
 #: full-speed setpoints (following error), at half speed they keep up.
 SIM_SPEED_SCALING = 0.5
+#: Pause after the action server is seen, until it has matched this client too [s].
+DISCOVERY_SETTLE = 0.5
 #: Longest wait for one demo move [s].
 DEMO_MOVE_TIMEOUT = 60.0
 
@@ -148,6 +151,7 @@ class SortingCycle(Node):
         if not self._client.wait_for_server(timeout_sec=10.0):
             self.get_logger().error('sorting cycle: move_to not available')
             return False
+        time.sleep(DISCOVERY_SETTLE)
         for index, name in enumerate(poses, start=1):
             self.get_logger().info(f'sorting cycle {index}/{len(poses)}: moving to {name!r}')
             result = self._move(name)

@@ -5,6 +5,7 @@
     NodeError                      base of the layer
       ParameterError (ValueError)  a parameter (or parameter file) is invalid; message names it
       DrivesUnavailableError       no drive system to talk to yet (bus not open, no feedback)
+      GoalError (ValueError)       a MoveTo goal or JointTrajectory is malformed; nothing planned
 
 Errors of the libraries below (kinematics, motion, servo) are not wrapped: a node catches the
 library's own base exception where a request may fail and answers with its message.
@@ -21,3 +22,7 @@ class ParameterError(NodeError, ValueError):
 
 class DrivesUnavailableError(NodeError):
     """The drives cannot be reached (servo_interface not configured, no feedback received)."""
+
+
+class GoalError(NodeError, ValueError):
+    """A MoveTo goal or a JointTrajectory is malformed; nothing was planned or moved."""

@@ -37,7 +37,8 @@ from ppm_driver.nodes._drives import DriveHub, SyncClock, TopicDrives
 from ppm_driver.nodes._params import (GEOMETRY, NODE_OPTIONS, ParamSpec, STATE_RATE,
                                       declare_parameters)
 from ppm_driver.nodes._runner import run_nodes
-from ppm_driver.nodes.errors import DrivesUnavailableError, NodeError, ParameterError
+from ppm_driver.nodes.errors import (DrivesUnavailableError, GoalError, NodeError,
+                                     ParameterError)
 
 NODE_NAME = 'trajectory_streamer'
 JOINT_NAMES = ('slider_1', 'slider_2', 'slider_3')
@@ -66,10 +67,6 @@ BASE_PARAMETERS = (
     ParamSpec('rates.feedback_hz', 20.0, 'Rate [Hz] of move_to feedback.',
               value_range=(0.5, 200.0)),
 )
-
-
-class GoalError(ValueError):
-    """A MoveTo goal or a JointTrajectory is malformed; nothing was planned."""
 
 
 def motion_parameters(config: 'motion.MotionConfig') -> Tuple[ParamSpec, ...]:

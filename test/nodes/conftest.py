@@ -28,6 +28,10 @@ STARTUP_TIMEOUT = 40.0
 SHUTDOWN_TIMEOUT = 15.0
 #: Default timeout of one service call [s].
 CALL_TIMEOUT = 10.0
+#: Pause after a client first sees its server [s]. Discovery is not symmetric: the client may
+#: see the server before the server has matched the client's response reader, and a request
+#: sent in that window is answered into the void (a known DDS race, worst on a loaded machine).
+DISCOVERY_SETTLE = 1.0
 
 
 def require_local_ros_environment() -> Dict[str, str]:
@@ -154,9 +158,10 @@ class Supervisor:
         return self._clients[name]
 
     def wait_for_service(self, service_type, name: str, timeout: float = STARTUP_TIMEOUT):
-        """Wait until ``name`` is offered; fail the test otherwise."""
+        """Wait until ``name`` is offered (and DISCOVERY_SETTLE); fail the test otherwise."""
         if not self.client(service_type, name).wait_for_service(timeout_sec=timeout):
             pytest.fail(f'service {name} not offered within {timeout} s')
+        time.sleep(DISCOVERY_SETTLE)
 
     def call(self, service_type, name: str, request=None, timeout: float = CALL_TIMEOUT):
         """Call a service and return its response."""
@@ -166,11 +171,12 @@ class Supervisor:
     def action(self, action_type, name: str) -> ActionClient:
         """Return a (cached) action client, after its server is there."""
         if name not in self._actions:
-            self._actions[name] = ActionClient(self.node, action_type, name)
-        client = self._actions[name]
-        if not client.wait_for_server(timeout_sec=STARTUP_TIMEOUT):
-            pytest.fail(f'action {name} not offered within {STARTUP_TIMEOUT} s')
-        return client
+            client = ActionClient(self.node, action_type, name)
+            if not client.wait_for_server(timeout_sec=STARTUP_TIMEOUT):
+                pytest.fail(f'action {name} not offered within {STARTUP_TIMEOUT} s')
+            time.sleep(DISCOVERY_SETTLE)
+            self._actions[name] = client
+        return self._actions[name]
 
     def send_goal(self, action_type, name: str, goal, feedback=None,
                   timeout: float = CALL_TIMEOUT):

@@ -47,7 +47,7 @@ def geometry():
 @pytest.fixture(scope='module')
 def cell(start_bringup, make_supervisor):
     """Start one simulated cell and subscribe to everything the tests look at."""
-    process = start_bringup('--namespace', NAMESPACE.strip('/'))
+    process = start_bringup('--namespace', NAMESPACE.strip('/'), '--speed-scaling', str(SLOW))
     supervisor = make_supervisor(NAMESPACE)
     supervisor.wait_for_service(Trigger, 'enable')
     return SimpleNamespace(

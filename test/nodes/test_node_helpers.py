@@ -17,7 +17,7 @@ from ppm_driver.nodes._drives import drive_states_from_status
 from ppm_driver.nodes._params import (NODE_OPTIONS, ParamSpec, check_parameter_file,
                                       declare_parameters, parameter_file_names,
                                       shipped_parameter_file)
-from ppm_driver.nodes.errors import ParameterError
+from ppm_driver.nodes.errors import GoalError, ParameterError
 
 RATE = ParamSpec('rates.state_hz', 50.0, 'rate [Hz]', value_range=(1.0, 1000.0))
 IDS = ParamSpec('drives.node_ids', [1, 2, 3], 'node IDs', value_range=(1, 127), length=3)
@@ -134,11 +134,11 @@ def test_joint_trajectory_becomes_waypoints_in_slider_order():
     assert first.time_from_start == pytest.approx(1.0)
     assert second.time_from_start == pytest.approx(2.0) and second.velocity == [0.0] * 3
     message.joint_names = ['slider_1', 'slider_2', 'elbow']
-    with pytest.raises(trajectory_streamer_node.GoalError, match='joint_names'):
+    with pytest.raises(GoalError, match='joint_names'):
         trajectory_streamer_node.trajectory_waypoints(message)
     message.joint_names = []
     message.points[1].time_from_start = Duration(sec=0)
-    with pytest.raises(trajectory_streamer_node.GoalError, match='goes back'):
+    with pytest.raises(GoalError, match='goes back'):
         trajectory_streamer_node.trajectory_waypoints(message)
 
 

@@ -2,7 +2,9 @@
 
 servo_interface hosts the fake drives (sim.enabled) and offers servo/drive_states and
 servo/setpoints; state_publisher and trajectory_streamer run in their own processes. The
-servo node is started unconfigured and brought up through its lifecycle services.
+servo node is started unconfigured and brought up through its lifecycle services. Setpoints
+and feedback cross DDS here, so the motion is slow and the path tolerance wide (see the README:
+this mode is for commissioning and simulation, bringup for production).
 """
 
 import pytest
@@ -10,6 +12,7 @@ from action_msgs.msg import GoalStatus
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from ppm_interfaces.action import MoveTo
+from ppm_interfaces.msg import DriveStates
 from sensor_msgs.msg import JointState
 
 from ppm_driver import kinematics
@@ -30,7 +33,7 @@ def solo(start_node_process, make_supervisor):
                        '-p', 'drives.following_error_limit:=0.02')
     start_node_process('state_publisher_node', *common)
     start_node_process('trajectory_streamer_node', *common, '-p', f'rates.stream_hz:={SIM_RATE}',
-                       '-p', 'speed_scaling:=0.3', '-p', 'tolerances.path:=[0.02, 0.02, 0.02]')
+                       '-p', 'speed_scaling:=0.2', '-p', 'tolerances.path:=[0.05, 0.05, 0.05]')
     supervisor = make_supervisor(NAMESPACE)
     supervisor.wait_for_service(ChangeState, 'servo_interface/change_state')
     return supervisor
@@ -71,8 +74,11 @@ def test_move_over_topics_reaches_the_pose(solo):
 
 def test_cleanup_releases_the_drives(solo):
     """Deactivate and clean up: back to unconfigured, motion refused again."""
+    states = solo.record(DriveStates, 'servo/drive_states')
     assert change_state(solo, Transition.TRANSITION_DEACTIVATE)
     assert change_state(solo, Transition.TRANSITION_CLEANUP)
+    states.clear()
+    assert states.wait_for(lambda m: not m.drives and not m.bus_ok, 10.0) is not None
     handle = solo.send_goal(MoveTo, 'move_to', MoveTo.Goal(named_pose='home'))
     status, result = solo.result(handle)
     assert result.error_code == MoveTo.Result.NOT_READY
