@@ -256,6 +256,7 @@ class ServoInterfaceNode(LifecycleNode):
         return self._lifecycle_state() == 'active'
 
     def _lifecycle_state(self) -> str:
+        # rclpy 7 has no public getter; its own get_state service reads the same field.
         return self._state_machine.current_state[1]
 
     def destroy_node(self) -> None:
