@@ -66,6 +66,10 @@ BASE_PARAMETERS = (
               'below.'),
     ParamSpec('rates.feedback_hz', 20.0, 'Rate [Hz] of move_to feedback.',
               value_range=(0.5, 200.0)),
+    ParamSpec('preemption_lookahead', 0.12,
+              'Time [s] ahead of the running plan at which a preempting goal takes over; it is '
+              'planned meanwhile, so setpoints keep flowing (0: plan holding the cycle, which '
+              'stalls the setpoints for the planning time).', value_range=(0.0, 1.0)),
 )
 
 
@@ -139,8 +143,10 @@ class TrajectoryStreamerNode(Node):
         self._topic_goals: Set[int] = set()
         self._results_changed = threading.Condition()
         self._command_lock = threading.Lock()
+        lookahead_cycles = math.ceil(values['preemption_lookahead'] * values['rates.stream_hz'])
         self.streamer = TrajectoryStreamer(Planner(self.geometry, self.config), self.drives,
-                                           on_result=self._on_result)
+                                           on_result=self._on_result,
+                                           lookahead_cycles=lookahead_cycles)
         self.drives.add_fault_listener(self._on_fault)
         clock = SyncClock(drives) if isinstance(drives, DriveHub) else MonotonicClock()
         self.runner = StreamerRunner(self.streamer, clock).start()
