@@ -6,6 +6,7 @@ lock of the owning :class:`~ppm_driver.servo.system.DriveSystem`; the SDO method
 drive's own ``sdo_lock`` because canopen's SDO client is not safe for concurrent requests.
 """
 
+import collections
 import enum
 import threading
 from dataclasses import dataclass
@@ -33,6 +34,9 @@ COB_HEARTBEAT = 0x700
 
 #: PDO transmission type 1: synchronous, every SYNC (CiA 301).
 TRANSMISSION_SYNCHRONOUS = 1
+
+#: Cycles of RPDO targets kept for the following error check.
+SENT_TARGET_HISTORY = 32
 
 #: NMT states as canopen reports them.
 NMT_OPERATIONAL = 'OPERATIONAL'
@@ -89,6 +93,11 @@ class AxisDrive:
         # Command (sent in RPDO1 every cycle while phase is READY).
         self.controlword = cia402.Command.DISABLE_VOLTAGE.controlword
         self.target_counts = 0
+        # (time.time() of the SYNC, target [counts] sent just before it) of the last cycles:
+        # a TPDO is compared with the target of the SYNC it answers, found by its timestamp.
+        self.sent_targets: 'collections.deque[Tuple[float, int]]' = collections.deque(
+            maxlen=SENT_TARGET_HISTORY)
+        self.following_error_count = 0    # consecutive TPDOs beyond the master's limit
         self.mode = OperationMode.CYCLIC_SYNCHRONOUS_POSITION
         self.expect_enabled = False       # a drop out of OPERATION ENABLED is then a fault
         self.homed = False
@@ -251,6 +260,19 @@ class AxisDrive:
         if self.position_counts is None:
             return None
         return self.scaling.counts_to_position(self.position_counts)
+
+    def target_at(self, timestamp: Optional[float]) -> Optional[int]:
+        """Return the target [counts] of the last SYNC sent before ``timestamp`` (time.time()).
+
+        None when no cycle fits (e.g. a timestamp on another clock): the caller then compares
+        with every recent target.
+        """
+        if timestamp is None:
+            return None
+        for sync_time, target in reversed(self.sent_targets):
+            if sync_time <= timestamp:
+                return target
+        return None
 
     def velocity(self) -> Optional[float]:
         """Latest velocity actual value [m/s], None before the first TPDO2."""

@@ -321,20 +321,21 @@ class FakeDrive:
         self._homing_error = False
         self._homing_cycles = 0
         self._refuse_enable = getattr(self, '_refuse_enable', False)
-        self._params: Dict[Tuple[int, int], int] = {}
+        params: Dict[Tuple[int, int], int] = {}
         for index in (cia402.OD_FOLLOWING_ERROR_WINDOW, cia402.OD_FOLLOWING_ERROR_TIMEOUT,
                       cia402.OD_MAX_PROFILE_VELOCITY, cia402.OD_MAX_ACCELERATION,
                       cia402.OD_QUICK_STOP_DECELERATION, cia402.OD_HOME_OFFSET,
                       cia402.OD_HOMING_METHOD, cia402.OD_HOMING_ACCELERATION,
                       cia402.OD_QUICK_STOP_OPTION_CODE, cia402.OD_PRODUCER_HEARTBEAT_TIME):
-            self._params[(index, 0)] = self.node.object_dictionary[index].default
+            params[(index, 0)] = self.node.object_dictionary[index].default
         for index, sub in ((cia402.OD_SOFTWARE_POSITION_LIMIT, 1),
                            (cia402.OD_SOFTWARE_POSITION_LIMIT, 2),
                            (cia402.OD_HOMING_SPEEDS, 1), (cia402.OD_HOMING_SPEEDS, 2),
                            (cia402.OD_INTERPOLATION_TIME_PERIOD, 1),
                            (cia402.OD_INTERPOLATION_TIME_PERIOD, 2),
                            (cia402.OD_CONSUMER_HEARTBEAT_TIME, 1)):
-            self._params[(index, sub)] = self.node.object_dictionary[index][sub].default
+            params[(index, sub)] = self.node.object_dictionary[index][sub].default
+        self._params = params    # one assignment: lock-free readers never see it half built
 
     def housekeeping(self, now: float) -> None:
         """Boot when due; watch the master's heartbeat (called by the set's thread).
@@ -347,14 +348,17 @@ class FakeDrive:
             with self.lock:   # no SYNC (master gone): the drive still stops on its own clock
                 self._step(min(now - self._last_step, UNSYNCHRONISED_STEP_S))
                 self._last_step = now
+        lost = False
         if self._boot_due(now) or self._master_silent(now):
             with self.lock:
                 if self._boot_due(now):
                     self._boot()
                 if self._master_silent(now):
-                    LOGGER.warning('node %d: master heartbeat lost, stopping', self.node_id)
+                    lost = True
                     self._master_heartbeat_seen = None
                     self._enter_fault(EMCY_HEARTBEAT_ERROR, ERROR_REGISTER_COMMUNICATION)
+        if lost:
+            LOGGER.warning('node %d: master heartbeat lost, stopping', self.node_id)
 
     def _boot_due(self, now: float) -> bool:
         return (not self._booted and self._boot_at is not None and now >= self._boot_at
@@ -722,7 +726,7 @@ class _FakeNetwork(canopen.Network):
         try:
             super().send_message(can_id, data, remote)
         except can.CanError as exc:
-            LOGGER.warning('fake drive send 0x%03X failed: %s', can_id, exc)
+            LOGGER.debug('fake drive send 0x%03X failed: %s', can_id, exc)
 
     def send_raw(self, msg: can.Message) -> None:
         """Send a frame as is (error frames)."""
@@ -853,12 +857,18 @@ class FakeDriveSet:
 
     def _housekeeping(self) -> None:
         while not self._stop.wait(HOUSEKEEPING_PERIOD_S):
-            now = time.monotonic()
-            self.network.send_due(now)
-            for drive in self.drives.values():
-                drive.housekeeping(now)
-            with self._schedule_lock:
-                due = [entry for entry in self._schedule if entry[0] <= now]
-                self._schedule = [entry for entry in self._schedule if entry[0] > now]
-            for _, node_id, kind, kwargs in due:
-                self.drives[node_id].inject_fault(kind, **kwargs)
+            try:
+                self._tick()
+            except Exception:   # noqa: B902 - the fakes must outlive a bad tick
+                LOGGER.exception('fake drive housekeeping failed')
+
+    def _tick(self) -> None:
+        now = time.monotonic()
+        self.network.send_due(now)
+        for drive in self.drives.values():
+            drive.housekeeping(now)
+        with self._schedule_lock:
+            due = [entry for entry in self._schedule if entry[0] <= now]
+            self._schedule = [entry for entry in self._schedule if entry[0] > now]
+        for _, node_id, kind, kwargs in due:
+            self.drives[node_id].inject_fault(kind, **kwargs)

@@ -87,7 +87,7 @@ class AxisStatus:
     homed: bool
     heartbeat_ok: bool
     fault: Optional[str]
-    last_emcy: Optional[str]
+    last_emcy: Optional[str]    # latest emergency since the last error reset, decoded
     last_emcy_code: Optional[int]
     position: Optional[float]
     velocity: Optional[float]
@@ -160,6 +160,9 @@ class DriveSystem:
         self._listener = _BusListener(self)
         self._fault_listeners: List[FaultListener] = []
         self._events: 'queue.Queue[ServoError]' = queue.Queue()
+        # Log lines from the CAN and cycle threads, written by the supervisor: those threads
+        # never block on I/O (a slow stderr must not stall the bus or hold the lock).
+        self._notices: 'queue.Queue[Tuple[int, str]]' = queue.Queue()
         self._jobs: 'queue.Queue[Optional[AxisDrive]]' = queue.Queue()
         self._faults: List[ServoError] = []
         self._fault_keys: set = set()
@@ -204,6 +207,7 @@ class DriveSystem:
         network.connect()
         self._network = network
         self._drives = tuple(drives)
+        self._jobs = queue.Queue()
         self._closing.clear()
         self._bus_ok = True
         for target, name in ((self._supervise, 'ppm-servo-supervisor'),
@@ -256,7 +260,7 @@ class DriveSystem:
         :class:`DriveTimeoutError` after the others are configured; it is configured as soon as
         its boot-up message arrives, without a restart.
         """
-        network = self._require_open()
+        self._require_open()
         with self._lock:
             self._pickup_enabled = False
             for drive in self._drives:
@@ -265,7 +269,7 @@ class DriveSystem:
                 drive.homed = False
                 drive.expect_enabled = False
         for drive in self._drives:
-            self._send_nmt(network, drive, NMT_RESET_NODE)
+            self._send_nmt(drive, NMT_RESET_NODE)
         with self._lock:
             self._changed.wait_for(lambda: all(d.booted for d in self._drives),
                                    self.config.timeouts.boot)
@@ -606,7 +610,7 @@ class DriveSystem:
                              f'{", ".join(self.config.axis_names)}')
         return drives
 
-    def _send_nmt(self, network: canopen.Network, drive: AxisDrive, command: int) -> None:
+    def _send_nmt(self, drive: AxisDrive, command: int) -> None:
         try:
             drive.node.nmt.send_command(command)
         except (can.CanError, OSError, RuntimeError) as exc:
@@ -624,7 +628,7 @@ class DriveSystem:
             raise
 
     def _configure_steps(self, drive: AxisDrive) -> None:
-        network = self._require_open()
+        self._require_open()
         with self._lock:
             drive.phase = Phase.CONFIGURING
             drive.mode = OperationMode.CYCLIC_SYNCHRONOUS_POSITION
@@ -636,7 +640,7 @@ class DriveSystem:
         drive.check_device_type()
         drive.write_parameters()
         drive.configure_pdos(self.config.velocity_pdo)
-        self._send_nmt(network, drive, NMT_START)
+        self._send_nmt(drive, NMT_START)
         deadline = max(self.config.timeouts.state, 3 * self.config.heartbeat_period)
         with self._lock:
             if not self._changed.wait_for(lambda: drive.nmt_state == NMT_OPERATIONAL,
@@ -656,10 +660,15 @@ class DriveSystem:
                     f'{drive.label()}: no TPDO within {self.config.timeouts.state:g} s after '
                     f'NMT start (is SYNC running?)', node_id=drive.node_id, axis=drive.name)
             self._hold_position(drive)
-            if drive.state in FAULT_STATES:
-                raise DriveFaultError(f'{drive.label()} is in {drive.state.value} after '
-                                      f'configuration; call reset_fault()',
-                                      node_id=drive.node_id, axis=drive.name)
+            faulted = drive.state in FAULT_STATES
+            if faulted:
+                # Configured, but faulted: the first TPDO latched the fault; reset_fault()
+                # brings it to SWITCHED ON like the others.
+                drive.phase = Phase.READY
+                self._changed.notify_all()
+        if faulted:
+            LOGGER.warning('%s configured but in %s', drive.label(), drive.state.value)
+            return
         self._walk([drive], State.SWITCHED_ON, self.config.timeouts.state)
         with self._lock:
             drive.phase = Phase.READY
@@ -710,6 +719,8 @@ class DriveSystem:
         """Make the commanded target the actual position (called with the lock held)."""
         if drive.position_counts is not None:
             drive.target_counts = drive.position_counts
+        drive.sent_targets.clear()
+        drive.following_error_count = 0
         drive.last_setpoint = drive.position()
         drive.last_setpoint_time = None
 
@@ -804,8 +815,10 @@ class DriveSystem:
         previous = drive.last_setpoint
         if previous is None:
             return
+        one_cycle = axis.max_velocity * self.config.cycle_time * SETPOINT_STEP_MARGIN
         if drive.last_setpoint_time is None:
-            allowed = axis.following_error_limit   # first setpoint: near the actual position
+            # First setpoint after enable or reset: it must start near the actual position.
+            allowed = max(axis.following_error_limit, one_cycle)
         else:
             elapsed = max(self.config.cycle_time, now - drive.last_setpoint_time)
             allowed = axis.max_velocity * elapsed * SETPOINT_STEP_MARGIN
@@ -845,8 +858,7 @@ class DriveSystem:
                 each.controlword = Command.QUICK_STOP.controlword
                 each.last_setpoint_time = None
             self._changed.notify_all()
-        LOGGER.error('fault: %s', error)
-        self._events.put(error)
+        self._events.put(error)      # logged and passed to the listeners by the supervisor
 
     def _drive_fault(self, drive: AxisDrive, message: str, kind: str,
                      emcy_code: Optional[int] = None) -> None:
@@ -859,6 +871,7 @@ class DriveSystem:
     def _on_tpdo1(self, drive: AxisDrive, pdo_map: canopen.pdo.PdoMap) -> None:
         statusword = pdo_map[cia402.OD_STATUSWORD].raw
         position = pdo_map[cia402.OD_POSITION_ACTUAL_VALUE].raw
+        received = pdo_map.timestamp     # reception time of the frame (time.time() clock)
         now = time.monotonic()
         with self._lock:
             previous_state = drive.state
@@ -871,7 +884,7 @@ class DriveSystem:
             drive.position_counts = position
             drive.last_tpdo = now
             if drive.phase in EXCHANGING:
-                self._check_feedback(drive, previous_state)
+                self._check_feedback(drive, previous_state, received)
             self._changed.notify_all()
 
     def _on_tpdo2(self, drive: AxisDrive, pdo_map: canopen.pdo.PdoMap) -> None:
@@ -879,7 +892,8 @@ class DriveSystem:
         with self._lock:
             drive.velocity_counts = velocity
 
-    def _check_feedback(self, drive: AxisDrive, previous_state: State) -> None:
+    def _check_feedback(self, drive: AxisDrive, previous_state: State,
+                        received: Optional[float]) -> None:
         state, statusword = drive.state, drive.statusword or 0
         if state in FAULT_STATES:
             if previous_state not in FAULT_STATES:
@@ -899,12 +913,26 @@ class DriveSystem:
                 self._drive_fault(drive, 'following error reported by the drive (statusword '
                                   'bit 13)', 'following')
                 return
-            error = abs(drive.target_counts - (drive.position_counts or 0))
+            # The master's own check, like 0x6065 / 0x6066: against the target of the SYNC
+            # this TPDO answers (a lagging receive thread does not make an error), beyond the
+            # limit for the following error time.
+            position = drive.position_counts or 0
+            target = drive.target_at(received)
+            if target is not None:
+                error = abs(target - position)
+            else:
+                error = min((abs(t - position) for _, t in drive.sent_targets), default=0)
             window = drive.scaling.magnitude_to_counts(drive.axis.following_error_limit)
             if drive.expect_enabled and error > window:
-                self._drive_fault(
-                    drive, f'following error {error * drive.scaling.resolution:.6f} m exceeds '
-                    f'{drive.axis.following_error_limit:.6f} m', 'following')
+                drive.following_error_count += 1
+                needed = max(1, math.ceil(drive.axis.following_error_timeout
+                                          / self.config.cycle_time))
+                if drive.following_error_count >= needed:
+                    self._drive_fault(
+                        drive, f'following error {error * drive.scaling.resolution:.6f} m '
+                        f'exceeds {drive.axis.following_error_limit:.6f} m', 'following')
+            else:
+                drive.following_error_count = 0
         elif drive.mode is OperationMode.HOMING and statusword & StatusBit.HOMING_ERROR:
             self._drive_fault(drive, 'homing error (statusword bit 13)', 'homing')
 
@@ -933,19 +961,20 @@ class DriveSystem:
             drive.homed = False
             self._jobs.put(drive)
         elif self._pickup_enabled:
-            LOGGER.info('%s booted late: configuring it', drive.label())
+            self._notices.put((logging.INFO, f'{drive.label()} booted late: configuring it'))
             drive.phase = Phase.CONFIGURING
             self._jobs.put(drive)
 
     def _on_emcy(self, drive: AxisDrive, entry: EmcyError) -> None:
         with self._lock:
+            if entry.code & 0xFF00 == 0:
+                drive.last_emcy = None   # error reset / no error: no active emergency
+                return
             drive.last_emcy = EmcyRecord(entry.code, entry.register, bytes(entry.data),
                                          time.monotonic())
-            if entry.code & 0xFF00 == 0:
-                return   # error reset / no error
             if drive.phase not in EXCHANGING:
-                LOGGER.warning('%s: %s during bring-up', drive.label(),
-                               format_emcy(entry.code, entry.register))
+                self._notices.put((logging.WARNING, f'{drive.label()}: '
+                                   f'{format_emcy(entry.code, entry.register)} during bring-up'))
                 return
             self._drive_fault(drive, f'{format_emcy(entry.code, entry.register)}',
                               f'emcy-{entry.code:04X}', entry.code)
@@ -958,7 +987,7 @@ class DriveSystem:
         if is_severe_error_frame(msg):
             self._report_fault(BusError(f'CAN bus error: {description}'), ('bus-frame',))
         else:
-            LOGGER.warning('CAN error frame: %s', description)
+            self._notices.put((logging.WARNING, f'CAN error frame: {description}'))
 
     def _on_receive_failure(self, exc: Exception) -> None:
         with self._lock:
@@ -981,6 +1010,12 @@ class DriveSystem:
                 rpdo[cia402.OD_CONTROLWORD].raw = controlword
                 rpdo[cia402.OD_TARGET_POSITION].raw = target
                 rpdo.transmit()
+            # Recorded before SYNC leaves, so that a TPDO answering this SYNC (stamped later)
+            # always finds its target, even if this thread is preempted right after sending.
+            with self._lock:
+                sync_time = time.time()
+                for drive, _, target in frames:
+                    drive.sent_targets.append((sync_time, target))
             network.sync.transmit()
         except (can.CanError, OSError, RuntimeError) as exc:
             with self._lock:
@@ -993,7 +1028,7 @@ class DriveSystem:
             return
         with self._lock:
             if self._send_failing:
-                LOGGER.info('CAN sending works again')
+                self._notices.put((logging.INFO, 'CAN sending works again'))
                 self._send_failing = False
                 self._bus_ok = network.notifier is not None and network.notifier.exception \
                     is None
@@ -1087,9 +1122,16 @@ class DriveSystem:
     def _dispatch_events(self) -> None:
         while True:
             try:
+                level, message = self._notices.get_nowait()
+            except queue.Empty:
+                break
+            LOGGER.log(level, '%s', message)
+        while True:
+            try:
                 error = self._events.get_nowait()
             except queue.Empty:
                 return
+            LOGGER.error('fault: %s', error)
             with self._lock:
                 listeners = list(self._fault_listeners)
             for listener in listeners:

@@ -28,6 +28,7 @@ import subprocess
 import sys
 import threading
 import time
+import traceback
 from typing import Callable, Dict, List, Optional, Tuple
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
@@ -50,6 +51,8 @@ CONTROL_TIMEOUT_S = 5.0
 MOVE_BY = (0.03, -0.02, 0.04)
 MOVE_SPEED = 0.05
 MOVE_ACCELERATION = 0.5
+#: Time given to the drives to settle on the target after a move [s] (times the scale).
+SETTLE_S = 2.0
 #: Largest distance from the target after a move [m].
 TARGET_TOLERANCE = 0.0005
 #: A mid-move fault is injected after this share of the setpoints.
@@ -72,6 +75,17 @@ def scaled_config(config: ServoConfig, scale: float) -> ServoConfig:
         master_heartbeat_period=min(config.master_heartbeat_period * scale, 60.0),
         drive_consumer_timeout=min(config.drive_consumer_timeout * scale, 65.0),
         pdo_timeout=config.pdo_timeout * scale, timeouts=timeouts)
+
+
+def thread_dump() -> Dict[str, List[str]]:
+    """Return the innermost frames of every thread (to show where a failed run stood)."""
+    names = {thread.ident: thread.name for thread in threading.enumerate()}
+    dump = {}
+    for ident, frame in sys._current_frames().items():
+        stack = traceback.extract_stack(frame)[-4:]
+        dump[names.get(ident, str(ident))] = [
+            f'{entry.filename.rsplit("/", 1)[-1]}:{entry.lineno} {entry.name}' for entry in stack]
+    return dump
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, interval: float = 0.01) -> bool:
@@ -286,19 +300,24 @@ def scenario_move(system: DriveSystem, env: Environment) -> Tuple[Checks, Detail
     system.configure()
     system.enable()
     targets, _ = _move(system, env)
-    system.wait_for_cycle(1.0 * env.scale, cycles=100)
+    streamed = time.monotonic()
+    at_target = wait_until(lambda: all(abs(f - t) <= TARGET_TOLERANCE for f, t in
+                                       zip(system.actual_positions(), targets)),
+                           SETTLE_S * env.scale)
+    settle_s = time.monotonic() - streamed
     final = system.actual_positions()
     counts = env.fakes.positions()
     expected_counts = {axis.node_id: axis.scaling.position_to_counts(target)
                        for axis, target in zip(env.config.axes, targets)}
     checks = {
         'no_fault': not system.faulted,
-        'at_target': all(abs(f - t) <= TARGET_TOLERANCE for f, t in zip(final, targets)),
+        'at_target': at_target,
         'fake_counts_match': all(
             abs(counts.get(node, 0) - value) <= env.config.axes[0].counts_per_metre
             * TARGET_TOLERANCE for node, value in expected_counts.items()),
     }
     return checks, {'targets': targets, 'final': list(final), 'fake_counts': counts,
+                    'settle_s': round(settle_s, 3),
                     'faults': [str(f) for f in system.faults()]}
 
 
@@ -365,7 +384,8 @@ def scenario_frames(system: DriveSystem, env: Environment) -> Tuple[Checks, Deta
 
 def _fault_checks(system: DriveSystem, env: Environment, node: int) -> Checks:
     """Check what every fault must give: detected, named, all axes stopped, refused."""
-    detected = wait_until(lambda: system.faulted, 3.0 * env.scale)
+    detected = wait_until(lambda: any(getattr(f, 'node_id', None) == node
+                                      for f in system.faults()), 3.0 * env.scale)
     faults = system.faults()
     stopped = wait_until(lambda: State.OPERATION_ENABLED.value not in _states(system),
                          2.0 * env.scale)
@@ -455,7 +475,24 @@ def run_scenarios(names: List[str], interface: str = 'virtual', channel: str = '
             capture.restart()
             try:
                 with DriveSystem(config) as system:
-                    checks, details = SCENARIOS[name](system, env)
+                    try:
+                        checks, details = SCENARIOS[name](system, env)
+                    except ServoError as exc:
+                        checks = {'no_servo_error': False}
+                        details = {'error': f'{type(exc).__name__}: {exc}'}
+                    if not all(checks.values()):
+                        status = system.status()
+                        details['status'] = {
+                            'cycles': status.cycles, 'overruns': status.cycle_overruns,
+                            'bus_ok': status.bus_ok, 'bus_error': status.bus_error,
+                            'states': [a.state for a in status.axes],
+                            'faults': list(status.faults)}
+                        details['threads'] = thread_dump()
+                        if isinstance(fakes, ProcessFakes):
+                            details['fake_stderr'] = fakes.stderr()
+                        details['last_frames'] = [
+                            f'{can_id:03X}:{data.hex()}' for can_id, data, _ in capture.frames()
+                            if can_id in (0x080, 0x181, 0x201)][-60:]
             except ServoError as exc:
                 checks = {'no_servo_error': False}
                 details = {'error': f'{type(exc).__name__}: {exc}'}
