@@ -3,9 +3,10 @@
 Three fake drives and the DriveSystem run in this process on python-can's virtual bus, enabled
 and streaming setpoints every cycle; a third endpoint records every frame with its send time.
 
-* SYNC: achieved rate and the jitter of the SYNC intervals (p50, p99, max) at 500 Hz, with the
-  normal scheduler and, where permitted, the cycle thread at SCHED_FIFO priority; target:
-  500 Hz steady with p99 jitter under 0.5 ms.
+* SYNC: achieved rate and the jitter of the SYNC intervals (p50, p99, max) at 500 Hz: with
+  Python's default 5 ms GIL switch interval, with the configured 0.5 ms
+  (``python_switch_interval``), and, where permitted, with the cycle thread at SCHED_FIFO;
+  target: 500 Hz steady with p99 jitter under 0.5 ms.
 * Bus load at 500 Hz and 1 kHz from the frames actually sent: each frame's length on the wire
   with the stuff bits it really needs (identifier, data and CRC known), per cycle, times the
   nominal rate, against 1 Mbit/s; with and without the velocity TPDO.
@@ -34,7 +35,7 @@ if str(REPO) not in sys.path:
 import can  # noqa: E402
 
 from ppm_driver.servo import (DriveSystem, FakeDriveSet, FaultKind, ServoConfig,  # noqa: E402
-                              load_servo_config)
+                              ServoError, load_servo_config)
 from ppm_driver.servo.bus import frame_bits  # noqa: E402
 
 NODE_IDS = (1, 2, 3)
@@ -81,12 +82,19 @@ def percentile(values: List[float], share: float) -> float:
     return ordered[min(len(ordered) - 1, max(0, math.ceil(share * len(ordered)) - 1))]
 
 
-def sim_config(cycle_time: float, priority: int, velocity_pdo: bool = True) -> ServoConfig:
+#: Python's default GIL switch interval [s] and the one servo_sim.yaml configures.
+DEFAULT_SWITCH_INTERVAL_S = 0.005
+CONFIGURED_SWITCH_INTERVAL_S = load_servo_config('servo_sim').python_switch_interval
+
+
+def sim_config(cycle_time: float, priority: int, velocity_pdo: bool = True,
+               switch_interval: float = CONFIGURED_SWITCH_INTERVAL_S) -> ServoConfig:
     """Return servo_sim on a fresh virtual channel with the given cycle settings."""
     channel = f'ppm-bench-{os.getpid()}-{next(_CHANNEL_COUNTER)}'
+    sys.setswitchinterval(switch_interval)     # DriveSystem.open sets it again if configured
     return dataclasses.replace(load_servo_config('servo_sim').with_bus('virtual', channel),
                                cycle_time=cycle_time, cycle_thread_priority=priority,
-                               velocity_pdo=velocity_pdo)
+                               velocity_pdo=velocity_pdo, python_switch_interval=switch_interval)
 
 
 def run_cycle(config: ServoConfig, seconds: float) -> Dict[str, float]:
@@ -103,11 +111,14 @@ def run_cycle(config: ServoConfig, seconds: float) -> Dict[str, float]:
 
         def stream() -> None:
             begin = time.monotonic()
-            while not stop.is_set() and not system.faulted:
-                system.wait_for_cycle(1.0)
-                offset = AMPLITUDE_M * math.sin(2 * math.pi * FREQUENCY_HZ
-                                                * (time.monotonic() - begin))
-                system.send_setpoints([p + offset for p in start])
+            try:
+                while not stop.is_set():
+                    system.wait_for_cycle(1.0)
+                    offset = AMPLITUDE_M * math.sin(2 * math.pi * FREQUENCY_HZ
+                                                    * (time.monotonic() - begin))
+                    system.send_setpoints([p + offset for p in start])
+            except ServoError:
+                pass      # a fault stops the streaming; it is reported with the figures
 
         streamer = threading.Thread(target=stream, daemon=True)
         streamer.start()
@@ -208,12 +219,18 @@ def main(argv: Optional[List[str]] = None) -> int:
     print(f'servo benchmark: 3 fake drives + DriveSystem on the virtual bus, '
           f'{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}')
     fifo = can_use_fifo()
+    default_gil = run_cycle(sim_config(0.002, 0, switch_interval=DEFAULT_SWITCH_INTERVAL_S),
+                            args.seconds)
+    report_cycle('500 Hz, normal scheduler, GIL switch interval 5 ms (Python default)',
+                 default_gil, TARGET_RATE_HZ)
     normal = run_cycle(sim_config(0.002, 0), args.seconds)
-    report_cycle('500 Hz, normal scheduler', normal, TARGET_RATE_HZ)
+    report_cycle(f'500 Hz, normal scheduler, GIL switch interval '
+                 f'{CONFIGURED_SWITCH_INTERVAL_S * 1e3:g} ms (servo_sim.yaml)', normal,
+                 TARGET_RATE_HZ)
     if fifo:
         realtime = run_cycle(sim_config(0.002, FIFO_PRIORITY), args.seconds)
-        report_cycle(f'500 Hz, cycle thread SCHED_FIFO {FIFO_PRIORITY}', realtime,
-                     TARGET_RATE_HZ)
+        report_cycle(f'500 Hz, cycle thread SCHED_FIFO {FIFO_PRIORITY}, switch interval '
+                     f'{CONFIGURED_SWITCH_INTERVAL_S * 1e3:g} ms', realtime, TARGET_RATE_HZ)
     else:
         print('500 Hz with SCHED_FIFO: not permitted here (needs CAP_SYS_NICE)')
     fast = run_cycle(sim_config(0.001, FIFO_PRIORITY if fifo else 0), args.seconds)

@@ -15,6 +15,7 @@ pdo_timeout: 0.5
 velocity_pdo: true
 homing_required: false     # the fake drives start at known positions
 cycle_thread_priority: 0
+python_switch_interval: 0.0005  # s, sys.setswitchinterval of the process (0: Python's 5 ms)
 eds: ppm_fake_drive.eds
 timeouts:
   boot: 2.0

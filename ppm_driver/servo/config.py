@@ -96,6 +96,7 @@ class ServoConfig:
     velocity_pdo: bool = True                         # TPDO2 with velocity actual value
     homing_required: bool = False                     # enable() refuses unhomed axes
     cycle_thread_priority: int = 0                    # >0: SCHED_FIFO priority of the cycle
+    python_switch_interval: float = 0.0               # >0: sys.setswitchinterval [s]
     timeouts: ServoTimeouts = ServoTimeouts()
     eds: str = DEFAULT_EDS                            # object dictionary of the drives
     source: str = '<mapping>'
@@ -201,6 +202,11 @@ def _parse_servo(data: Any, source: str) -> ServoConfig:
             kwargs[key] = _number(data, key, source, positive=True)
     if 'pdo_timeout' in data:
         kwargs['pdo_timeout'] = _number(data, 'pdo_timeout', source, minimum=0.0)
+    if 'python_switch_interval' in data:
+        kwargs['python_switch_interval'] = _number(data, 'python_switch_interval', source,
+                                                   minimum=0.0)
+        if kwargs['python_switch_interval'] > 0.1:
+            raise ServoConfigError(f'{source}: python_switch_interval must be <= 0.1 s')
     for key, low, high in (('bitrate', 10_000, 1_000_000), ('master_node_id', 1, 127),
                            ('cycle_thread_priority', 0, 99)):
         if key in data:

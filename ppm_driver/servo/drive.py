@@ -8,6 +8,7 @@ drive's own ``sdo_lock`` because canopen's SDO client is not safe for concurrent
 
 import collections
 import enum
+import struct
 import threading
 from dataclasses import dataclass
 from typing import Optional, Tuple
@@ -40,6 +41,26 @@ SENT_TARGET_HISTORY = 32
 
 #: NMT states as canopen reports them.
 NMT_OPERATIONAL = 'OPERATIONAL'
+
+
+#: A struct packing a PDO's variables and the object indices they come from, in order.
+PdoPacker = Tuple[struct.Struct, Tuple[int, ...]]
+
+
+def pdo_packer(pdo_map: canopen.pdo.PdoMap) -> Optional[PdoPacker]:
+    """Return a struct for the map's byte-aligned variables (from canopen's mapping), or None.
+
+    The cyclic paths pack PDOs with it instead of setting each variable through canopen,
+    which costs several times more per frame; the mapping itself stays canopen's.
+    """
+    formats, indices = [], []
+    for var in pdo_map.map:
+        layout = var.od.STRUCT_TYPES.get(var.od.data_type)
+        if not isinstance(layout, struct.Struct) or var.length != layout.size * 8:
+            return None
+        formats.append(layout.format.lstrip('<'))
+        indices.append(var.index)
+    return struct.Struct('<' + ''.join(formats)), tuple(indices)
 
 
 class Phase(enum.Enum):
@@ -97,6 +118,7 @@ class AxisDrive:
         # a TPDO is compared with the target of the SYNC it answers, found by its timestamp.
         self.sent_targets: 'collections.deque[Tuple[float, int]]' = collections.deque(
             maxlen=SENT_TARGET_HISTORY)
+        self.rpdo1_packer: Optional[PdoPacker] = None   # set when the PDOs are mapped
         self.following_error_count = 0    # consecutive TPDOs beyond the master's limit
         self.mode = OperationMode.CYCLIC_SYNCHRONOUS_POSITION
         self.expect_enabled = False       # a drop out of OPERATION ENABLED is then a fault
@@ -251,6 +273,7 @@ class AxisDrive:
                     pdo_map.cob_id = pdo_map.predefined_cob_id
                     pdo_map.enabled = False
                 pdo_map.save()
+        self.rpdo1_packer = pdo_packer(self.node.rpdo[1])
 
     # ------------------------------------------------------------------------------------
     # Feedback decoding (called with the system lock held)
@@ -269,7 +292,7 @@ class AxisDrive:
         """
         if timestamp is None:
             return None
-        for sync_time, target in reversed(self.sent_targets):
+        for sync_time, target in reversed(list(self.sent_targets)):   # list(): a snapshot
             if sync_time <= timestamp:
                 return target
         return None

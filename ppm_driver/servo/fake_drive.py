@@ -20,7 +20,6 @@ window 0x6065 for the time 0x6066.
 import enum
 import logging
 import math
-import struct
 import threading
 import time
 from typing import Dict, Iterable, Iterator, List, Mapping, Optional, Tuple, Union
@@ -32,6 +31,7 @@ from ppm_driver.servo import cia402
 from ppm_driver.servo.bus import bus_off_error_frame, open_bus
 from ppm_driver.servo.cia402 import ControlBit, OperationMode, State, StatusBit
 from ppm_driver.servo.config import DEFAULT_EDS
+from ppm_driver.servo.drive import pdo_packer, PdoPacker
 from ppm_driver.servo.emcy import (EMCY_CONTINUOUS_OVER_CURRENT, EMCY_FOLLOWING_ERROR,
                                    EMCY_HEARTBEAT_ERROR)
 from ppm_driver.servo.errors import ServoConfigError
@@ -77,21 +77,6 @@ class FaultKind(enum.Enum):
     BUS_ERROR = 'bus_error'               # error frame (bus-off), off the bus for `duration`
 
 
-_Packer = Tuple[struct.Struct, Tuple[int, ...]]
-
-
-def _packer(pdo_map: canopen.pdo.PdoMap) -> Optional[_Packer]:
-    """Return a struct packing the map's byte-aligned variables in order, or None."""
-    formats, indices = [], []
-    for var in pdo_map.map:
-        layout = var.od.STRUCT_TYPES.get(var.od.data_type)
-        if not isinstance(layout, struct.Struct) or var.length != layout.size * 8:
-            return None
-        formats.append(layout.format.lstrip('<'))
-        indices.append(var.index)
-    return struct.Struct('<' + ''.join(formats)), tuple(indices)
-
-
 def _signed(value: int, bits: int) -> int:
     return value - (1 << bits) if value >= 1 << (bits - 1) else value
 
@@ -135,7 +120,7 @@ class FakeDrive:
         self._off_bus_until = 0.0
         self._master_heartbeat_seen: Optional[float] = None
         self._rpdo_values: Dict[int, int] = {}
-        self._tpdo_plan: List[Tuple[canopen.pdo.PdoMap, Optional[_Packer]]] = []
+        self._tpdo_plan: List[Tuple[canopen.pdo.PdoMap, Optional[PdoPacker]]] = []
         self._sync_count = 0
         self._last_step = time.monotonic()
         self._reset_application()
@@ -384,7 +369,8 @@ class FakeDrive:
         # Take the PDO configuration the master wrote (canopen reads it from our own OD).
         self.node.rpdo.read()
         self.node.tpdo.read()
-        self._tpdo_plan = [(pdo_map, _packer(pdo_map)) for pdo_map in self.node.tpdo.map.values()
+        self._tpdo_plan = [(pdo_map, pdo_packer(pdo_map))
+                           for pdo_map in self.node.tpdo.map.values()
                            if pdo_map.enabled and pdo_map.trans_type is not None
                            and 1 <= pdo_map.trans_type <= 240]
         for pdo_map in self.node.rpdo.map.values():

@@ -4,9 +4,9 @@ Threads (all daemon; every shared field is guarded by one lock):
 
 * the python-can Notifier thread (canopen's network) runs the callbacks for TPDOs,
   heartbeats, EMCYs and error frames: they only record and flag faults, never block;
-* the cycle thread sends, every ``cycle_time``, RPDO1 (controlword + target position) of each
-  configured drive followed by SYNC; the drives apply the RPDO at that SYNC and answer with
-  their TPDOs (CiA 402 cyclic synchronous position);
+* the cycle thread sends, every ``cycle_time``, SYNC and then RPDO1 (controlword + target
+  position) of each configured drive; the drives answer the SYNC with their TPDOs and apply
+  the RPDO at the next SYNC (CiA 402 cyclic synchronous position);
 * the supervisor thread checks heartbeat and PDO timeouts, watches the receive thread and
   reopens a lost bus, and calls the fault listeners;
 * the worker thread configures drives that boot after :meth:`DriveSystem.configure` (late
@@ -24,6 +24,7 @@ import functools
 import logging
 import math
 import queue
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -175,6 +176,7 @@ class DriveSystem:
         self._cycle = PeriodicThread(config.cycle_time, self._on_cycle, 'ppm-servo-cycle',
                                      config.cycle_thread_priority)
         self._cycle_count = 0
+        self._pending_targets: List[Tuple[AxisDrive, int]] = []   # sent, applied at next SYNC
         self._next_heartbeat = 0.0
         self._threads: List[threading.Thread] = []
         self._eds = str(config.eds_path())
@@ -189,6 +191,10 @@ class DriveSystem:
         """
         if self._network is not None:
             return
+        if self.config.python_switch_interval > 0:
+            # Process-wide: how long a thread may hold the GIL while another (the SYNC
+            # thread) waits for it; Python's 5 ms default shows up as SYNC jitter.
+            sys.setswitchinterval(self.config.python_switch_interval)
         bus = self._given_bus or open_bus(self.config.interface, self.config.channel,
                                           self.config.bitrate)
         network = canopen.Network(bus)
@@ -1001,22 +1007,33 @@ class DriveSystem:
         network = self._network
         if network is None:
             return
-        with self._lock:
-            frames = [(d, d.controlword, d.target_counts) for d in self._drives
-                      if d.phase in EXCHANGING]
+        # SYNC first, on the deadline, then the RPDOs the drives apply at the next SYNC
+        # (CiA 402 cyclic synchronous position): the SYNC timing does not depend on how long
+        # the RPDOs take.  No lock on this path (it would wait for the receive thread): single
+        # attribute reads and deque appends are atomic in CPython, and a controlword/target
+        # pair from two neighbouring updates is harmless.
         try:
-            for drive, controlword, target in frames:
-                rpdo = drive.node.rpdo[1]
-                rpdo[cia402.OD_CONTROLWORD].raw = controlword
-                rpdo[cia402.OD_TARGET_POSITION].raw = target
-                rpdo.transmit()
             # Recorded before SYNC leaves, so that a TPDO answering this SYNC (stamped later)
             # always finds its target, even if this thread is preempted right after sending.
-            with self._lock:
-                sync_time = time.time()
-                for drive, _, target in frames:
-                    drive.sent_targets.append((sync_time, target))
+            sync_time = time.time()
+            for drive, target in self._pending_targets:
+                drive.sent_targets.append((sync_time, target))
+            self._pending_targets = []
             network.sync.transmit()
+            frames = [(d, d.controlword, d.target_counts) for d in self._drives
+                      if d.phase in EXCHANGING]
+            for drive, controlword, target in frames:
+                rpdo = drive.node.rpdo[1]
+                values = {cia402.OD_CONTROLWORD: controlword,
+                          cia402.OD_TARGET_POSITION: target}
+                if drive.rpdo1_packer is not None:
+                    layout, indices = drive.rpdo1_packer
+                    rpdo.data = bytearray(layout.pack(*(values[i] for i in indices)))
+                else:
+                    for index, value in values.items():
+                        rpdo[index].raw = value
+                rpdo.transmit()
+                self._pending_targets.append((drive, target))
         except (can.CanError, OSError, RuntimeError) as exc:
             with self._lock:
                 self._bus_ok = False

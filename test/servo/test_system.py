@@ -49,13 +49,18 @@ def test_positions_follow_the_reversed_axis(enabled: DriveSystem, fakes: FakeDri
     """Metres go through the scaling once: y2 (direction -1) counts down as it moves up."""
     start = enabled.actual_positions()
     goal = [p + 0.004 for p in start]
+    moving = []
     for step in range(1, 41):
         enabled.wait_for_cycle(1.0)
         enabled.send_setpoints([s + (g - s) * step / 40 for s, g in zip(start, goal)])
+        if step > 10:
+            moving.append(enabled.actual_velocities())
     assert wait_until(lambda: all(abs(a - g) < 1e-5 for a, g in
                                   zip(enabled.actual_positions(), goal)), 2.0)
     assert [fakes[n].position for n in NODE_IDS] == [4000, -4000, 4000]
-    assert all(abs(v) < 0.01 for v in enabled.actual_velocities())
+    # Mid-move every axis moves towards +y in metres, whatever its counting direction.
+    assert all(v > 0 for v in moving[len(moving) // 2])
+    assert wait_until(lambda: all(abs(v) < 1e-6 for v in enabled.actual_velocities()), 2.0)
 
 
 def test_sync_producer_period_and_frame_count(system: DriveSystem, capture: Capture,
