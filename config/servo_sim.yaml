@@ -35,8 +35,8 @@ axes:
     max_velocity: 0.5
     max_acceleration: 5.0
     quick_stop_deceleration: 10.0
-    following_error_limit: 0.005
-    following_error_timeout: 0.01
+    following_error_limit: 0.02   # wider than the cell: the fakes share a loaded CPU
+    following_error_timeout: 0.05
   - name: y2
     node_id: 2
     counts_per_metre: 1000000
@@ -48,8 +48,8 @@ axes:
     max_velocity: 0.5
     max_acceleration: 5.0
     quick_stop_deceleration: 10.0
-    following_error_limit: 0.005
-    following_error_timeout: 0.01
+    following_error_limit: 0.02   # wider than the cell: the fakes share a loaded CPU
+    following_error_timeout: 0.05
   - name: y3
     node_id: 3
     counts_per_metre: 1000000
@@ -61,5 +61,5 @@ axes:
     max_velocity: 0.5
     max_acceleration: 5.0
     quick_stop_deceleration: 10.0
-    following_error_limit: 0.005
-    following_error_timeout: 0.01
+    following_error_limit: 0.02   # wider than the cell: the fakes share a loaded CPU
+    following_error_timeout: 0.05

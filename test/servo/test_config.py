@@ -79,6 +79,7 @@ def _broken(path: str, value: Any) -> Dict[str, Any]:
     ('axes.0.counts_per_metre', 1e10, 'axes[0].counts_per_metre'),
     ('length_unit', 'inch', 'length_unit'),
     ('velocity_pdo', 'yes', 'velocity_pdo'),
+    ('python_switch_interval', 0.5, 'python_switch_interval'),
 ])
 def test_bad_values_name_the_key(path: str, value: Any, named: str) -> None:
     """Each bad or unknown key raises ServoConfigError whose message names it."""

@@ -2,6 +2,7 @@
 
 import dataclasses
 import struct
+import sys
 import time
 
 import pytest
@@ -34,10 +35,11 @@ def test_scenario_on_virtual_bus(name: str) -> None:
     assert scenario['ok'] and result['ok'], (failed, scenario['details'])
 
 
-def test_configure_enable_disable(system: DriveSystem) -> None:
+def test_configure_enable_disable(system: DriveSystem, config: ServoConfig) -> None:
     """Configure ends in SWITCHED ON; enable -> OPERATION ENABLED; disable -> SWITCHED ON."""
     assert states(system) == [State.SWITCHED_ON.value] * 3
     assert all(axis.nmt_state == 'OPERATIONAL' for axis in system.status().axes)
+    assert sys.getswitchinterval() == pytest.approx(config.python_switch_interval)
     system.enable()
     assert states(system) == [State.OPERATION_ENABLED.value] * 3
     system.disable()
