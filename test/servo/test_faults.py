@@ -122,15 +122,42 @@ def test_silent_drive_blocks_reset(enabled: DriveSystem, fakes: FakeDriveSet) ->
 
 
 class FlakyBus(VirtualBus):
-    """A virtual bus whose sending can be broken, like a controller gone bus-off."""
+    """A virtual bus whose sending or receiving can be broken (bus-off, interface gone)."""
 
     broken = False
+    receive_broken = False
 
     def send(self, msg: can.Message, timeout: Optional[float] = None) -> None:
         """Send, or fail as a bus-off controller does."""
         if self.broken:
             raise can.CanOperationError('Transmit buffer full (simulated bus-off)')
         super().send(msg, timeout)
+
+    def _recv_internal(self, timeout: Optional[float]) -> tuple:
+        if self.receive_broken:
+            raise can.CanOperationError('Network is down (simulated)')
+        return super()._recv_internal(timeout)
+
+
+# By design the receive thread ends on the error (the supervisor then reports it and, for a
+# bus it opened itself, reopens it); pytest would flag the thread's exception.
+@pytest.mark.filterwarnings('ignore::pytest.PytestUnhandledThreadExceptionWarning')
+def test_lost_interface_is_a_bus_fault(channel: str, config: ServoConfig,
+                                       fakes: FakeDriveSet) -> None:
+    """The receive side failing (interface removed) latches a BusError and stops all axes."""
+    bus = FlakyBus(channel=channel)
+    try:
+        with DriveSystem(config, bus=bus) as system:
+            system.configure()
+            system.enable()
+            bus.receive_broken = True
+            assert wait_until(lambda: any(isinstance(f, BusError) and 'receive' in str(f)
+                                          for f in system.faults()), WAIT_S)
+            assert not system.status().bus_ok
+            with pytest.raises(BusError):
+                system.send_setpoints(system.actual_positions())
+    finally:
+        bus.shutdown()
 
 
 def test_send_failure_is_a_bus_fault_recovered_without_restart(
