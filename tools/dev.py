@@ -321,7 +321,17 @@ def command_run(args: List[str]) -> int:
     command = [find_script(script, env)] + default_args + args
     log(f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST '
         f'{" ".join([script] + default_args + args)}')
-    return subprocess.run(command, cwd=REPO, env=env).returncode
+    return run_foreground(command, env)
+
+
+def run_foreground(command: List[str], env: Dict[str, str]) -> int:
+    """Run ``command``; on Ctrl-C (which it receives too) wait for it to shut down."""
+    process = subprocess.Popen(command, cwd=REPO, env=env)
+    while True:
+        try:
+            return process.wait()
+        except KeyboardInterrupt:
+            continue
 
 
 def command_test(args: List[str]) -> int:
@@ -331,7 +341,7 @@ def command_test(args: List[str]) -> int:
     command = [str(VENV_PYTHON), '-m', 'pytest'] + (args or ['test/'])
     log(f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST '
         f'{" ".join(command[1:])}')
-    code = subprocess.run(command, cwd=REPO, env=env).returncode
+    code = run_foreground(command, env)
     if code == PYTEST_NO_TESTS_COLLECTED:
         log('pytest collected no test: failing')
         return 1

@@ -1,10 +1,12 @@
 """The main() pattern shared by the node console scripts (as in ros2/demos on Jazzy)."""
 
 import logging
+import signal
 import sys
 from typing import Callable, List, Optional, Sequence
 
 import rclpy
+from rclpy.signals import SignalHandlerOptions
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -16,6 +18,15 @@ from ppm_driver.nodes.errors import NodeError
 STARTUP_ERRORS = (NodeError, ValueError, OSError)
 #: Format of the libraries' Python log records (servo, motion), close to rclpy's console.
 LOG_FORMAT = '[%(levelname)s] [%(name)s]: %(message)s'
+#: Longest wait of one executor turn [s]: how soon Ctrl-C or SIGTERM is acted on.
+SPIN_SLICE = 0.1
+#: Longest wait for running callbacks at shutdown [s].
+SHUTDOWN_TIMEOUT = 5.0
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    """Turn SIGTERM into KeyboardInterrupt, so that it shuts down like Ctrl-C."""
+    raise KeyboardInterrupt
 
 
 def run_nodes(build: Callable[[], Sequence[Node]], args: Optional[List[str]] = None,
@@ -23,12 +34,20 @@ def run_nodes(build: Callable[[], Sequence[Node]], args: Optional[List[str]] = N
     """Initialise rclpy, build the nodes, spin until shutdown, then clean up.
 
     ``build`` creates the nodes (after ``rclpy.init``); a start-up error is logged with its
-    message and gives exit code 1. Ctrl-C and an external shutdown end the spin normally.
+    message and gives exit code 1. Ctrl-C (SIGINT), SIGTERM and an external shutdown end the
+    spin normally.
     """
     logging.basicConfig(level=logging.WARNING, format=LOG_FORMAT)
     logging.getLogger('ppm_driver').setLevel(logging.INFO)
-    rclpy.init(args=args)
+    # Ctrl-C raises KeyboardInterrupt in this thread instead of rclpy's handler shutting the
+    # context down under the nodes' own threads (streamer, publishers): the nodes are
+    # destroyed first, their threads stopped, and only then is rclpy shut down.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    # Also where SIGINT was inherited as ignored (a background job of a shell script).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _interrupt)
     nodes: Sequence[Node] = ()
+    spinner: Optional[Executor] = None
     try:
         try:
             nodes = build()
@@ -38,10 +57,14 @@ def run_nodes(build: Callable[[], Sequence[Node]], args: Optional[List[str]] = N
         spinner = (executor or SingleThreadedExecutor)()
         for node in nodes:
             spinner.add_node(node)
-        spinner.spin()
+        while rclpy.ok():
+            # Short waits, so that this thread gets back to Python to take the interrupt.
+            spinner.spin_once(timeout_sec=SPIN_SLICE)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if spinner is not None:
+            spinner.shutdown(timeout_sec=SHUTDOWN_TIMEOUT)
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
