@@ -3,6 +3,7 @@
 import logging
 import signal
 import sys
+import threading
 from typing import Callable, List, Optional, Sequence
 
 import rclpy
@@ -18,10 +19,18 @@ from ppm_driver.nodes.errors import NodeError
 STARTUP_ERRORS = (NodeError, ValueError, OSError)
 #: Format of the libraries' Python log records (servo, motion), close to rclpy's console.
 LOG_FORMAT = '[%(levelname)s] [%(name)s]: %(message)s'
-#: Longest wait of one executor turn [s]: how soon Ctrl-C or SIGTERM is acted on.
-SPIN_SLICE = 0.1
+#: Period [s] at which the main thread looks for Ctrl-C or SIGTERM while the executor spins.
+SIGNAL_POLL = 0.1
 #: Longest wait for running callbacks at shutdown [s].
 SHUTDOWN_TIMEOUT = 5.0
+
+
+def _spin(spinner: Executor) -> None:
+    """Spin until the executor or the context is shut down."""
+    try:
+        spinner.spin()
+    except ExternalShutdownException:
+        pass
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -48,6 +57,7 @@ def run_nodes(build: Callable[[], Sequence[Node]], args: Optional[List[str]] = N
     signal.signal(signal.SIGTERM, _interrupt)
     nodes: Sequence[Node] = ()
     spinner: Optional[Executor] = None
+    spin_thread: Optional[threading.Thread] = None
     try:
         try:
             nodes = build()
@@ -57,14 +67,20 @@ def run_nodes(build: Callable[[], Sequence[Node]], args: Optional[List[str]] = N
         spinner = (executor or SingleThreadedExecutor)()
         for node in nodes:
             spinner.add_node(node)
-        while rclpy.ok():
-            # Short waits, so that this thread gets back to Python to take the interrupt.
-            spinner.spin_once(timeout_sec=SPIN_SLICE)
+        # The executor spins in a thread of its own; this (main) thread waits in Python, so
+        # that it takes Ctrl-C and SIGTERM at once.
+        spin_thread = threading.Thread(target=_spin, args=(spinner,), name='ros-executor',
+                                       daemon=True)
+        spin_thread.start()
+        while spin_thread.is_alive():
+            spin_thread.join(timeout=SIGNAL_POLL)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if spinner is not None:
             spinner.shutdown(timeout_sec=SHUTDOWN_TIMEOUT)
+        if spin_thread is not None:
+            spin_thread.join(timeout=SHUTDOWN_TIMEOUT)
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
