@@ -36,6 +36,10 @@ MAX_ACCELERATION = 4.5
 #: ... and the slack allowed for sampling over DDS when checking continuity.
 ACCELERATION_SLACK = 3.0
 MOTION_TIMEOUT = 30.0
+#: [s] longest wait for the fake drives to stand still after a goal ended (they lag).
+SETTLE_TIMEOUT = 5.0
+#: [s] longest wait for rest after a fault: the quick stop acts at once.
+FAULT_STOP_TIMEOUT = 2.0
 
 
 @pytest.fixture(scope='module')
@@ -112,6 +116,25 @@ def standing_still(recorder, seconds: float = 0.5) -> bool:
     time.sleep(seconds)
     second = fresh(recorder).position
     return all(abs(a - b) < 1e-5 for a, b in zip(first, second))
+
+
+def comes_to_rest(recorder, timeout: float = SETTLE_TIMEOUT) -> bool:
+    """Whether the drives stand still within ``timeout`` [s].
+
+    The fake drives follow their setpoints with a lag: after a goal has ended within its
+    tolerance they settle for a moment, longer on a loaded machine.
+    """
+    deadline = time.monotonic() + timeout
+    while not standing_still(recorder):
+        if time.monotonic() > deadline:
+            return False
+    return True
+
+
+def resting_position(recorder) -> list:
+    """Return the drives' position once they stand still (the start of a no-motion check)."""
+    assert comes_to_rest(recorder), f'the drives did not come to rest in {SETTLE_TIMEOUT} s'
+    return list(fresh(recorder).position)
 
 
 def continuity_violations(messages) -> list:
@@ -215,7 +238,7 @@ def test_second_goal_preempts_the_first_smoothly(cell, geometry):
 
 def test_unreachable_goal_is_rejected_and_nothing_moves(cell):
     """A pose outside the workspace: aborted with the reason, the drives stay put."""
-    before = fresh(cell.sim_positions).position
+    before = resting_position(cell.sim_positions)
     status, result = result_of(move(cell, target_type=MoveTo.Goal.TARGET_POSE, y=0.0, z=5.0,
                                     beta=0.0))
     assert status == GoalStatus.STATUS_ABORTED
@@ -227,7 +250,7 @@ def test_unreachable_goal_is_rejected_and_nothing_moves(cell):
 
 def test_goal_through_a_singularity_is_rejected_and_nothing_moves(cell):
     """A Cartesian tilt to -45 deg crosses a parallel singularity: rejected before motion."""
-    before = fresh(cell.sim_positions).position
+    before = resting_position(cell.sim_positions)
     status, result = result_of(move(cell, target_type=MoveTo.Goal.TARGET_POSE, y=0.0, z=0.5,
                                     beta=-math.pi / 4, space=MoveTo.Goal.SPACE_CARTESIAN))
     assert status == GoalStatus.STATUS_ABORTED
@@ -259,7 +282,7 @@ def test_cancel_mid_motion_stops_jerk_limited(cell, geometry):
     status, result = result_of(handle)
     assert status == GoalStatus.STATUS_CANCELED
     assert result.error_code == MoveTo.Result.CANCELED
-    assert standing_still(cell.sim_positions)
+    assert comes_to_rest(cell.sim_positions)
     stopped = fresh(cell.sim_positions).position
     moving = max(range(3), key=lambda i: abs(target[i] - start[i]))
     low, high = sorted((start[moving], target[moving]))
@@ -306,8 +329,11 @@ def test_fault_mid_motion_aborts_stops_and_blocks_enable_until_reset(cell, geome
     status, result = result_of(handle)
     assert status == GoalStatus.STATUS_ABORTED
     assert result.error_code == MoveTo.Result.DRIVE_FAULT, result.error_string
-    time.sleep(0.5)
-    assert standing_still(cell.sim_positions)
+    assert comes_to_rest(cell.sim_positions, timeout=FAULT_STOP_TIMEOUT)
+    stopped = fresh(cell.sim_positions).position
+    target = ik(geometry, 'chute_right')
+    assert max(abs(a - b) for a, b in zip(stopped, target)) > POSITION_TOLERANCE, \
+        'the sliders reached the target: the fault did not stop them'
     diagnostics = cell.diagnostics.wait_for(
         lambda m: any(s.name.startswith(NAMESPACE) and s.name.endswith('drive y2')
                       and s.level == DiagnosticStatus.ERROR for s in m.status), 10.0)
