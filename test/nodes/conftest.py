@@ -213,15 +213,26 @@ class Supervisor:
 
 
 @pytest.fixture(scope='session')
-def ros_executor():
-    """Yield the one rclpy executor of the test process, spinning in a thread."""
+def ros_context():
+    """Initialise rclpy once for the test process."""
     rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+@pytest.fixture(scope='module')
+def ros_executor(ros_context):
+    """Yield the rclpy executor of a test module, spinning in a thread.
+
+    One per module, shut down before the module's node processes are stopped: an executor
+    left spinning after its nodes were destroyed busy-loops and can starve the main thread of
+    the GIL while it waits for a subprocess.
+    """
     executor = MultiThreadedExecutor(num_threads=4)
     thread = threading.Thread(target=executor.spin, daemon=True)
     thread.start()
     yield executor
     executor.shutdown()
-    rclpy.try_shutdown()
     thread.join(5.0)
 
 
