@@ -3,7 +3,7 @@
 servo_interface hosts the fake drives (sim.enabled) and offers servo/drive_states and
 servo/setpoints; state_publisher and trajectory_streamer run in their own processes. The
 servo node is started unconfigured and brought up through its lifecycle services. Setpoints
-and feedback cross DDS here, so the motion is slow and the path tolerance wide (see the README:
+and feedback cross DDS here, so the motion is slow and the path tolerance wide (see docs/nodes.md:
 this mode is for commissioning and simulation, bringup for production).
 """
 
