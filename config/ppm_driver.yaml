@@ -11,14 +11,11 @@
     # a shipped name (config/geometry/<name>.yaml) or a path.
     geometry: sorting_cell
 
-    # Drives (servo_interface). servo_config gives scaling, software limits, timeouts and
-    # supervision; the bus and the node IDs below override it. bringup --sim switches to
-    # servo_config servo_sim on a python-can virtual bus.
-    servo_config: servo
-    bus:
-      interface: socketcan     # python-can interface: socketcan on the cell PC
-      channel: can0
-      bitrate: 1000000         # bit/s; set the interface to the same bitrate
+    # Drives (servo_interface). The servo configuration (config/servo.yaml: bus, scaling,
+    # software limits, homing, timeouts, supervision) is the one source of the drives'
+    # settings; servo_config names another file, bus.* and drives.* below override it:
+    # servo_config: servo      # default; with sim.enabled: servo_sim
+    # bus: {interface: socketcan, channel: can0, bitrate: 1000000}
     drives:
       node_ids: [1, 2, 3]      # CANopen node IDs of the drives of y1, y2, y3
     autostart: false           # true: configure and enable the drives at start

@@ -59,12 +59,18 @@ def drive_states_from_status(status, stamp=None) -> DriveStates:
 
 
 class DriveHub:
-    """The process's one DriveSystem, shared by its nodes (thread-safe attach/detach)."""
+    """The process's one DriveSystem, shared by its nodes (thread-safe attach/detach).
+
+    servo_interface attaches the system once configured and allows motion only while its
+    lifecycle state is active (torque on); :meth:`drive_states` reports ``enabled`` only then.
+    """
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._system = None
+        self._motion_allowed = False
         self._fault_listeners: List[Callable] = []
+        self._stop_listeners: List[Callable[[str], None]] = []
 
     @property
     def system(self):
@@ -90,6 +96,23 @@ class DriveHub:
         """Stop sharing the system (before servo_interface closes the bus)."""
         with self._lock:
             self._system = None
+            self._motion_allowed = False
+
+    def set_motion_allowed(self, allowed: bool) -> None:
+        """Allow motion (servo_interface active) or not (any other lifecycle state)."""
+        self._motion_allowed = bool(allowed)
+
+    def add_stop_listener(self, listener: Callable[[str], None]) -> None:
+        """Call ``listener(reason)`` when servo_interface commands a quick stop."""
+        with self._lock:
+            self._stop_listeners.append(listener)
+
+    def notify_quick_stop(self, reason: str) -> None:
+        """Tell the stop listeners that the drives were quick-stopped (they stop streaming)."""
+        with self._lock:
+            listeners = list(self._stop_listeners)
+        for listener in listeners:
+            listener(reason)
 
     def add_fault_listener(self, listener: Callable) -> None:
         """Call ``listener(ServoError)`` on every drive fault, also of later attached systems."""
@@ -103,8 +126,14 @@ class DriveHub:
         return self.system.actual_positions()
 
     def send_setpoints(self, positions: Sequence[float]) -> None:
-        """Send three position setpoints [m]; raises the servo layer's errors unchanged."""
-        self.system.send_setpoints(positions)
+        """Send three position setpoints [m]; raises the servo layer's errors unchanged.
+
+        Raises DrivesUnavailableError while servo_interface is not active (no torque).
+        """
+        system = self.system
+        if not self._motion_allowed:
+            raise DrivesUnavailableError('drives not enabled: servo_interface is not active')
+        system.send_setpoints(positions)
 
     def actual_velocities(self) -> Vector3:
         """Return the actual slider velocities [m/s]."""
@@ -113,7 +142,11 @@ class DriveHub:
     def drive_states(self) -> Optional[DriveStates]:
         """Return a snapshot of the drives, None while no system is attached."""
         system = self._system
-        return None if system is None else drive_states_from_status(system.status())
+        if system is None:
+            return None
+        message = drive_states_from_status(system.status())
+        message.enabled = message.enabled and self._motion_allowed
+        return message
 
 
 class TopicDrives:

@@ -213,3 +213,26 @@ STATE_RATE = ParamSpec(
     'Publishing rate [Hz] of the state topics (joint_states, platform_pose, platform_state, '
     'markers; servo/drive_states and sim/drive_positions of servo_interface).',
     value_range=(1.0, 1000.0))
+
+
+def check_overrides(nodes: Sequence[Node], known: Iterable[str],
+                    ignored_prefixes: Sequence[str] = ()) -> None:
+    """Refuse overrides (parameter file, ``-p``) that no node of the package declares.
+
+    rclpy silently ignores an override nobody declares, so a typo (``rates.state_hz`` as
+    ``rate.state_hz``, ``named_poses.pik``) would run with the default. ``known`` are the
+    names the package's nodes declare (those of other nodes of a shared parameter file
+    included); names starting with ``ignored_prefixes`` are another node's business (e.g.
+    ``named_poses.`` for a node without named poses). rclpy keeps a node's overrides only in
+    ``Node._parameter_overrides``.
+    """
+    known = set(known)
+    for node in nodes:
+        known.update(node._parameters)
+    given = {name for node in nodes for name in node._parameter_overrides}
+    unknown = sorted(name for name in given
+                     if name not in known and not name.startswith(tuple(ignored_prefixes)))
+    if unknown:
+        raise ParameterError(
+            'unknown parameter(s) ' + ', '.join(map(repr, unknown)) + ': no node of ppm_driver '
+            'declares them (named poses: the geometry\'s own; see docs/parameters.md)')

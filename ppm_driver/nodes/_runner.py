@@ -1,87 +1,280 @@
-"""The main() pattern shared by the node console scripts (as in ros2/demos on Jazzy)."""
+"""The main() of the node console scripts and of bringup (the ros2/demos pattern, hardened).
 
+* Each executor spins in a thread of its own (:class:`SpinThread`). An exception raised by a
+  callback is logged with its traceback and the executor goes on: no request, however wrong,
+  takes the process down. Only an executor that keeps failing without doing any work ends the
+  process, with exit status 1.
+* The main thread waits for SIGINT and SIGTERM. The first one starts an orderly shutdown; any
+  further signal is reported and waited out, so an impatient second Ctrl-C (or GNU timeout's
+  second signal) cannot break the teardown.
+* Shutdown, in this order: every node's ``prepare_shutdown()`` (motion aborted, drives
+  disabled and the bus released) while the executors still spin, so goals get their results;
+  the executors stop spinning; the callbacks still running are waited for; the nodes are
+  destroyed; rclpy is shut down. rclpy 7.1's ``Executor.shutdown(timeout)`` neither waits for
+  running callbacks nor for the thread inside ``wait()``, so this module does both itself.
+* Exit status: 0 after a signal or an external shutdown, 1 for a start-up error (one line on
+  stderr naming the file or parameter) or a failed executor.
+"""
+
+import dataclasses
+import gc
 import logging
 import signal
 import sys
 import threading
+import time
+import traceback
 from typing import Callable, List, Optional, Sequence
 
 import rclpy
-from rclpy.signals import SignalHandlerOptions
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (Executor, ExternalShutdownException, MultiThreadedExecutor,
+                             ShutdownException, SingleThreadedExecutor)
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
-from ppm_driver.nodes.errors import NodeError
+from ppm_driver.nodes._logging import install_library_logging
+from ppm_driver.nodes.errors import NodeError, StartupError
 
 #: Exceptions that mean "this configuration cannot start": reported in one line, exit code 1.
 #: (The libraries' configuration errors, e.g. GeometryError and ServoConfigError, are
-#: ValueErrors; a missing geometry or parameter file is an OSError.)
+#: ValueErrors, and so is UnicodeDecodeError; a missing file is an OSError.)
 STARTUP_ERRORS = (NodeError, ValueError, OSError)
-#: Format of the libraries' Python log records (servo, motion), close to rclpy's console.
-LOG_FORMAT = '[%(levelname)s] [%(name)s]: %(message)s'
-#: Period [s] at which the main thread looks for Ctrl-C or SIGTERM while the executor spins.
-SIGNAL_POLL = 0.1
-#: Longest wait for running callbacks at shutdown [s].
-SHUTDOWN_TIMEOUT = 5.0
+#: Longest wait of one spin_once [s]: how late a spin thread notices that it should stop.
+SPIN_SLICE_S = 0.1
+#: An executor that raises this many times in a row (no callback in between succeeding)
+#: is broken rather than hit by one bad callback: the process ends with exit status 1.
+MAX_CONSECUTIVE_FAILURES = 50
+#: Period [s] at which the main thread looks at the spin threads while it waits for a signal.
+SIGNAL_POLL_S = 0.1
+#: Longest wait for the running callbacks at each step of the shutdown [s].
+SHUTDOWN_TIMEOUT_S = 10.0
+#: How long a node waits for DDS discovery before deciding that no other process already
+#: serves its name [s]. Loopback discovery of a running process takes a few 100 ms here.
+DUPLICATE_CHECK_S = 1.5
+#: Exit status of a process that could not start or whose executor broke.
+EXIT_FAILURE = 1
+
+LOGGER = logging.getLogger('ppm_driver.nodes')
 
 
-def _spin(spinner: Executor) -> None:
-    """Spin until the executor or the context is shut down."""
-    try:
-        spinner.spin()
-    except ExternalShutdownException:
-        pass
+@dataclasses.dataclass
+class ExecutorSpec:
+    """Nodes that share one executor, and how many threads it has (1: single-threaded)."""
+
+    nodes: Sequence[Node]
+    threads: int = 1
+    name: str = 'ros-executor'
 
 
-def _interrupt(signum: int, frame: object) -> None:
-    """Turn SIGTERM into KeyboardInterrupt, so that it shuts down like Ctrl-C."""
-    raise KeyboardInterrupt
+@dataclasses.dataclass
+class Launch:
+    """What a console script runs: its executors, and an optional start step.
 
-
-def run_nodes(build: Callable[[], Sequence[Node]], args: Optional[List[str]] = None,
-              executor: Optional[Callable[[], Executor]] = None) -> int:
-    """Initialise rclpy, build the nodes, spin until shutdown, then clean up.
-
-    ``build`` creates the nodes (after ``rclpy.init``); a start-up error is logged with its
-    message and gives exit code 1. Ctrl-C (SIGINT), SIGTERM and an external shutdown end the
-    spin normally.
+    ``start`` runs in the main thread once the executors spin and no other process serves
+    these nodes' names (e.g. configure and enable the drives, start the demo cycle). A
+    start-up error raised there ends the process with exit status 1.
     """
-    logging.basicConfig(level=logging.WARNING, format=LOG_FORMAT)
-    logging.getLogger('ppm_driver').setLevel(logging.INFO)
-    # Ctrl-C raises KeyboardInterrupt in this thread instead of rclpy's handler shutting the
-    # context down under the nodes' own threads (streamer, publishers): the nodes are
-    # destroyed first, their threads stopped, and only then is rclpy shut down.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    # Also where SIGINT was inherited as ignored (a background job of a shell script).
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, _interrupt)
-    nodes: Sequence[Node] = ()
-    spinner: Optional[Executor] = None
-    spin_thread: Optional[threading.Thread] = None
+
+    executors: List[ExecutorSpec]
+    start: Optional[Callable[[], None]] = None
+
+    @property
+    def nodes(self) -> List[Node]:
+        """Return every node, in the order given."""
+        return [node for spec in self.executors for node in spec.nodes]
+
+
+class SpinThread:
+    """One executor spinning in a thread of its own; a failing callback is logged, not fatal."""
+
+    def __init__(self, spec: ExecutorSpec) -> None:
+        self.spec = spec
+        self.executor: Executor = (MultiThreadedExecutor(num_threads=spec.threads)
+                                   if spec.threads > 1 else SingleThreadedExecutor())
+        for node in spec.nodes:
+            self.executor.add_node(node)
+        self._logger = spec.nodes[0].get_logger() if spec.nodes else None
+        self._stop = threading.Event()
+        self.broken: Optional[str] = None
+        self._thread = threading.Thread(target=self._run, name=spec.name, daemon=True)
+
+    def start(self) -> None:
+        """Start spinning."""
+        self._thread.start()
+
+    def alive(self) -> bool:
+        """Whether the thread still spins."""
+        return self._thread.is_alive()
+
+    def _run(self) -> None:
+        failures = 0
+        context = self.executor.context
+        while not self._stop.is_set() and context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=SPIN_SLICE_S)
+                failures = 0
+            except (ExternalShutdownException, ShutdownException):
+                return
+            except Exception as error:   # noqa: B902 - a callback's error must not end the spin
+                failures += 1
+                self._report(error)
+                if failures >= MAX_CONSECUTIVE_FAILURES:
+                    self.broken = (f'executor {self.spec.name} failed {failures} times in a row, '
+                                   f'last: {type(error).__name__}: {error}')
+                    return
+
+    def _report(self, error: BaseException) -> None:
+        text = ''.join(traceback.format_exception(type(error), error, error.__traceback__))
+        message = f'a callback raised {type(error).__name__}: {error} (ignored)\n{text}'
+        if self._logger is not None:
+            self._logger.error(message)
+        else:
+            LOGGER.error(message)
+
+    def stop(self, timeout: float) -> None:
+        """Stop spinning, then wait for the callbacks still running (at most ``timeout``)."""
+        self._stop.set()
+        self._thread.join(timeout)
+        wait_for_callbacks(self.executor, timeout)
+        self.executor.shutdown(timeout_sec=0.0)
+
+
+def wait_for_callbacks(executor: Executor, timeout: float) -> bool:
+    """Wait until no callback of ``executor`` runs; False on timeout.
+
+    rclpy 7.1 tracks running callbacks in ``Executor._work_tracker`` but its ``shutdown``
+    never waits on it (it tests the flag it has just set); the tracker is the only record.
+    """
+    tracker = getattr(executor, '_work_tracker', None)
+    return True if tracker is None else bool(tracker.wait(timeout))
+
+
+class _SignalLatch:
+    """Turns SIGINT/SIGTERM into one shutdown request; later signals are only reported."""
+
+    def __init__(self) -> None:
+        self.requested = threading.Event()
+        self.first: Optional[str] = None
+
+    def __call__(self, signum: int, frame: object) -> None:
+        if self.requested.is_set():
+            print(f'[ppm_driver] {signal.Signals(signum).name} again: shutdown in progress, '
+                  'waiting for it to finish', file=sys.stderr, flush=True)
+            return
+        self.first = signal.Signals(signum).name
+        self.requested.set()
+
+    def install(self) -> None:
+        """Take SIGINT and SIGTERM (also where SIGINT was inherited as ignored)."""
+        signal.signal(signal.SIGINT, self)
+        signal.signal(signal.SIGTERM, self)
+
+
+def check_not_running_elsewhere(nodes: Sequence[Node], wait: float = DUPLICATE_CHECK_S) -> None:
+    """Refuse to serve a node name that another process already serves (StartupError).
+
+    Two drivers in one namespace and DDS domain would both execute every goal (on a cell: two
+    CANopen masters on one bus). Waits up to ``wait`` for discovery; the graph then lists a
+    fully qualified name twice when another process has a node of that name.
+    """
+    if not nodes:
+        return
+    ours = {node.get_fully_qualified_name() for node in nodes}
+    deadline = time.monotonic() + wait
+    while True:
+        seen: dict = {}
+        for name, namespace in nodes[0].get_node_names_and_namespaces():
+            full = (namespace.rstrip('/') + '/' + name) if namespace != '/' else '/' + name
+            seen[full] = seen.get(full, 0) + 1
+        duplicates = sorted(name for name in ours if seen.get(name, 0) > 1)
+        if duplicates:
+            raise StartupError(
+                f'{", ".join(duplicates)} already running in another process in ROS domain '
+                f'{nodes[0].context.get_domain_id()}: stop it first, or use another namespace '
+                '(bringup --namespace, or --ros-args -r __ns:=/NAME)')
+        if time.monotonic() >= deadline:
+            return
+        time.sleep(0.1)
+
+
+def run_nodes(build: Callable[[], 'Launch | Sequence[Node]'], args: Optional[List[str]] = None,
+              threads: int = 1) -> int:
+    """Initialise rclpy, build the nodes, spin until a signal, shut down in order.
+
+    ``build`` (called after ``rclpy.init``) returns a :class:`Launch`, or a list of nodes that
+    share one executor of ``threads`` threads. Returns the exit status.
+    """
+    logging.basicConfig(level=logging.WARNING, format='[%(levelname)s] [%(name)s]: %(message)s')
+    latch = _SignalLatch()
+    latch.install()
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as error:   # noqa: B902 - rcl's parse errors are plain RCLErrors
+        print(f'error: cannot start ROS: {_one_line(error)}', file=sys.stderr)
+        return EXIT_FAILURE
+    launch: Optional[Launch] = None
+    spinners: List[SpinThread] = []
+    undo_logging: Callable[[], None] = lambda: None
+    status = 0
     try:
         try:
-            nodes = build()
+            built = build()
+            launch = built if isinstance(built, Launch) else Launch(
+                [ExecutorSpec(list(built), threads)])
+            undo_logging = install_library_logging(launch.nodes)
+            check_not_running_elsewhere(launch.nodes)
+            spinners = [SpinThread(spec) for spec in launch.executors]
+            for spinner in spinners:
+                spinner.start()
+            if launch.start is not None and not latch.requested.is_set():
+                launch.start()
         except STARTUP_ERRORS as error:
-            print(f'error: {error}', file=sys.stderr)
-            return 1
-        spinner = (executor or SingleThreadedExecutor)()
-        for node in nodes:
-            spinner.add_node(node)
-        # The executor spins in a thread of its own; this (main) thread waits in Python, so
-        # that it takes Ctrl-C and SIGTERM at once.
-        spin_thread = threading.Thread(target=_spin, args=(spinner,), name='ros-executor',
-                                       daemon=True)
-        spin_thread.start()
-        while spin_thread.is_alive():
-            spin_thread.join(timeout=SIGNAL_POLL)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+            print(f'error: {_one_line(error)}', file=sys.stderr)
+            return EXIT_FAILURE
+        status = _wait(latch, spinners)
     finally:
-        if spinner is not None:
-            spinner.shutdown(timeout_sec=SHUTDOWN_TIMEOUT)
-        if spin_thread is not None:
-            spin_thread.join(timeout=SHUTDOWN_TIMEOUT)
-        for node in reversed(nodes):
-            node.destroy_node()
-        rclpy.try_shutdown()
+        _shut_down(launch, spinners, undo_logging)
+        del launch, spinners
+        gc.collect()   # free native objects (Ruckig) before the interpreter's own teardown
+    return status
+
+
+def _wait(latch: _SignalLatch, spinners: Sequence[SpinThread]) -> int:
+    """Wait for a shutdown request; return the exit status."""
+    while not latch.requested.wait(SIGNAL_POLL_S):
+        if not rclpy.ok():
+            return 0   # external shutdown
+        for spinner in spinners:
+            if spinner.broken is not None:
+                print(f'error: {spinner.broken}', file=sys.stderr)
+                return EXIT_FAILURE
+    print(f'[ppm_driver] {latch.first}: shutting down (motion stopped, drives disabled, bus '
+          'released)', file=sys.stderr, flush=True)
     return 0
+
+
+def _shut_down(launch: Optional[Launch], spinners: Sequence[SpinThread],
+               undo_logging: Callable[[], None]) -> None:
+    nodes = launch.nodes if launch is not None else []
+    for node in reversed(nodes):
+        prepare = getattr(node, 'prepare_shutdown', None)
+        if prepare is not None:
+            try:
+                prepare()
+            except Exception as error:   # noqa: B902 - teardown goes on whatever one node does
+                node.get_logger().error(f'prepare_shutdown failed: {error}')
+    for spinner in spinners:
+        wait_for_callbacks(spinner.executor, SHUTDOWN_TIMEOUT_S)
+    for spinner in spinners:
+        spinner.stop(SHUTDOWN_TIMEOUT_S)
+    undo_logging()
+    for node in reversed(nodes):
+        try:
+            node.destroy_node()
+        except Exception as error:   # noqa: B902 - destroy the others all the same
+            LOGGER.error(f'destroying {node.get_name()} failed: {error}')
+    rclpy.try_shutdown()
+
+
+def _one_line(error: BaseException) -> str:
+    return ' '.join(str(error).split()) or type(error).__name__

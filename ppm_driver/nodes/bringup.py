@@ -3,70 +3,56 @@
 ::
 
     bringup [--sim] [--geometry NAME|PATH] [--namespace NS] [--params-file FILE]
-            [--autostart] [--no-demo-cycle] [--ros-args ...]
+            [--autostart] [--demo-cycle | --no-demo-cycle] [--speed-scaling S] [--ros-args ...]
 
 Starts kinematics, servo_interface, state_publisher and trajectory_streamer in namespace ``NS``
-(default ``ppm``) with a MultiThreadedExecutor; parameters come from ``FILE`` (default the
-shipped config/ppm_driver.yaml; a parameter no node declares is refused), then from the flags.
-``--sim`` hosts the fake drives in-process on a python-can virtual bus (servo_config
-``servo_sim``) and implies ``--autostart`` (configure and enable the drives at start). With the
-drives enabled, one sorting cycle (pick -> chute_left -> pick -> chute_right) runs through the
-``move_to`` action with its progress in the log, unless ``--no-demo-cycle``; then the nodes
-keep serving until Ctrl-C.
+(default ``ppm``); parameters come from ``FILE`` (default the shipped config/ppm_driver.yaml),
+then from the flags, then from ``--ros-args -p``. A parameter that no node declares, a named
+pose the geometry does not have, a streaming rate other than the SYNC rate or limits above the
+drives' own stop it at start. servo_interface has an executor (and threads) of its own, so its
+``stop`` is served whatever the other nodes do; so does trajectory_streamer.
+
+``--sim`` hosts fake drives on a virtual bus in this process (servo_interface ``sim.enabled``),
+implies ``--autostart`` (configure and enable at start) and runs the demo sorting cycle (pick,
+then each destination) unless ``--no-demo-cycle``. On a real cell nothing moves unless asked:
+``--autostart`` only enables, ``--demo-cycle`` runs the demo. Then the nodes serve until
+SIGINT or SIGTERM.
 """
 
 import argparse
 import sys
-import threading
-import time
 from typing import Dict, List, Optional, Sequence
 
-from ppm_interfaces.action import MoveTo
-from rclpy.action import ActionClient
-from rclpy.executors import MultiThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
-from ppm_driver import motion
+from ppm_driver import kinematics
 from ppm_driver.nodes import (kinematics_node, servo_interface_node, state_publisher_node,
                               trajectory_streamer_node)
+from ppm_driver.nodes._catalog import known_parameter_names
+from ppm_driver.nodes._demo import SortingCycle, sorting_cycle
 from ppm_driver.nodes._drives import DriveHub
-from ppm_driver.nodes._params import (NODE_OPTIONS, check_parameter_file,
+from ppm_driver.nodes._params import (check_overrides, check_parameter_file,
                                       shipped_parameter_file)
-from ppm_driver.nodes._runner import run_nodes
+from ppm_driver.nodes._runner import ExecutorSpec, Launch, run_nodes
+from ppm_driver.nodes._sim import SIM_FOLLOWING_ERROR, SIM_SYNC_HZ
 from ppm_driver.nodes.errors import ParameterError
 
 DEFAULT_NAMESPACE = 'ppm'
-SORTING_CYCLE = ('pick', 'chute_left', 'pick', 'chute_right')
-#: Executor threads: blocking action executions, servo commands, timers, the demo's client.
-EXECUTOR_THREADS = 8
+#: Executor threads: servo_interface (stop, commands, lifecycle, publishing, spare), the
+#: streamer (goals in execution, feedback, joint_trajectory), the rest (services, timers, demo).
+SERVO_THREADS = 5
+STREAMER_THREADS = 6
+OTHER_THREADS = 3
 #: Python's thread switch interval in bringup [s] (default 5 ms): the SYNC, CAN and streaming
 #: threads must not wait several milliseconds for the interpreter lock.
 SWITCH_INTERVAL = 0.0005
-#: SYNC and streaming rate with --sim [Hz]: half the cell's 500 Hz, since the fake drives' CAN
-#: traffic shares this process's interpreter.
-SIM_RATE = 250.0
-#: Following error window of the fake drives and path tolerance with --sim [m]: the newest
-#: setpoint is compared with the last position received, which on a loaded machine is several
-#: cycles old when the fake drives' thread waits for the interpreter (the configs have 5 mm).
-SIM_FOLLOWING_ERROR = 0.02
 #: Default speed scaling with --sim: the fake drives share this process's interpreter with the
 #: CAN traffic of three CiA 402 drives at the SYNC rate; on a loaded machine they fall behind
 #: full-speed setpoints (following error), at half speed they keep up.
 SIM_SPEED_SCALING = 0.5
-#: Pause after the action server is seen, until it has matched this client too [s].
-DISCOVERY_SETTLE = 0.5
-#: Longest wait for one demo move [s].
-DEMO_MOVE_TIMEOUT = 60.0
-
-
-def known_parameter_names() -> List[str]:
-    """Return every parameter name some node of bringup declares (named_poses.* aside)."""
-    specs = (kinematics_node.PARAMETERS + servo_interface_node.PARAMETERS
-             + state_publisher_node.PARAMETERS + trajectory_streamer_node.BASE_PARAMETERS
-             + trajectory_streamer_node.motion_parameters(motion.load_motion_config('motion')))
-    return sorted({spec.name for spec in specs} | {'use_sim_time'})
+#: Named pose the demo picks parcels at.
+PICK_POSE = 'pick'
 
 
 def parse_arguments(argv: Sequence[str]) -> argparse.Namespace:
@@ -74,7 +60,7 @@ def parse_arguments(argv: Sequence[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog='bringup', description=__doc__.split('\n')[0])
     parser.add_argument('--sim', action='store_true',
                         help='simulate the drives in-process (fake CiA 402 drives on a '
-                             'python-can virtual bus); implies --autostart')
+                             'python-can virtual bus); implies --autostart and the demo cycle')
     parser.add_argument('--geometry', help='geometry name or YAML path (overrides the '
                                            'parameter file; default sorting_cell)')
     parser.add_argument('--namespace', default=DEFAULT_NAMESPACE,
@@ -83,28 +69,29 @@ def parse_arguments(argv: Sequence[str]) -> argparse.Namespace:
                                               'config/ppm_driver.yaml)')
     parser.add_argument('--autostart', action='store_true',
                         help='configure and enable the drives at start')
-    parser.add_argument('--no-demo-cycle', action='store_true',
-                        help='do not run the sorting cycle at start')
+    demo = parser.add_mutually_exclusive_group()
+    demo.add_argument('--demo-cycle', dest='demo_cycle', action='store_true', default=None,
+                      help='run the demo sorting cycle once the drives are enabled (default '
+                           'with --sim only: on a real cell the platform moves!)')
+    demo.add_argument('--no-demo-cycle', dest='demo_cycle', action='store_false',
+                      help='do not run the demo sorting cycle')
     parser.add_argument('--speed-scaling', type=float,
                         help='default velocity scaling in (0, 1] of move_to goals (default: the '
                              f'parameter file; {SIM_SPEED_SCALING} with --sim)')
-    return parser.parse_args(list(argv))
+    options = parser.parse_args(list(argv))
+    if options.demo_cycle is None:
+        options.demo_cycle = options.sim
+    return options
 
 
 def node_overrides(options: argparse.Namespace) -> Dict[str, List[Parameter]]:
     """Return the parameter overrides the flags imply, by node name."""
     geometry = [] if options.geometry is None else [Parameter('geometry', value=options.geometry)]
     servo: List[Parameter] = list(geometry)
-    if options.sim:
-        servo += [Parameter('servo_config', value='servo_sim'),
-                  Parameter('bus.interface', value='virtual'),
-                  Parameter('bus.channel', value=f'ppm_sim_{options.namespace}'),
-                  Parameter('sim.enabled', value=True),
-                  Parameter('rates.sync_hz', value=SIM_RATE),
-                  Parameter('drives.following_error_limit', value=SIM_FOLLOWING_ERROR)]
     streamer: List[Parameter] = list(geometry)
     if options.sim:
-        streamer += [Parameter('rates.stream_hz', value=SIM_RATE),
+        servo.append(Parameter('sim.enabled', value=True))
+        streamer += [Parameter('rates.stream_hz', value=SIM_SYNC_HZ),
                      Parameter('tolerances.path', value=[SIM_FOLLOWING_ERROR] * 3)]
     scaling = options.speed_scaling
     if scaling is None and options.sim:
@@ -117,18 +104,22 @@ def node_overrides(options: argparse.Namespace) -> Dict[str, List[Parameter]]:
 
 def check_consistency(streamer: 'trajectory_streamer_node.TrajectoryStreamerNode',
                       servo_node: 'servo_interface_node.ServoInterfaceNode') -> None:
-    """Refuse a streaming rate other than the SYNC rate, or limits above the drives' own.
+    """Refuse a configuration whose parts disagree (ParameterError naming the parameter).
 
-    Cyclic synchronous position mode takes one setpoint per SYNC: at a lower rate the drives
-    see a staircase and fall behind. Raises ParameterError naming the parameter.
+    * the streaming rate must be the SYNC rate (cyclic synchronous position mode takes one
+      setpoint per SYNC: at a lower rate the drives see a staircase and fall behind);
+    * the trajectory limits must not exceed the drives' own;
+    * the homing positions (each axis at its home offset) must be a configuration of the
+      geometry's modes, clear of its singularities: where homing ends, motion starts.
     """
-    sync_rate = 1.0 / servo_node.config.cycle_time
+    config = servo_node.config
+    sync_rate = 1.0 / config.cycle_time
     if abs(streamer.config.control_rate - sync_rate) > 1e-6 * sync_rate:
         raise ParameterError(
             f"parameter 'rates.stream_hz': {streamer.config.control_rate:g} Hz must equal the "
-            f'drives\' SYNC rate {sync_rate:g} Hz (cycle_time in {servo_node.config.source})')
+            f'drives\' SYNC rate {sync_rate:g} Hz (cycle_time in {config.source})')
     limits = streamer.config.joint_limits
-    for index, axis in enumerate(servo_node.config.axes):
+    for index, axis in enumerate(config.axes):
         for name, planned, allowed in (
                 ('limits.max_velocity', limits.max_velocity[index], axis.max_velocity),
                 ('limits.max_acceleration', limits.max_acceleration[index],
@@ -136,95 +127,87 @@ def check_consistency(streamer: 'trajectory_streamer_node.TrajectoryStreamerNode
             if planned > allowed:
                 raise ParameterError(
                     f'parameter {name!r}: {planned} for {axis.name} exceeds the drive\'s '
-                    f'{allowed} in {servo_node.config.source}')
+                    f'{allowed} in {config.source}')
+    check_homing_positions(streamer.geometry, config)
 
 
-class SortingCycle(Node):
-    """Runs the sorting cycle once through the move_to action, logging the progress."""
-
-    def __init__(self, **kwargs) -> None:
-        super().__init__('sorting_cycle', **NODE_OPTIONS, **kwargs)
-        self._client = ActionClient(self, MoveTo, 'move_to')
-
-    def run(self, poses: Sequence[str] = SORTING_CYCLE) -> bool:
-        """Move through ``poses`` (call from a thread other than the executor's)."""
-        if not self._client.wait_for_server(timeout_sec=10.0):
-            self.get_logger().error('sorting cycle: move_to not available')
-            return False
-        time.sleep(DISCOVERY_SETTLE)
-        for index, name in enumerate(poses, start=1):
-            self.get_logger().info(f'sorting cycle {index}/{len(poses)}: moving to {name!r}')
-            result = self._move(name)
-            if result is None or result.error_code != MoveTo.Result.SUCCESSFUL:
-                reason = 'no answer' if result is None else result.error_string
-                self.get_logger().error(f'sorting cycle stopped at {name!r}: {reason}')
-                return False
-            self.get_logger().info(f'sorting cycle {index}/{len(poses)}: at {name!r} after '
-                                   f'{result.duration:.3f} s')
-        self.get_logger().info('sorting cycle done; serving')
-        return True
-
-    def _move(self, name: str) -> Optional[MoveTo.Result]:
-        done = threading.Event()
-        answer: List = []
-
-        def on_result(future) -> None:
-            answer.append(future.result().result)
-            done.set()
-
-        def on_goal(future) -> None:
-            handle = future.result()
-            if not handle.accepted:
-                done.set()
-                return
-            handle.get_result_async().add_done_callback(on_result)
-
-        self._client.send_goal_async(MoveTo.Goal(named_pose=name)).add_done_callback(on_goal)
-        if not done.wait(DEMO_MOVE_TIMEOUT) or not answer:
-            return None
-        return answer[0]
-
-    def destroy_node(self) -> None:
-        """Destroy the action client, then the node."""
-        self._client.destroy()
-        super().destroy_node()
+def check_homing_positions(geometry: 'kinematics.Geometry', config) -> None:
+    """Refuse homing offsets that do not form a usable configuration (ParameterError)."""
+    offsets = [axis.homing_offset for axis in config.axes]
+    listed = ', '.join(f'{axis.name}={axis.homing_offset:g} m' for axis in config.axes)
+    where = f'the homing offsets {listed} in {config.source}'
+    try:
+        joints = kinematics.Joints(*offsets)
+        pose = kinematics.solve_forward(geometry, joints)
+        back = kinematics.solve_inverse(geometry, pose)
+        margins = kinematics.singularity_margins(geometry, joints, pose)
+    except kinematics.KinematicsError as error:
+        raise ParameterError(f'{where} are no configuration of geometry {geometry.name!r}: '
+                             f'{error}') from None
+    if max(abs(a - b) for a, b in zip(back.as_array(), joints.as_array())) > 1e-6:
+        raise ParameterError(f'{where} are not in the working mode {geometry.working_mode} of '
+                             f'geometry {geometry.name!r}')
+    report = kinematics.classify(margins, geometry.thresholds)
+    if report.level == 'reject':
+        raise ParameterError(f'{where} are too close to a singularity of geometry '
+                             f'{geometry.name!r}: {", ".join(report.violations)}')
 
 
-def build_nodes(options: argparse.Namespace) -> List[Node]:
-    """Create the nodes (after rclpy.init), start the drives and the demo as asked."""
+def build_launch(options: argparse.Namespace) -> Launch:
+    """Create the nodes (after rclpy.init) and the start step (drives, demo)."""
     namespace = options.namespace
     overrides = node_overrides(options)
     hub = DriveHub()
-    kinematics = kinematics_node.KinematicsNode(
-        namespace=namespace, parameter_overrides=overrides['kinematics'])
-    servo = servo_interface_node.ServoInterfaceNode(
-        hub, namespace=namespace, parameter_overrides=overrides['servo_interface'])
-    state = state_publisher_node.StatePublisherNode(
-        hub, namespace=namespace, parameter_overrides=overrides['state_publisher'])
-    streamer = trajectory_streamer_node.TrajectoryStreamerNode(
-        hub, namespace=namespace, parameter_overrides=overrides['trajectory_streamer'])
-    nodes: List[Node] = [kinematics, servo, state, streamer]
-    check_consistency(streamer, servo)
-    enabled = False
-    if options.sim or options.autostart or servo.autostart:
-        enabled = servo.start()
-    log = servo.get_logger()
-    log.info(f'bringup ready in namespace /{namespace.strip("/")}: geometry '
-             f'{streamer.geometry.name!r}, drives '
-             f'{"enabled" if enabled else "not enabled"}{" (simulation)" if options.sim else ""}')
-    if not options.no_demo_cycle:
-        if enabled:
-            demo = SortingCycle(namespace=namespace)
-            nodes.append(demo)
-            threading.Thread(target=demo.run, name='ppm-sorting-cycle', daemon=True).start()
-        else:
-            log.warning('sorting cycle skipped: drives not enabled (use --sim or --autostart, '
-                        'or configure and activate servo_interface)')
-    return nodes
+    created: list = []
+    try:
+        kinematics_ = kinematics_node.KinematicsNode(
+            namespace=namespace, parameter_overrides=overrides['kinematics'])
+        created.append(kinematics_)
+        servo = servo_interface_node.ServoInterfaceNode(
+            hub, namespace=namespace, parameter_overrides=overrides['servo_interface'])
+        created.append(servo)
+        state = state_publisher_node.StatePublisherNode(
+            hub, namespace=namespace, parameter_overrides=overrides['state_publisher'])
+        created.append(state)
+        streamer = trajectory_streamer_node.TrajectoryStreamerNode(
+            hub, namespace=namespace, parameter_overrides=overrides['trajectory_streamer'])
+        created.append(streamer)
+        check_consistency(streamer, servo)
+        check_overrides(created, known_parameter_names(streamer.geometry))
+        demo = None
+        if options.demo_cycle:
+            destinations = getattr(streamer.geometry, 'destinations', ()) or (
+                'chute_left', 'chute_right')
+            demo = SortingCycle(streamer, sorting_cycle(PICK_POSE, destinations),
+                                namespace=namespace)
+            created.append(demo)
+    except BaseException:
+        for node in reversed(created):
+            node.destroy_node()
+        raise
+
+    def start() -> None:
+        enabled = servo.start() if (options.sim or options.autostart or servo.autostart) \
+            else False
+        log = servo.get_logger()
+        drives = 'enabled' if enabled else 'not enabled'
+        drives += ' (simulation)' if options.sim else ''
+        log.info(f'bringup ready in namespace /{namespace.strip("/")}: geometry '
+                 f'{streamer.geometry.name!r}, drives {drives}')
+        if demo is not None:
+            if enabled:
+                demo.arm()
+            else:
+                log.warning('demo cycle skipped: drives not enabled')
+
+    others = [kinematics_, state] + ([demo] if demo is not None else [])
+    return Launch([ExecutorSpec([servo], SERVO_THREADS, 'ppm-servo-executor'),
+                   ExecutorSpec([streamer], STREAMER_THREADS, 'ppm-streamer-executor'),
+                   ExecutorSpec(others, OTHER_THREADS, 'ppm-executor')], start=start)
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    """Bring the cell (or its simulation) up and serve until Ctrl-C."""
+    """Bring the cell (or its simulation) up and serve until SIGINT or SIGTERM."""
     argv = list(sys.argv if args is None else args)
     try:
         options = parse_arguments(remove_ros_args(argv)[1:])
@@ -241,8 +224,7 @@ def main(args: Optional[List[str]] = None) -> int:
         ros_args += ['--ros-args', '--params-file', str(params_file), '--']
     ros_args += argv[1:]
     sys.setswitchinterval(SWITCH_INTERVAL)
-    return run_nodes(lambda: build_nodes(options), ros_args,
-                     lambda: MultiThreadedExecutor(num_threads=EXECUTOR_THREADS))
+    return run_nodes(lambda: build_launch(options), ros_args)
 
 
 if __name__ == '__main__':

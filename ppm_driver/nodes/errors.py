@@ -6,6 +6,7 @@
       ParameterError (ValueError)  a parameter (or parameter file) is invalid; message names it
       DrivesUnavailableError       no drive system to talk to yet (bus not open, no feedback)
       GoalError (ValueError)       a MoveTo goal or JointTrajectory is malformed; nothing planned
+      StartupError                 the node cannot start (e.g. its name is served elsewhere)
 
 Errors of the libraries below (kinematics, motion, servo) are not wrapped: a node catches the
 library's own base exception where a request may fail and answers with its message.
@@ -26,3 +27,7 @@ class DrivesUnavailableError(NodeError):
 
 class GoalError(NodeError, ValueError):
     """A MoveTo goal or a JointTrajectory is malformed; nothing was planned or moved."""
+
+
+class StartupError(NodeError):
+    """The node cannot start (e.g. another process already serves its name)."""

@@ -12,7 +12,9 @@ from rclpy.node import Node
 
 from ppm_driver import kinematics
 from ppm_driver.nodes import _convert
-from ppm_driver.nodes._params import GEOMETRY, NODE_OPTIONS, declare_parameters
+from ppm_driver.nodes._catalog import known_parameter_names
+from ppm_driver.nodes._params import (check_overrides, GEOMETRY, NODE_OPTIONS,
+                                      declare_parameters)
 from ppm_driver.nodes._runner import run_nodes
 
 NODE_NAME = 'kinematics'
@@ -109,7 +111,11 @@ class KinematicsNode(Node):
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run the kinematics node until Ctrl-C."""
-    return run_nodes(lambda: [KinematicsNode()], args)
+    def build():
+        node = KinematicsNode()
+        check_overrides([node], known_parameter_names(), ('named_poses.',))
+        return [node]
+    return run_nodes(build, args)
 
 
 if __name__ == '__main__':

@@ -1,65 +1,67 @@
 """Node ``servo_interface``: the three slider drives as a lifecycle (managed) node.
 
-Transitions (rclpy.lifecycle): configure opens the CAN bus and configures the drives (they stop
-at SWITCHED ON, no torque); activate enables them; deactivate disables them; cleanup and
-shutdown release the bus. std_srvs/Trigger services ``enable``, ``disable``, ``home``, ``stop``
-(CiA 402 quick stop of every drive) and ``reset_fault`` call the same servo.DriveSystem and
-answer ``success: false`` with the servo layer's message when it refuses (e.g. ``enable`` while
-a fault is latched).
+The lifecycle state and the drives never contradict each other (as in ros2_canopen's
+lifecycle device driver):
 
-With ``sim: true`` the node also hosts the fake drives (servo.FakeDriveSet) on the same bus,
-starting at the joints of the named pose ``sim.initial_pose``, and offers ``sim/inject_fault``
-(ppm_interfaces/InjectFault) and ``sim/drive_positions`` (sensor_msgs/JointState, the fake
-drives' own positions [m], read from their model rather than over CAN).
+=============  =========================================================================
+unconfigured   bus closed, no DriveSystem
+inactive       bus open, drives configured, **no torque** (SWITCHED ON; after a quick stop or
+               a fault SWITCH ON DISABLED or FAULT); homing and reset_fault happen here
+active         torque: every drive OPERATION ENABLED, setpoints accepted; motion only here
+finalized      bus closed
+=============  =========================================================================
 
-Run on its own, it also publishes ``servo/drive_states`` and applies ``servo/setpoints`` for
-the nodes in other processes (see ppm_driver.nodes._drives); in ``bringup`` they share the
-DriveSystem in-process instead.
+Transitions: configure opens the bus and configures the drives; activate enables them (refused
+while a fault is latched); deactivate disables them; cleanup and shutdown release the bus. An
+unavailable transition is answered ``success: false`` (see ``_lifecycle``). The std_srvs/Trigger
+services keep to the table: ``enable`` is the activate transition and ``disable`` the deactivate
+one; ``stop`` commands a CiA 402 quick stop of every drive at once (its own callback group, so
+homing, enabling or anything else running never delays it), aborts the running motion and then
+deactivates; a drive fault deactivates the same way. ``home`` runs in inactive, ``reset_fault``
+clears latched faults (and leaves healthy drives alone when nothing is latched).
+
+With ``sim.enabled`` the node also hosts the fake drives on a virtual bus (see ``_sim``), with
+the simulation's servo configuration, and offers ``sim/inject_fault`` and ``sim/drive_positions``.
+
+Run on its own, it publishes ``servo/drive_states`` and applies ``servo/setpoints`` for the nodes
+in other processes (see ppm_driver.nodes._drives); in ``bringup`` they share the DriveSystem
+in-process instead.
 """
 
 import dataclasses
-from typing import List, Optional
+import threading
+from typing import Callable, List, Optional
 
 from ppm_interfaces.msg import DriveStates
-from ppm_interfaces.srv import InjectFault
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from sensor_msgs.msg import JointState
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from ppm_driver import kinematics, servo
+from ppm_driver import servo
 from ppm_driver.nodes._drives import (DRIVE_STATES_TOPIC, DriveHub, SETPOINTS_TOPIC,
                                       drive_states_from_status)
-from ppm_driver.nodes._params import (GEOMETRY, NODE_OPTIONS, ParamSpec, STATE_RATE,
-                                      declare_parameters)
+from ppm_driver.nodes._lifecycle import GuardedLifecycleNode
+from ppm_driver.nodes._catalog import known_parameter_names
+from ppm_driver.nodes._params import (check_overrides, GEOMETRY, NODE_OPTIONS, ParamSpec,
+                                      STATE_RATE, declare_parameters)
 from ppm_driver.nodes._runner import run_nodes
+from ppm_driver.nodes._sim import SIM_PARAMETERS, SimulatedDrives, simulation_config
 from ppm_driver.nodes.errors import ParameterError
 
 NODE_NAME = 'servo_interface'
-JOINT_NAMES = ('slider_1', 'slider_2', 'slider_3')
-
-#: Supervision timing in simulation. The fake drives run in this interpreter next to the
-#: driver, so on a loaded machine all their threads can stall together for half a second;
-#: a real drive does not. Silence is still detected, within 1.5 s instead of 0.25 s.
-SIM_SUPERVISION = {
-    'heartbeat_period': 0.5,         # s, drives' heartbeat producer time (x 3 = lost)
-    'heartbeat_loss_periods': 3.0,
-    'pdo_timeout': 1.5,              # s without a TPDO while SYNC runs
-    'drive_consumer_timeout': 1.5,   # s, drives stop without the driver's heartbeat
-}
 
 PARAMETERS = (
-    ParamSpec('servo_config', 'servo',
+    ParamSpec('servo_config', '',
               'Servo configuration: a shipped name (config/<name>.yaml: servo, servo_sim) or a '
-              'path; gives scaling, software limits, timeouts and supervision of the drives.'),
+              'path; scaling, software limits, homing, timeouts and supervision of the drives. '
+              'Empty: servo, or servo_sim with sim.enabled.'),
     ParamSpec('bus.interface', '',
               'python-can interface (socketcan on the cell PC, virtual in simulation); empty: '
               'as in servo_config.'),
     ParamSpec('bus.channel', '',
               'python-can channel (can0, vcan0, any name for virtual); empty: as in '
-              'servo_config.'),
+              'servo_config (in simulation: one virtual bus per namespace).'),
     ParamSpec('bus.bitrate', 0, 'CAN bitrate [bit/s]; 0: as in servo_config.',
               value_range=(0, 1_000_000)),
     ParamSpec('drives.node_ids', [1, 2, 3],
@@ -67,159 +69,137 @@ PARAMETERS = (
               value_range=(1, 127), length=3),
     ParamSpec('drives.following_error_limit', 0.0,
               'Following error window [m] of every drive (0x6065, and the master\'s own check); '
-              '0: as in servo_config.', value_range=(0.0, 1.0)),
+              '0: as in servo_config (in simulation: the simulation\'s window).',
+              value_range=(0.0, 1.0)),
     ParamSpec('rates.sync_hz', 0.0,
               'SYNC rate [Hz] of the bus (cyclic synchronous position: one setpoint per SYNC); '
-              '0: 1 / cycle_time of servo_config.', value_range=(0.0, 4000.0)),
+              '0: 1 / cycle_time of servo_config (in simulation: the simulation\'s rate).',
+              value_range=(0.0, 4000.0)),
     STATE_RATE,
     ParamSpec('autostart', False,
               'Configure and activate (enable) the drives at start instead of waiting for a '
               'lifecycle manager.'),
-    ParamSpec('sim.enabled', False,
-              'Simulation: host the fake CiA 402 drives (servo.FakeDriveSet) on the bus.'),
     GEOMETRY,
-    ParamSpec('sim.initial_pose', 'home',
-              'Simulation: named pose of the geometry at whose joints the fake drives start.'),
-)
+) + SIM_PARAMETERS
 
 
-def servo_config_from_parameters(values: dict) -> 'servo.ServoConfig':
-    """Load servo_config and apply the bus and node ID parameters (ParameterError if bad)."""
-    config = servo.load_servo_config(values['servo_config'])
+def servo_config_from_parameters(values: dict, namespace: str) -> 'servo.ServoConfig':
+    """Load servo_config and apply the bus, node ID and rate parameters (ParameterError)."""
+    sim = values['sim.enabled']
+    config = servo.load_servo_config(values['servo_config'] or ('servo_sim' if sim else 'servo'))
     node_ids = values['drives.node_ids']
     if len(set(node_ids)) != len(node_ids):
         raise ParameterError(f"parameter 'drives.node_ids': IDs must differ, got {node_ids}")
-    window = values['drives.following_error_limit'] or None
+    window = values['drives.following_error_limit']
     axes = tuple(dataclasses.replace(axis, node_id=int(node_id),
                                      following_error_limit=window or axis.following_error_limit)
                  for axis, node_id in zip(config.axes, node_ids))
     sync_rate = values['rates.sync_hz']
-    return dataclasses.replace(
+    config = dataclasses.replace(
         config.with_bus(values['bus.interface'] or None, values['bus.channel'] or None),
         axes=axes, bitrate=values['bus.bitrate'] or config.bitrate,
         cycle_time=1.0 / sync_rate if sync_rate else config.cycle_time)
+    if sim:
+        config = simulation_config(config, values, namespace)
+    return config
 
 
-class ServoInterfaceNode(LifecycleNode):
+class ServoInterfaceNode(GuardedLifecycleNode):
     """Lifecycle node owning the servo.DriveSystem (and, in simulation, the fake drives).
 
     :param hub: shared with the other nodes of the process (bringup); None: run on its own and
         offer the drives over ``servo/drive_states`` and ``servo/setpoints``.
     """
 
+    #: Python loggers of the libraries this node runs, and their child logger names.
+    LIBRARY_LOGGERS = {'ppm_driver.servo': 'servo', 'ppm_driver.fake_drives': 'sim'}
+
     def __init__(self, hub: Optional[DriveHub] = None, **kwargs) -> None:
         super().__init__(NODE_NAME, **NODE_OPTIONS, **kwargs)
         values = declare_parameters(self, PARAMETERS)
-        self.config = servo_config_from_parameters(values)
+        self.sim: Optional[SimulatedDrives] = None
         if values['sim.enabled']:
-            self.config = dataclasses.replace(self.config, **SIM_SUPERVISION)
+            self.sim = SimulatedDrives(self, values)
+        self.config = servo_config_from_parameters(values, self.get_namespace())
+        if self.sim is not None:
+            self.config = self.sim.adapt(self.config)
         self.autostart = values['autostart']
         self.hub = hub if hub is not None else DriveHub()
         self.system: Optional[servo.DriveSystem] = None
-        self.fake_drives: Optional[servo.FakeDriveSet] = None
+        # A quick stop has a group of its own: nothing else (homing, enabling, a transition,
+        # publishing) can hold it up. The commands may block for seconds; they share one.
+        stop_group = MutuallyExclusiveCallbackGroup()
         commands = MutuallyExclusiveCallbackGroup()
-        publishing = MutuallyExclusiveCallbackGroup()
+        self.create_service(Trigger, 'stop', self._on_stop, callback_group=stop_group)
         for name, action in (('enable', self._enable), ('disable', self._disable),
-                             ('home', self._home), ('stop', self._stop),
-                             ('reset_fault', self._reset_fault)):
+                             ('home', self._home), ('reset_fault', self._reset_fault)):
             self.create_service(Trigger, name, self._trigger(name, action),
                                 callback_group=commands)
+        self.hub.add_fault_listener(self._on_fault)
         period = 1.0 / values['rates.state_hz']
         if hub is None:
+            publishing = MutuallyExclusiveCallbackGroup()
             self._states_publisher = self.create_publisher(DriveStates, DRIVE_STATES_TOPIC, 10)
             self.create_subscription(JointTrajectoryPoint, SETPOINTS_TOPIC, self._on_setpoint,
                                      10, callback_group=publishing)
             self.create_timer(period, self._publish_states, callback_group=publishing)
-        if values['sim.enabled']:
-            self._start_fake_drives(values)
-            self.create_service(InjectFault, 'sim/inject_fault', self._inject_fault,
-                                callback_group=commands)
-            self._sim_publisher = self.create_publisher(JointState, 'sim/drive_positions', 10)
-            self.create_timer(period, self._publish_sim_positions, callback_group=publishing)
+        if self.sim is not None:
+            self.sim.start(self.config, period)
         self.get_logger().info(
             f'drives {", ".join(f"{a.name}=node {a.node_id}" for a in self.config.axes)} on '
-            f'{self.config.interface}:{self.config.channel}'
-            + (' (simulated drives in this process)' if values['sim.enabled'] else ''))
+            f'{self.config.interface}:{self.config.channel} ({self.config.source})'
+            + (' with simulated drives in this process' if self.sim else ''))
 
-    # ------------------------------------------------------------------ simulation
-    def _start_fake_drives(self, values: dict) -> None:
-        geometry = kinematics.load_geometry(values['geometry'])
-        name = values['sim.initial_pose']
-        if name not in geometry.named_poses:
-            raise ParameterError(f"parameter 'sim.initial_pose': {name!r} is not a named pose "
-                                 f"of {geometry.name!r} ({', '.join(geometry.named_poses)})")
-        joints = kinematics.solve_inverse(geometry, geometry.named_poses[name]).as_array()
-        self.fake_drives = servo.FakeDriveSet(
-            self.config.channel, [axis.node_id for axis in self.config.axes],
-            interface=self.config.interface, eds=str(self.config.eds_path()),
-            initial_positions={axis.node_id: axis.scaling.position_to_counts(float(value))
-                               for axis, value in zip(self.config.axes, joints)})
+    def service_name(self, name: str) -> str:
+        """Return the fully qualified name of one of this node's services."""
+        return self.resolve_service_name(name)
 
-    def _inject_fault(self, request: InjectFault.Request,
-                      response: InjectFault.Response) -> InjectFault.Response:
-        try:
-            kind = servo.FaultKind(request.kind.strip().lower())
-        except ValueError:
-            known = ', '.join(k.value for k in servo.FaultKind)
-            response.message = f'unknown fault kind {request.kind!r}; one of {known}'
-            return response
-        drive = self.fake_drives.drives.get(request.node_id)
-        if drive is None:
-            response.message = (f'no fake drive with node id {request.node_id} (ids '
-                                f'{", ".join(map(str, self.fake_drives.drives))})')
-            return response
-        if request.clear:
-            drive.clear_fault(kind)
-        else:
-            drive.inject_fault(kind)
-        response.success = True
-        response.message = f'{"cleared" if request.clear else "injected"} {kind.value} on ' \
-                           f'node {request.node_id}'
-        self.get_logger().warning(f'simulation: {response.message}')
-        return response
-
-    def _publish_sim_positions(self) -> None:
-        if not self.context.ok():
-            return
-        message = JointState(name=list(JOINT_NAMES))
-        message.header.stamp = self.get_clock().now().to_msg()
-        message.position = [axis.scaling.counts_to_position(self.fake_drives[axis.node_id]
-                                                            .position)
-                            for axis in self.config.axes]
-        self._sim_publisher.publish(message)
+    def lifecycle_hint(self, label: str) -> str:
+        """Return the command line that runs lifecycle transition ``label`` on this node."""
+        return f'ros2 lifecycle set {self.get_fully_qualified_name()} {label}'
 
     # ------------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Open the bus and configure the drives (they end in SWITCHED ON)."""
+        """Open the bus and configure the drives (they end in SWITCHED ON, no torque)."""
         system = servo.DriveSystem(self.config)
         try:
             system.open()
             system.configure()
+        except servo.DriveTimeoutError as error:
+            if not _only_not_booted(system):
+                return self._configure_failed(system, error)
+            self.get_logger().warning(
+                f'configured without every drive: {error}; enable waits until it is configured')
         except servo.ServoError as error:
-            self.get_logger().error(f'configure failed: {error}')
-            system.close()
-            return TransitionCallbackReturn.FAILURE
+            return self._configure_failed(system, error)
         self.system = system
         self.hub.attach(system)
         self.get_logger().info('drives configured (switched on, no torque)')
         return TransitionCallbackReturn.SUCCESS
 
+    def _configure_failed(self, system: 'servo.DriveSystem',
+                          error: Exception) -> TransitionCallbackReturn:
+        self.transition_error = str(error)
+        self.get_logger().error(f'configure failed: {error}')
+        system.close()
+        return TransitionCallbackReturn.FAILURE
+
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Enable the drives."""
+        """Enable the drives (torque on); refused while a fault is latched."""
         try:
             self.system.enable()
         except servo.ServoError as error:
-            self.get_logger().error(f'activate failed: {error}')
+            self.transition_error = self._with_services(str(error))
+            self.get_logger().error(f'activate failed: {self.transition_error}')
             return TransitionCallbackReturn.FAILURE
+        self.hub.set_motion_allowed(True)
         self.get_logger().info('drives enabled')
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Disable the drives."""
-        try:
-            self.system.disable()
-        except servo.ServoError as error:
-            self.get_logger().error(f'disable failed: {error}')
+        """Disable the drives (torque off)."""
+        self.hub.set_motion_allowed(False)
+        self._disable_quietly()
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -237,7 +217,18 @@ class ServoInterfaceNode(LifecycleNode):
         self._release()
         return TransitionCallbackReturn.SUCCESS
 
+    def _disable_quietly(self) -> None:
+        system = self.system
+        if system is None:
+            return
+        try:
+            system.disable()
+        except servo.ServoError as error:
+            # After a quick stop or a fault the drives have no torque already.
+            self.get_logger().info(f'disable: {error}')
+
     def _release(self) -> None:
+        self.hub.set_motion_allowed(False)
         system, self.system = self.system, None
         self.hub.detach()
         if system is not None:
@@ -246,39 +237,79 @@ class ServoInterfaceNode(LifecycleNode):
             except servo.ServoError as error:
                 self.get_logger().warning(f'disable before release failed: {error}')
             system.close()
+            self.get_logger().info('drives disabled, bus released')
 
     def start(self) -> bool:
         """Configure and activate (``autostart``); return whether the drives are enabled."""
-        self.trigger_configure()
-        if self.system is None:
-            return False
-        self.trigger_activate()
-        return self._lifecycle_state() == 'active'
+        for label in ('configure', 'activate'):
+            success, message = self.request_transition(label)
+            if not success:
+                self.get_logger().error(f'autostart: {message}')
+                return False
+        return True
 
-    def _lifecycle_state(self) -> str:
-        # rclpy 7 has no public getter; its own get_state service reads the same field.
-        return self._state_machine.current_state[1]
+    def prepare_shutdown(self) -> None:
+        """Disable the drives and release the bus (before the executors stop)."""
+        with self._transition_lock:
+            self._release()
+        if self.sim is not None:
+            self.sim.close()
 
     def destroy_node(self) -> None:
-        """Release the bus and stop the fake drives."""
-        self._release()
-        if self.fake_drives is not None:
-            self.fake_drives.close()
-            self.fake_drives = None
+        """Release the bus and stop the fake drives, then destroy the node."""
+        self.prepare_shutdown()
         super().destroy_node()
 
+    # ------------------------------------------------------------------ stop and faults
+    def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        system = self.system
+        if system is None:
+            response.message = 'stop: drives not configured (no torque, nothing to stop)'
+            response.success = True
+            return response
+        system.quick_stop()
+        self.hub.notify_quick_stop('quick stop requested on ' + self.service_name('stop'))
+        response.success = True
+        response.message = (f'quick stop commanded on every drive; they decelerate on their '
+                            f'quick-stop ramp and lose torque; call {self.service_name("enable")}'
+                            ' to move again')
+        self.get_logger().warning(response.message)
+        self._deactivate_in_background('quick stop')
+        return response
+
+    def _on_fault(self, error: Exception) -> None:
+        self.get_logger().error(f'drive fault: {self._with_services(str(error))}')
+        self._deactivate_in_background('drive fault')
+
+    def _deactivate_in_background(self, reason: str) -> None:
+        """Bring the lifecycle to inactive (the drives have lost torque) without waiting."""
+        def deactivate() -> None:
+            with self._transition_lock:
+                if self.lifecycle_state == 'active':
+                    success, message = self.request_transition('deactivate')
+                    self.get_logger().info(f'{reason}: lifecycle {message}')
+        threading.Thread(target=deactivate, name='ppm-servo-deactivate', daemon=True).start()
+
+    def _with_services(self, message: str) -> str:
+        """Name the ROS services where the servo layer speaks of resetting and enabling."""
+        return (f'{message} (reset with {self.service_name("reset_fault")}, then '
+                f'{self.service_name("enable")})' if 'reset' in message else message)
+
     # ------------------------------------------------------------------ Trigger services
-    def _trigger(self, name: str, action):
+    def _trigger(self, name: str, action: Callable[[], str]):
         def callback(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
             if self.system is None:
                 response.message = (f'{name} refused: drives not configured (lifecycle state '
-                                    f'{self._lifecycle_state()}; configure first)')
+                                    f'{self.lifecycle_state}; first: '
+                                    f'{self.lifecycle_hint("configure")})')
+                self.get_logger().warning(response.message)
                 return response
             try:
-                response.message = action(self.system)
-                response.success = True
+                response.success, response.message = True, action()
             except servo.ServoError as error:
-                response.message = f'{name} refused: {error}'
+                response.message = f'{name} refused: {self._with_services(str(error))}'
+            except _Refused as refusal:
+                response.message = f'{name} refused: {refusal}'
             if response.success:
                 self.get_logger().info(response.message)
             else:
@@ -286,46 +317,55 @@ class ServoInterfaceNode(LifecycleNode):
             return response
         return callback
 
-    @staticmethod
-    def _enable(system: 'servo.DriveSystem') -> str:
-        system.enable()
-        return 'drives enabled'
+    def _enable(self) -> str:
+        if self.lifecycle_state == 'active':
+            return 'drives already enabled (lifecycle active)'
+        success, message = self.request_transition('activate')
+        if not success:
+            raise _Refused(message)
+        return f'drives enabled (lifecycle {message})'
 
-    @staticmethod
-    def _disable(system: 'servo.DriveSystem') -> str:
-        system.disable()
-        return 'drives disabled'
+    def _disable(self) -> str:
+        if self.lifecycle_state != 'active':
+            with self._transition_lock:
+                self._disable_quietly()
+            return f'drives disabled (lifecycle {self.lifecycle_state})'
+        success, message = self.request_transition('deactivate')
+        if not success:
+            raise _Refused(message)
+        return f'drives disabled (lifecycle {message})'
 
-    @staticmethod
-    def _home(system: 'servo.DriveSystem') -> str:
-        system.home()
-        return 'drives homed (switched on; enable to move)'
+    def _home(self) -> str:
+        with self._transition_lock:
+            if self.lifecycle_state != 'inactive':
+                raise _Refused(f'homing needs lifecycle state inactive (no torque), not '
+                               f'{self.lifecycle_state!r}: call {self.service_name("disable")} '
+                               'first')
+            self.system.home()
+        return f'drives homed (no torque; call {self.service_name("enable")} to move)'
 
-    @staticmethod
-    def _stop(system: 'servo.DriveSystem') -> str:
-        system.quick_stop()
-        return 'quick stop commanded on every drive (enable to move again)'
-
-    @staticmethod
-    def _reset_fault(system: 'servo.DriveSystem') -> str:
-        system.reset_fault()
-        return 'faults reset (switched on; enable to move)'
+    def _reset_fault(self) -> str:
+        with self._transition_lock:
+            if not self.system.status().faulted:
+                return 'no fault latched: nothing to reset (drives left as they are)'
+            self.system.reset_fault()
+        return f'faults reset (no torque; call {self.service_name("enable")} to move)'
 
     # ------------------------------------------------------------------ topic interface
     def _publish_states(self) -> None:
         if not self.context.ok():
             return
         system = self.system
-        if system is None:
-            message = DriveStates()
-        else:
-            message = drive_states_from_status(system.status())
+        message = DriveStates() if system is None else drive_states_from_status(system.status())
+        message.enabled = message.enabled and self.lifecycle_state == 'active'
         message.header.stamp = self.get_clock().now().to_msg()
         self._states_publisher.publish(message)
 
     def _on_setpoint(self, message: JointTrajectoryPoint) -> None:
         system = self.system
-        if system is None:
+        if system is None or self.lifecycle_state != 'active':
+            self.get_logger().error('setpoint refused: lifecycle not active',
+                                    throttle_duration_sec=1.0)
             return
         try:
             system.send_setpoints(list(message.positions))
@@ -333,14 +373,27 @@ class ServoInterfaceNode(LifecycleNode):
             self.get_logger().error(f'setpoint refused: {error}', throttle_duration_sec=1.0)
 
 
+class _Refused(Exception):
+    """A Trigger service refused by this node (not by the servo layer)."""
+
+
+def _only_not_booted(system: 'servo.DriveSystem') -> bool:
+    """Whether every drive is configured or still waiting for its boot-up message."""
+    axes = system.status().axes
+    return any(axis.phase == 'absent' for axis in axes) and all(
+        axis.phase in ('ready', 'absent') for axis in axes)
+
+
 def main(args: Optional[List[str]] = None) -> int:
     """Run servo_interface on its own (topic interface for the other nodes)."""
-    def build():
+    from ppm_driver.nodes._runner import ExecutorSpec, Launch
+
+    def build() -> Launch:
         node = ServoInterfaceNode()
-        if node.autostart:
-            node.start()
-        return [node]
-    return run_nodes(build, args, MultiThreadedExecutor)
+        check_overrides([node], known_parameter_names(), ('named_poses.',))
+        return Launch([ExecutorSpec([node], threads=4)],
+                      start=node.start if node.autostart else None)
+    return run_nodes(build, args)
 
 
 if __name__ == '__main__':

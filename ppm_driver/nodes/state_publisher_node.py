@@ -27,8 +27,9 @@ from ppm_driver import kinematics
 from ppm_driver.nodes import _convert
 from ppm_driver.nodes._drives import DriveHub, TopicDrives
 from ppm_driver.nodes._linkage import LINKS, linkage_points, rail_segments
-from ppm_driver.nodes._params import (GEOMETRY, NODE_OPTIONS, ParamSpec, STATE_RATE,
-                                      declare_parameters)
+from ppm_driver.nodes._catalog import known_parameter_names
+from ppm_driver.nodes._params import (check_overrides, GEOMETRY, NODE_OPTIONS, ParamSpec,
+                                      STATE_RATE, declare_parameters)
 from ppm_driver.nodes._runner import run_nodes
 
 NODE_NAME = 'state_publisher'
@@ -220,7 +221,11 @@ def _point(values) -> Point:
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run state_publisher on its own (drives from servo/drive_states)."""
-    return run_nodes(lambda: [StatePublisherNode()], args)
+    def build():
+        node = StatePublisherNode()
+        check_overrides([node], known_parameter_names(), ('named_poses.',))
+        return [node]
+    return run_nodes(build, args)
 
 
 if __name__ == '__main__':

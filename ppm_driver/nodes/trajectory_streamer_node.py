@@ -1,17 +1,20 @@
 """Node ``trajectory_streamer``: action ``move_to`` and topic ``joint_trajectory``.
 
-A thin adapter over ppm_driver.motion.
-
-Every goal is planned and checked by the motion layer before anything moves; a rejected plan
-aborts the goal (``REJECTED`` or ``INVALID_GOAL``, with the reason) and the axes stay where they
-are. The motion layer's TrajectoryStreamer runs in its own thread at ``rates.stream_hz``
-(StreamerRunner); this node only turns goals into targets and results into action results:
+A thin adapter over ppm_driver.motion. A malformed goal (unknown named pose, a velocity
+scaling outside its range, a bad ``target_type`` or ``space``, a target far outside the
+workspace) is rejected in the goal callback with the reason in the log. An accepted goal is
+planned and checked by the motion layer before anything moves; a rejected plan aborts it
+(``REJECTED`` or ``INVALID_GOAL`` with the reason) and the axes stay where they are. The motion
+layer's TrajectoryStreamer runs in its own thread at ``rates.stream_hz`` (StreamerRunner); this
+node turns goals into targets and results into action results:
 
 * a new goal (or a joint_trajectory message) while one moves preempts it: the motion layer
-  replans from the current position, velocity and acceleration; the old goal ends PREEMPTED;
+  replans from the current position, velocity and acceleration; the old goal ends PREEMPTED.
+  Goals registered with :meth:`~TrajectoryStreamerNode.register_yielding_goal` (the demo
+  cycle) never preempt another client's goal: they end REJECTED instead;
 * cancel decelerates to rest (jerk-limited) and the goal ends canceled;
-* a drive fault aborts at once (the servo layer has already quick-stopped every drive): the goal
-  ends DRIVE_FAULT; a guard trip stops jerk-limited and ends TRIPPED.
+* a quick stop (servo_interface ``stop``) ends the goal STOPPED at once, a drive fault
+  DRIVE_FAULT (the drives stop themselves); a guard trip stops jerk-limited and ends TRIPPED.
 
 Feedback (progress, time remaining, current pose = direct kinematics of the actual joints)
 is published at ``rates.feedback_hz``.
@@ -25,31 +28,33 @@ from typing import Dict, List, Optional, Set, Tuple
 from ppm_interfaces.action import MoveTo
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.time import Time
 from trajectory_msgs.msg import JointTrajectory
 
 from ppm_driver import kinematics, motion, servo
 from ppm_driver.motion import (MonotonicClock, MotionResult, MotionSpace, Planner, ResultCode,
-                               StreamerRunner, TrajectoryStreamer, Waypoint)
+                               StreamerRunner, TrajectoryStreamer)
 from ppm_driver.motion.config import MAX_CONTROL_RATE_HZ
+from ppm_driver.nodes import _goals
 from ppm_driver.nodes._drives import DriveHub, SyncClock, TopicDrives
-from ppm_driver.nodes._params import (GEOMETRY, NODE_OPTIONS, ParamSpec, STATE_RATE,
-                                      declare_parameters)
+from ppm_driver.nodes._catalog import known_parameter_names
+from ppm_driver.nodes._params import (check_overrides, GEOMETRY, NODE_OPTIONS, ParamSpec,
+                                      STATE_RATE, declare_parameters)
 from ppm_driver.nodes._runner import run_nodes
 from ppm_driver.nodes.errors import (DrivesUnavailableError, GoalError, NodeError,
                                      ParameterError)
 
 NODE_NAME = 'trajectory_streamer'
-JOINT_NAMES = ('slider_1', 'slider_2', 'slider_3')
-#: Longest wait for a goal's end after the streamer was told to stop [s] (stop + settle).
-RESULT_GRACE = 10.0
+JOINT_NAMES = _goals.JOINT_NAMES
+#: Executor threads of the node on its own: goals in execution, feedback, joint_trajectory.
+EXECUTOR_THREADS = 6
 
 RESULT_CODES = {
     ResultCode.SUCCEEDED: MoveTo.Result.SUCCESSFUL,
     ResultCode.CANCELED: MoveTo.Result.CANCELED,
     ResultCode.PREEMPTED: MoveTo.Result.PREEMPTED,
-    ResultCode.ABORTED: MoveTo.Result.DRIVE_FAULT,       # only the fault listener aborts
+    ResultCode.ABORTED: MoveTo.Result.DRIVE_FAULT,       # abort(): a fault, unless STOPPED
     ResultCode.AXIS_FAULT: MoveTo.Result.DRIVE_FAULT,
     ResultCode.GUARD_TRIPPED: MoveTo.Result.TRIPPED,
     ResultCode.PATH_TOLERANCE_VIOLATED: MoveTo.Result.TRIPPED,
@@ -70,6 +75,9 @@ BASE_PARAMETERS = (
               'Time [s] ahead of the running plan at which a preempting goal takes over; it is '
               'planned meanwhile, so setpoints keep flowing (0: plan holding the cycle, which '
               'stalls the setpoints for the planning time).', value_range=(0.0, 1.0)),
+    ParamSpec('goals.min_velocity_scaling', 0.05,
+              'Smallest velocity_scaling [1] a move_to goal may ask for (a slower goal plans '
+              'long and is refused in the goal callback).', value_range=(1e-3, 1.0)),
 )
 
 
@@ -93,8 +101,8 @@ def motion_parameters(config: 'motion.MotionConfig') -> Tuple[ParamSpec, ...]:
                   'Path tolerance per slider [m]: largest |actual - commanded| in motion before '
                   'a jerk-limited stop (0: not checked).', value_range=(0.0, 1.0), length=3),
         ParamSpec('tolerances.goal', [float(v) for v in config.tolerances.goal],
-                  'Goal tolerance per slider [m] to count a goal as reached (0: not checked).',
-                  value_range=(0.0, 1.0), length=3),
+                  'Goal tolerance per slider [m]: a goal succeeds only with every slider this '
+                  'close to its target.', value_range=(1e-6, 1.0), length=3),
         ParamSpec('tolerances.goal_time', float(config.tolerances.goal_time),
                   'Time [s] after the trajectory end to meet the goal tolerance (0: no limit).',
                   value_range=(0.0, 60.0)),
@@ -120,6 +128,9 @@ class TrajectoryStreamerNode(Node):
         ``servo/drive_states`` and ``servo/setpoints`` to a servo_interface in another process.
     """
 
+    #: Python loggers of the libraries this node runs, and their child logger names.
+    LIBRARY_LOGGERS = {'ppm_driver.motion': 'motion'}
+
     def __init__(self, drives: Optional[DriveHub] = None, **kwargs) -> None:
         super().__init__(NODE_NAME, **NODE_OPTIONS, **kwargs)
         values = declare_parameters(self, BASE_PARAMETERS)
@@ -128,6 +139,7 @@ class TrajectoryStreamerNode(Node):
         values.update(declare_parameters(self, motion_parameters(config)))
         values.update(declare_parameters(self, named_pose_parameters(geometry)))
         self.geometry = _with_named_poses(geometry, values)
+        self.min_speed_scaling = values['goals.min_velocity_scaling']
         self.config = dataclasses.replace(
             config.with_control_rate(values['rates.stream_hz']),
             speed_scaling=values['speed_scaling'],
@@ -141,19 +153,25 @@ class TrajectoryStreamerNode(Node):
         self._feedback_period = 1.0 / values['rates.feedback_hz']
         self._results: Dict[int, MotionResult] = {}
         self._topic_goals: Set[int] = set()
+        self._forced_codes: Dict[int, int] = {}       # goal id -> MoveTo code (quick stop)
+        self._yielding: Set[bytes] = set()             # action goal UUIDs that never preempt
+        self._yielding_motions: Set[int] = set()       # their motion goal ids
         self._results_changed = threading.Condition()
         self._command_lock = threading.Lock()
+        self._delayed_start: Optional[threading.Timer] = None
         lookahead_cycles = math.ceil(values['preemption_lookahead'] * values['rates.stream_hz'])
         self.streamer = TrajectoryStreamer(Planner(self.geometry, self.config), self.drives,
                                            on_result=self._on_result,
                                            lookahead_cycles=lookahead_cycles)
         self.drives.add_fault_listener(self._on_fault)
+        if isinstance(drives, DriveHub):
+            drives.add_stop_listener(self._on_quick_stop)
         clock = SyncClock(drives) if isinstance(drives, DriveHub) else MonotonicClock()
         self.runner = StreamerRunner(self.streamer, clock).start()
         group = ReentrantCallbackGroup()
         self._action_server = ActionServer(
             self, MoveTo, 'move_to', execute_callback=self._execute,
-            goal_callback=lambda goal: GoalResponse.ACCEPT,
+            goal_callback=self._on_goal_request,
             cancel_callback=lambda goal: CancelResponse.ACCEPT, callback_group=group)
         self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory, 10,
                                  callback_group=group)
@@ -185,70 +203,81 @@ class TrajectoryStreamerNode(Node):
     def _on_fault(self, error: Exception) -> None:
         self.streamer.abort(f'drive fault: {error}')
 
+    def _on_quick_stop(self, reason: str) -> None:
+        self._cancel_delayed_start()
+        goal_id = self.streamer.active_goal_id
+        if goal_id is not None:
+            self._forced_codes[goal_id] = MoveTo.Result.STOPPED
+        self.streamer.abort(reason)
+
     # ------------------------------------------------------------------ goals
-    def parse_goal(self, goal: MoveTo.Goal):
-        """Return (target, space, speed scaling or None) of a goal; GoalError if malformed."""
-        if goal.named_pose:
-            if goal.named_pose not in self.geometry.named_poses:
-                raise GoalError(f'unknown named pose {goal.named_pose!r} (known: '
-                                f'{", ".join(self.geometry.named_poses)})')
-            target = goal.named_pose
-        elif goal.target_type == MoveTo.Goal.TARGET_POSE:
-            target = _kinematic(kinematics.Pose, goal.y, goal.z, goal.beta)
-        elif goal.target_type == MoveTo.Goal.TARGET_JOINTS:
-            target = _kinematic(kinematics.Joints, *goal.joints)
-        else:
-            raise GoalError(f'target_type must be {MoveTo.Goal.TARGET_POSE} (pose) or '
-                            f'{MoveTo.Goal.TARGET_JOINTS} (joints), got {goal.target_type}')
-        spaces = {MoveTo.Goal.SPACE_JOINT: MotionSpace.JOINT,
-                  MoveTo.Goal.SPACE_CARTESIAN: MotionSpace.CARTESIAN}
-        if goal.space not in spaces:
-            raise GoalError(f'space must be {MoveTo.Goal.SPACE_JOINT} (joint) or '
-                            f'{MoveTo.Goal.SPACE_CARTESIAN} (cartesian), got {goal.space}')
-        scaling = goal.velocity_scaling
-        if not math.isfinite(scaling) or not 0.0 <= scaling <= 1.0:
-            raise GoalError(f'velocity_scaling must be in (0, 1] (0: default), got {scaling}')
-        return target, spaces[goal.space], (scaling or None)
+    def register_yielding_goal(self, goal_uuid: bytes) -> None:
+        """Mark an action goal (by UUID) as one that never preempts another client's goal."""
+        self._yielding.add(bytes(goal_uuid))
+
+    def _on_goal_request(self, goal: MoveTo.Goal) -> GoalResponse:
+        try:
+            _goals.parse_goal(goal, self.geometry, self.min_speed_scaling)
+        except GoalError as error:
+            self.get_logger().warning(f'move_to goal rejected: {error}')
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
 
     def not_ready_reason(self) -> Optional[str]:
         """Return why the drives cannot move now, or None when they can."""
         snapshot = self.drives.drive_states()
+        enable = self.resolve_service_name('enable')
         if snapshot is None:
-            return 'drives not available: servo_interface not configured'
+            return ('drives not available: servo_interface not configured (ros2 lifecycle set '
+                    f'{self.get_namespace().rstrip("/")}/servo_interface configure)')
         if snapshot.faults:
-            return f'drive fault latched ({snapshot.faults[0]}): call reset_fault, then enable'
+            return (f'drive fault latched ({snapshot.faults[0]}): call '
+                    f'{self.resolve_service_name("reset_fault")}, then {enable}')
         if not snapshot.enabled:
-            return 'drives not enabled: call enable (or activate servo_interface)'
+            return f'drives not enabled (servo_interface not active): call {enable}'
         return None
 
-    def start_motion(self, waypoints: List, space: MotionSpace,
-                     scaling: Optional[float]) -> Tuple[Optional[int], int, str]:
+    def start_motion(self, waypoints: List, space: MotionSpace, scaling: Optional[float],
+                     yielding: bool = False) -> Tuple[Optional[int], int, str]:
         """Plan and start a motion; return (goal id or None, MoveTo error code, reason)."""
         reason = self.not_ready_reason()
         if reason is not None:
             return None, MoveTo.Result.NOT_READY, reason
         try:
             with self._command_lock:
-                return self.streamer.start(waypoints, space, scaling), 0, ''
+                active = self.streamer.active_goal_id
+                if yielding and active is not None and active not in self._yielding_motions:
+                    return (None, MoveTo.Result.REJECTED,
+                            f'another client\'s goal {active} is running (this goal yields)')
+                self._cancel_delayed_start()
+                goal_id = self.streamer.start(waypoints, space, scaling)
+                if yielding:
+                    self._yielding_motions.add(goal_id)
+                return goal_id, 0, ''
         except motion.PlanRejectedError as error:
             return None, MoveTo.Result.REJECTED, str(error)
         except (motion.InvalidTargetError, kinematics.KinematicsError) as error:
             return None, MoveTo.Result.INVALID_GOAL, str(error)
         except motion.RuckigError as error:
-            return None, MoveTo.Result.REJECTED, str(error)
+            return None, MoveTo.Result.REJECTED, f'no trajectory to this target: {error}'
         except DrivesUnavailableError as error:
             return None, MoveTo.Result.NOT_READY, str(error)
 
     def _execute(self, goal_handle) -> MoveTo.Result:
         try:
-            target, space, scaling = self.parse_goal(goal_handle.request)
+            spec = _goals.parse_goal(goal_handle.request, self.geometry, self.min_speed_scaling)
         except GoalError as error:
             return self._refuse(goal_handle, MoveTo.Result.INVALID_GOAL, str(error))
-        goal_id, code, reason = self.start_motion([target], space, scaling)
+        yielding = bytes(goal_handle.goal_id.uuid) in self._yielding
+        self._yielding.discard(bytes(goal_handle.goal_id.uuid))
+        goal_id, code, reason = self.start_motion([spec.target], spec.space,
+                                                  spec.speed_scaling, yielding)
         if goal_id is None:
             return self._refuse(goal_handle, code, reason)
-        self.get_logger().info(f'move_to {_describe(target)} ({space.value}): goal {goal_id}')
+        self.get_logger().info(f'move_to {_goals.describe(spec.target)} ({spec.space.value}): '
+                               f'goal {goal_id}')
         result = self._follow(goal_handle, goal_id)
+        self._yielding_motions.discard(goal_id)
         return self._finish(goal_handle, result)
 
     def _follow(self, goal_handle, goal_id: int) -> MotionResult:
@@ -283,7 +312,8 @@ class TrajectoryStreamerNode(Node):
         return message
 
     def _finish(self, goal_handle, result: MotionResult) -> MoveTo.Result:
-        code = RESULT_CODES.get(result.code, MoveTo.Result.TRIPPED)
+        code = self._forced_codes.pop(result.goal_id, None) \
+            or RESULT_CODES.get(result.code, MoveTo.Result.TRIPPED)
         response = MoveTo.Result(error_code=code, duration=float(result.time_from_start),
                                  final_joints=list(result.joints))
         if code == MoveTo.Result.SUCCESSFUL:
@@ -314,10 +344,40 @@ class TrajectoryStreamerNode(Node):
     # ------------------------------------------------------------------ joint_trajectory
     def _on_trajectory(self, message: JointTrajectory) -> None:
         try:
-            waypoints = trajectory_waypoints(message)
+            waypoints = _goals.trajectory_waypoints(message)
         except GoalError as error:
             self.get_logger().error(f'joint_trajectory refused: {error}')
             return
+        if not waypoints:
+            self._cancel_delayed_start()
+            self.streamer.stop()
+            self.get_logger().info('joint_trajectory without points: stopping and holding')
+            return
+        start = Time.from_msg(message.header.stamp)
+        delay = 0.0 if start.nanoseconds == 0 else \
+            (start - self.get_clock().now()).nanoseconds * 1e-9
+        if delay < 0.0 and -delay > _goals.trajectory_duration(message):
+            self.get_logger().error(f'joint_trajectory refused: it ended {-delay:.3f} s ago '
+                                    '(header.stamp + last time_from_start is in the past)')
+            return
+        if delay > 0.0:
+            with self._command_lock:
+                self._cancel_delayed_start()
+                timer = threading.Timer(delay, self._start_trajectory, args=(waypoints,))
+                timer.daemon = True
+                self._delayed_start = timer
+                timer.start()
+            self.get_logger().info(f'joint_trajectory with {len(waypoints)} points starts in '
+                                   f'{delay:.3f} s (header.stamp)')
+            return
+        self._start_trajectory(waypoints)
+
+    def _cancel_delayed_start(self) -> None:
+        timer, self._delayed_start = self._delayed_start, None
+        if timer is not None:
+            timer.cancel()
+
+    def _start_trajectory(self, waypoints: List) -> None:
         goal_id, _, reason = self.start_motion(waypoints, MotionSpace.JOINT, None)
         if goal_id is None:
             self.get_logger().error(f'joint_trajectory refused (nothing moved): {reason}')
@@ -329,49 +389,18 @@ class TrajectoryStreamerNode(Node):
         if finished:
             self._log_topic_result(goal_id)
 
-    def destroy_node(self) -> None:
-        """Stop the streaming thread, then destroy the node."""
+    # ------------------------------------------------------------------ shutdown
+    def prepare_shutdown(self) -> None:
+        """End every goal and stop the streaming thread (before the executors stop)."""
+        self._cancel_delayed_start()
         self.streamer.abort('node shutting down')
         self.runner.shutdown()
+
+    def destroy_node(self) -> None:
+        """Stop the streaming thread, then destroy the node."""
+        self.prepare_shutdown()
         self._action_server.destroy()
         super().destroy_node()
-
-
-def trajectory_waypoints(message: JointTrajectory) -> List[Waypoint]:
-    """Convert a JointTrajectory (slider_1..3, any order) to motion waypoints; GoalError."""
-    names = list(message.joint_names) or list(JOINT_NAMES)
-    if sorted(names) != sorted(JOINT_NAMES):
-        raise GoalError(f'joint_names must be {", ".join(JOINT_NAMES)}, got {names}')
-    if not message.points:
-        raise GoalError('a trajectory needs at least one point')
-    order = [names.index(name) for name in JOINT_NAMES]
-    waypoints, previous = [], 0.0
-    for index, point in enumerate(message.points):
-        if len(point.positions) != 3:
-            raise GoalError(f'point {index}: needs 3 positions, got {len(point.positions)}')
-        if point.velocities and len(point.velocities) != 3:
-            raise GoalError(f'point {index}: needs 0 or 3 velocities')
-        at = point.time_from_start.sec + point.time_from_start.nanosec * 1e-9
-        if at < previous:
-            raise GoalError(f'point {index}: time_from_start goes back ({at} s < {previous} s)')
-        joints = _kinematic(kinematics.Joints, *(point.positions[i] for i in order))
-        velocity = [float(point.velocities[i]) for i in order] if point.velocities else None
-        waypoints.append(Waypoint(joints, velocity, (at - previous) or None))
-        previous = at
-    return waypoints
-
-
-def _kinematic(kind, *values):
-    try:
-        return kind(*(float(v) for v in values))
-    except kinematics.KinematicsError as error:
-        raise GoalError(str(error)) from None
-
-
-def _describe(target) -> str:
-    if isinstance(target, str):
-        return f'named pose {target!r}'
-    return str(target)
 
 
 def _with_named_poses(geometry: 'kinematics.Geometry', values: dict) -> 'kinematics.Geometry':
@@ -388,8 +417,11 @@ def _with_named_poses(geometry: 'kinematics.Geometry', values: dict) -> 'kinemat
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run trajectory_streamer on its own (drives over servo/drive_states, servo/setpoints)."""
-    return run_nodes(lambda: [TrajectoryStreamerNode()], args,
-                     lambda: MultiThreadedExecutor(num_threads=4))
+    def build():
+        node = TrajectoryStreamerNode()
+        check_overrides([node], known_parameter_names(node.geometry))
+        return [node]
+    return run_nodes(build, args, threads=EXECUTOR_THREADS)
 
 
 if __name__ == '__main__':

@@ -179,11 +179,12 @@ class Supervisor:
         return self._actions[name]
 
     def send_goal(self, action_type, name: str, goal, feedback=None,
-                  timeout: float = CALL_TIMEOUT):
-        """Send an action goal; return its accepted goal handle."""
+                  timeout: float = CALL_TIMEOUT, expect_accepted: bool = True):
+        """Send an action goal; return its goal handle (accepted unless told otherwise)."""
         handle = wait_future(self.action(action_type, name).send_goal_async(
             goal, feedback_callback=feedback), timeout)
-        assert handle.accepted, f'goal for {name} not accepted'
+        if expect_accepted:
+            assert handle.accepted, f'goal for {name} not accepted'
         return handle
 
     @staticmethod

@@ -12,6 +12,7 @@ from types import SimpleNamespace
 
 import pytest
 from action_msgs.msg import GoalStatus
+from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from lifecycle_msgs.msg import Transition
@@ -23,6 +24,8 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import MarkerArray
+
+from rclpy.duration import Duration as RclpyDuration
 
 from ppm_driver import kinematics
 
@@ -260,13 +263,25 @@ def test_goal_through_a_singularity_is_rejected_and_nothing_moves(cell):
     assert list(fresh(cell.sim_positions).position) == pytest.approx(list(before), abs=1e-6)
 
 
-def test_malformed_goals_are_refused(cell):
-    """An unknown named pose or a bad scaling is refused with a reason."""
-    status, result = result_of(move(cell, named_pose='no_such_pose'))
-    assert status == GoalStatus.STATUS_ABORTED and 'unknown named pose' in result.error_string
-    status, result = result_of(move(cell, named_pose='pick', velocity_scaling=2.0))
-    assert result.error_code == MoveTo.Result.INVALID_GOAL
-    assert 'velocity_scaling' in result.error_string
+@pytest.mark.parametrize('fields, reason', [
+    ({'named_pose': 'no_such_pose'}, 'unknown named pose'),
+    ({'named_pose': 'pick', 'velocity_scaling': 5.0}, 'velocity_scaling'),
+    ({'named_pose': 'pick', 'velocity_scaling': -1.0}, 'velocity_scaling'),
+    ({'named_pose': 'pick', 'velocity_scaling': math.nan}, 'velocity_scaling'),
+    ({'named_pose': 'pick', 'velocity_scaling': 1e-4}, 'velocity_scaling'),
+    ({'target_type': 7}, 'target_type'),
+    ({'named_pose': 'pick', 'space': 9}, 'space'),
+    ({'target_type': MoveTo.Goal.TARGET_POSE, 'y': math.inf, 'z': 0.6}, 'finite'),
+])
+def test_malformed_goals_are_rejected_in_the_goal_callback(cell, fields, reason):
+    """A malformed goal is rejected before it is accepted; the reason is in the log."""
+    handle = cell.supervisor.send_goal(MoveTo, 'move_to', MoveTo.Goal(**fields),
+                                       expect_accepted=False)
+    assert not handle.accepted
+    assert cell.process.wait_for_log('move_to goal rejected', 5.0)
+    rejected = [line for line in cell.process.log().splitlines()
+                if 'move_to goal rejected' in line]
+    assert reason in rejected[-1]
 
 
 def test_cancel_mid_motion_stops_jerk_limited(cell, geometry):
@@ -294,11 +309,69 @@ def test_cancel_mid_motion_stops_jerk_limited(cell, geometry):
 
 def test_joint_trajectory_topic_moves_through_its_points(cell, geometry):
     """A JointTrajectory on joint_trajectory is executed to its last point."""
-    message = JointTrajectory(joint_names=['slider_1', 'slider_2', 'slider_3'])
-    message.points = [JointTrajectoryPoint(positions=ik(geometry, 'pick')),
-                      JointTrajectoryPoint(positions=ik(geometry, 'home'))]
+    message = JointTrajectory(joint_names=['slider_3', 'slider_1', 'slider_2'])
+    order = [2, 0, 1]
+    message.points = [
+        JointTrajectoryPoint(positions=[ik(geometry, 'pick')[i] for i in order],
+                             time_from_start=Duration(sec=1)),
+        JointTrajectoryPoint(positions=[ik(geometry, 'home')[i] for i in order],
+                             time_from_start=Duration(sec=3))]
     cell.trajectory.publish(message)
+    assert wait_until_at(cell.sim_positions, ik(geometry, 'pick')) is not None
     assert wait_until_at(cell.sim_positions, ik(geometry, 'home')) is not None
+
+
+@pytest.mark.parametrize('names, times, reason', [
+    (['slider_1', 'slider_1', 'slider_2'], (1, 2), 'more than once'),
+    (['slider_1', 'slider_2'], (1, 2), 'missing slider_3'),
+    ([], (1, 2), 'missing slider_1'),
+    (['slider_1', 'slider_2', 'slider_3'], (1, 1), 'must be later'),
+])
+def test_malformed_joint_trajectory_is_refused_and_nothing_moves(cell, geometry, names, times,
+                                                                 reason):
+    """As joint_trajectory_controller: names once each, strictly increasing times."""
+    before = resting_position(cell.sim_positions)
+    message = JointTrajectory(joint_names=names)
+    message.points = [JointTrajectoryPoint(positions=ik(geometry, 'pick')[:len(names) or 3],
+                                           time_from_start=Duration(sec=at)) for at in times]
+    cell.trajectory.publish(message)
+    assert cell.process.wait_for_log(reason, 5.0), cell.process.log()[-2000:]
+    time.sleep(0.3)
+    assert list(fresh(cell.sim_positions).position) == pytest.approx(list(before), abs=1e-6)
+
+
+def test_empty_joint_trajectory_stops_and_holds(cell, geometry):
+    """An empty trajectory stops the running motion (jerk-limited) and holds there."""
+    start = resting_position(cell.sim_positions)
+    target = ik(geometry, 'chute_left')
+    message = JointTrajectory(joint_names=['slider_1', 'slider_2', 'slider_3'])
+    message.points = [JointTrajectoryPoint(positions=target, time_from_start=Duration(sec=4))]
+    cell.trajectory.publish(message)
+    deadline = time.monotonic() + MOTION_TIMEOUT
+    while max(abs(a - b) for a, b in zip(fresh(cell.sim_positions).position, start)) < 0.02:
+        assert time.monotonic() < deadline, 'the trajectory did not start'
+    cell.trajectory.publish(JointTrajectory())
+    assert comes_to_rest(cell.sim_positions)
+    held = fresh(cell.sim_positions).position
+    assert max(abs(a - b) for a, b in zip(held, target)) > POSITION_TOLERANCE
+    time.sleep(0.5)
+    assert list(fresh(cell.sim_positions).position) == pytest.approx(list(held), abs=1e-5)
+
+
+def test_joint_trajectory_stamped_in_the_future_starts_then(cell, geometry):
+    """header.stamp in the future delays the start until that time."""
+    start = resting_position(cell.sim_positions)
+    message = JointTrajectory(joint_names=['slider_1', 'slider_2', 'slider_3'])
+    message.header.stamp = (cell.supervisor.node.get_clock().now()
+                            + RclpyDuration(seconds=2.0)).to_msg()
+    message.points = [JointTrajectoryPoint(positions=ik(geometry, 'home'),
+                                           time_from_start=Duration(sec=2))]
+    sent = time.monotonic()
+    cell.trajectory.publish(message)
+    time.sleep(1.5)
+    assert list(fresh(cell.sim_positions).position) == pytest.approx(list(start), abs=1e-5)
+    assert wait_until_at(cell.sim_positions, ik(geometry, 'home')) is not None
+    assert time.monotonic() - sent > 3.0
 
 
 def test_deactivated_drives_refuse_motion(cell):

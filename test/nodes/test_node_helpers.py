@@ -1,23 +1,23 @@
 """In-process tests of the node helpers: parameters, parameter files, message conversions."""
 
+import dataclasses
 import math
 import pathlib
 from types import SimpleNamespace
 
 import pytest
 import rclpy
-from builtin_interfaces.msg import Duration
 from rclpy.parameter import Parameter
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ppm_driver import kinematics, servo
-from ppm_driver.nodes import bringup, trajectory_streamer_node
+from ppm_driver.nodes import bringup
+from ppm_driver.nodes._catalog import known_parameter_names
 from ppm_driver.nodes._convert import quaternion_about_y
 from ppm_driver.nodes._drives import drive_states_from_status
-from ppm_driver.nodes._params import (NODE_OPTIONS, ParamSpec, check_parameter_file,
-                                      declare_parameters, parameter_file_names,
-                                      shipped_parameter_file)
-from ppm_driver.nodes.errors import GoalError, ParameterError
+from ppm_driver.nodes._params import (NODE_OPTIONS, ParamSpec, check_overrides,
+                                      check_parameter_file, declare_parameters,
+                                      parameter_file_names, shipped_parameter_file)
+from ppm_driver.nodes.errors import ParameterError
 
 RATE = ParamSpec('rates.state_hz', 50.0, 'rate [Hz]', value_range=(1.0, 1000.0))
 IDS = ParamSpec('drives.node_ids', [1, 2, 3], 'node IDs', value_range=(1, 127), length=3)
@@ -78,9 +78,8 @@ def test_shipped_parameter_file_sets_only_known_parameters():
     path = shipped_parameter_file()
     assert path is not None and path.name == 'ppm_driver.yaml'
     names = parameter_file_names(path)
-    assert {'geometry', 'bus.interface', 'drives.node_ids', 'limits.max_velocity',
-            'rates.stream_hz'} <= set(names)
-    check_parameter_file(path, bringup.known_parameter_names(), ('named_poses.',))
+    assert {'geometry', 'drives.node_ids', 'rates.stream_hz'} <= set(names)
+    check_parameter_file(path, known_parameter_names(), ('named_poses.',))
 
 
 def test_parameter_file_with_a_typo_is_refused(tmp_path: pathlib.Path):
@@ -88,7 +87,7 @@ def test_parameter_file_with_a_typo_is_refused(tmp_path: pathlib.Path):
     path = tmp_path / 'bad.yaml'
     path.write_text('/**:\n  ros__parameters:\n    rates:\n      stream_rate: 100.0\n')
     with pytest.raises(ParameterError, match="'rates.stream_rate'"):
-        check_parameter_file(path, bringup.known_parameter_names(), ('named_poses.',))
+        check_parameter_file(path, known_parameter_names(), ('named_poses.',))
     path.write_text('just text\n')
     with pytest.raises(ParameterError, match='mapping'):
         parameter_file_names(path)
@@ -122,38 +121,49 @@ def test_drive_states_mark_the_faulted_drive():
     assert drive_states_from_status(healthy).enabled
 
 
-def test_joint_trajectory_becomes_waypoints_in_slider_order():
-    """Joint names in any order, cumulative times turned into per-segment durations."""
-    message = JointTrajectory(joint_names=['slider_3', 'slider_1', 'slider_2'])
-    message.points = [
-        JointTrajectoryPoint(positions=[0.3, 0.1, 0.2], time_from_start=Duration(sec=1)),
-        JointTrajectoryPoint(positions=[0.6, 0.4, 0.5], velocities=[0.0, 0.0, 0.0],
-                             time_from_start=Duration(sec=3))]
-    first, second = trajectory_streamer_node.trajectory_waypoints(message)
-    assert first.target == kinematics.Joints(0.1, 0.2, 0.3)
-    assert first.time_from_start == pytest.approx(1.0)
-    assert second.time_from_start == pytest.approx(2.0) and second.velocity == [0.0] * 3
-    message.joint_names = ['slider_1', 'slider_2', 'elbow']
-    with pytest.raises(GoalError, match='joint_names'):
-        trajectory_streamer_node.trajectory_waypoints(message)
-    message.joint_names = []
-    message.points[1].time_from_start = Duration(sec=0)
-    with pytest.raises(GoalError, match='goes back'):
-        trajectory_streamer_node.trajectory_waypoints(message)
+def _cell(geometry, homing_offsets, control_rate=500.0, max_velocity=(0.4,) * 3):
+    config = servo.load_servo_config('servo_sim')
+    axes = tuple(dataclasses.replace(axis, homing_offset=float(offset))
+                 for axis, offset in zip(config.axes, homing_offsets))
+    servo_node = SimpleNamespace(config=dataclasses.replace(config, axes=axes,
+                                                            cycle_time=0.002))
+    limits = SimpleNamespace(max_velocity=max_velocity, max_acceleration=(4.0,) * 3)
+    streamer = SimpleNamespace(geometry=geometry, config=SimpleNamespace(
+        control_rate=control_rate, joint_limits=limits))
+    return streamer, servo_node
 
 
 def test_bringup_refuses_a_stream_rate_other_than_the_sync_rate():
     """Streaming below the SYNC rate or above the drives' limits is refused by name."""
-    axis = servo.load_servo_config('servo_sim').axes[0]
-    servo_node = SimpleNamespace(config=SimpleNamespace(cycle_time=0.002, axes=(axis,) * 3,
-                                                        source='servo_sim.yaml'))
-    limits = SimpleNamespace(max_velocity=(0.4,) * 3, max_acceleration=(4.0,) * 3)
-    streamer = SimpleNamespace(config=SimpleNamespace(control_rate=250.0, joint_limits=limits))
+    geometry = kinematics.load_geometry('sorting_cell')
+    home = kinematics.solve_inverse(geometry, geometry.named_poses['home']).as_array()
     with pytest.raises(ParameterError, match="'rates.stream_hz'"):
-        bringup.check_consistency(streamer, servo_node)
-    streamer.config.control_rate = 500.0
-    bringup.check_consistency(streamer, servo_node)
-    streamer.config.joint_limits = SimpleNamespace(max_velocity=(0.4, 9.0, 0.4),
-                                                   max_acceleration=(4.0,) * 3)
+        bringup.check_consistency(*_cell(geometry, home, control_rate=250.0))
+    bringup.check_consistency(*_cell(geometry, home))
     with pytest.raises(ParameterError, match="'limits.max_velocity'"):
-        bringup.check_consistency(streamer, servo_node)
+        bringup.check_consistency(*_cell(geometry, home, max_velocity=(0.4, 9.0, 0.4)))
+
+
+@pytest.mark.parametrize('offsets, fragment', [
+    ((0.0, 1.4, 0.0), 'no configuration of geometry'),
+    ((0.0, 0.0, 0.0), 'not in the working mode'),
+    ((-0.16, 0.67, 0.3), 'not in the working mode'),
+])
+def test_bringup_refuses_homing_offsets_that_are_no_usable_configuration(offsets, fragment):
+    """Where homing ends, motion starts: the offsets must be a configuration of the modes."""
+    geometry = kinematics.load_geometry('sorting_cell')
+    with pytest.raises(ParameterError, match=fragment):
+        bringup.check_consistency(*_cell(geometry, offsets))
+
+
+def test_overrides_nobody_declares_are_refused(make_node):
+    """A typo in a parameter file or a -p is refused, naming it; known names pass."""
+    node = make_node(Parameter('rates.state_hz', value=20.0),
+                     Parameter('named_poses.pik', value=[0.0, 0.6, 0.0]))
+    declare_parameters(node, (RATE,))
+    with pytest.raises(ParameterError, match="'named_poses.pik'"):
+        check_overrides([node], known_parameter_names(kinematics.load_geometry('sorting_cell')))
+    check_overrides([node], known_parameter_names(), ('named_poses.',))
+    typo = make_node(Parameter('rates.state_hzz', value=20.0))
+    with pytest.raises(ParameterError, match="'rates.state_hzz'"):
+        check_overrides([typo], known_parameter_names(), ('named_poses.',))
