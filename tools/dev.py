@@ -5,13 +5,21 @@ Called through the shim ``tools/dev``::
     tools/dev setup               # idempotent set-up of .venv (also done by run and test)
     tools/dev run [args...]       # the main job (RUN_TARGET below), extra args appended
     tools/dev test [pytest args]  # the whole test suite; `pytest test/` without args
+    tools/dev shell [command...]  # a shell (or command) with the venv's ROS 2 environment
 
 The set-up installs the Debian packages in DEBIAN_PACKAGES (for `setup` and `test` also
 VCAN_VM_DEBIAN_PACKAGES, and it prepares the QEMU vcan guest), creates ``.venv`` with a Python
 3.11 interpreter, installs ``tools/requirements.txt`` (ROS 2 Jazzy PyPI wheels, our
 dependencies, test tools), builds the ``ppm_interfaces`` package with cmake into the venv
-prefix and installs ppm_driver editable (``pip install -e .``). Each step is skipped while a
-hash of its inputs matches the stamp file in ``.venv``.
+prefix and installs ppm_driver editable (``pip install -e .``) with its entry in the venv's ament
+index (so ``ros2 run ppm_driver ...`` and ``ros2 pkg`` find it). Where ``../shared/wheels/
+ros2cli-jazzy`` exists (a developer's or CI's machine, not a user's clone) it also installs the
+real ``ros2`` command line from those wheels. Each step is skipped while a hash of its inputs
+matches the stamp file in ``.venv``.
+
+``run``, ``test`` and ``shell`` set the ROS 2 environment of the venv: ``AMENT_PREFIX_PATH``,
+``ROS_DISTRO``, ``ROS_VERSION``, ``ROS_PYTHON_VERSION``, loopback-only DDS discovery
+(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) and a ``ROS_DOMAIN_ID``.
 
 Console scripts: pip's editable install (PEP 660) ignores ``[develop] script_dir`` of
 setup.cfg and puts them in ``.venv/bin``; run and test put that directory (and
@@ -39,6 +47,14 @@ INTERFACES = REPO / 'ppm_interfaces'
 INTERFACES_BUILD = VENV / 'build' / 'ppm_interfaces'
 STAMP = VENV / 'ppm_dev_stamp.json'
 SCRIPT_DIRS = (VENV / 'bin', VENV / 'lib' / 'ppm_driver')
+PACKAGE = 'ppm_driver'
+#: The real ``ros2`` command line as wheels (developers' and CI's machines only).
+ROS2CLI_WHEELS = REPO.parent / 'shared' / 'wheels' / 'ros2cli-jazzy'
+#: What those wheels import but do not declare (ros2cli's dependencies on PyPI).
+ROS2CLI_REQUIREMENTS = ('argcomplete', 'packaging', 'psutil', 'pyyaml', 'catkin-pkg',
+                        'rosdistro', 'importlib-resources')
+#: The rosdistro index ``ros2 doctor`` reads instead of fetching it.
+ROSDISTRO_INDEX = REPO.parent / 'shared' / 'rosdistro' / 'index-v4.yaml'
 
 # Python minor version of the ROS 2 Jazzy wheels (cp311).
 VENV_PYTHON_VERSION = (3, 11)
@@ -269,6 +285,63 @@ def ensure_editable_install(stamp: Dict[str, str]) -> bool:
     return True
 
 
+def console_scripts() -> List[str]:
+    """Return the names of ppm_driver's console scripts (from setup.py's entry points)."""
+    text = SETUP_PY.read_text()
+    return re.findall(r"^\s*'([A-Za-z0-9_\-]+) = ppm_driver\.", text, flags=re.MULTILINE)
+
+
+def ensure_ament_index() -> None:
+    """Register ppm_driver in the venv's ament index, as an install of the package would.
+
+    The editable install leaves no trace there, so ``ros2 pkg`` and ``ros2 run`` would not see
+    the package: this writes the index marker and ``share/ppm_driver/package.xml``, links
+    ``share/ppm_driver/config`` to the source tree's ``config/`` and puts a link to each
+    console script into ``lib/ppm_driver`` (where ``ros2 run`` looks).
+    """
+    marker = VENV / 'share' / 'ament_index' / 'resource_index' / 'packages' / PACKAGE
+    marker.parent.mkdir(parents=True, exist_ok=True)
+    marker.write_text('')
+    share = VENV / 'share' / PACKAGE
+    share.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(REPO / 'package.xml', share / 'package.xml')
+    _link(share / 'config', REPO / 'config')
+    lib = VENV / 'lib' / PACKAGE
+    lib.mkdir(parents=True, exist_ok=True)
+    for name in console_scripts():
+        if (VENV / 'bin' / name).exists():
+            _link(lib / name, VENV / 'bin' / name)
+
+
+def _link(link: pathlib.Path, target: pathlib.Path) -> None:
+    if link.is_symlink() and pathlib.Path(os.readlink(link)) == target:
+        return
+    if link.is_symlink() or link.is_file():
+        link.unlink()
+    elif link.is_dir():
+        shutil.rmtree(link)
+    link.symlink_to(target)
+
+
+def ensure_ros2cli(stamp: Dict[str, str]) -> bool:
+    """Install the ``ros2`` command line from ROS2CLI_WHEELS when it exists; True if run."""
+    wheels = sorted(ROS2CLI_WHEELS.glob('*.whl')) if ROS2CLI_WHEELS.is_dir() else []
+    if not wheels:
+        return False
+    key = hashlib.sha256('\n'.join(f'{w.name}:{w.stat().st_size}' for w in wheels).encode()
+                         + stamp.get('requirements', '').encode()).hexdigest()
+    if stamp.get('ros2cli') == key and (VENV / 'bin' / 'ros2').exists():
+        return False
+    log(f'installing the ros2 command line from {ROS2CLI_WHEELS}')
+    run_checked([VENV_PYTHON, '-m', 'pip', 'install', *ROS2CLI_REQUIREMENTS],
+                'pip install (ros2cli dependencies)', env=venv_env())
+    run_checked([VENV_PYTHON, '-m', 'pip', 'install', '--no-deps', *wheels],
+                'pip install --no-deps (ros2cli wheels)', env=venv_env())
+    stamp['ros2cli'] = key
+    write_stamp(stamp)
+    return True
+
+
 def setup(for_tests: bool = False) -> None:
     """Bring .venv up to date; each step only when its inputs changed.
 
@@ -285,6 +358,8 @@ def setup(for_tests: bool = False) -> None:
         fix_wheel_cmake_exports()
         ensure_interfaces(stamp)
         ensure_editable_install(stamp)
+        ensure_ament_index()
+        ensure_ros2cli(stamp)
         if for_tests:
             run_checked([str(VENV_PYTHON), str(REPO / 'tools' / 'vcan_vm.py'), 'prepare'],
                         'tools/vcan_vm.py prepare (vcan guest for the vcan tests)',
@@ -292,10 +367,14 @@ def setup(for_tests: bool = False) -> None:
 
 
 def ros_env(domain_id: str) -> Dict[str, str]:
-    """Return the venv environment with DDS discovery on loopback and the given domain."""
+    """Return the venv's ROS 2 environment: DDS discovery on loopback, the given domain."""
     env = venv_env()
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = domain_id
+    env['AMENT_PREFIX_PATH'] = str(VENV)
+    env.update(ROS_DISTRO='jazzy', ROS_VERSION='2', ROS_PYTHON_VERSION='3')
+    if ROSDISTRO_INDEX.is_file():   # `ros2 doctor` reads it instead of fetching the index
+        env['ROSDISTRO_INDEX_URL'] = ROSDISTRO_INDEX.as_uri()
     return env
 
 
@@ -348,10 +427,20 @@ def command_test(args: List[str]) -> int:
     return code
 
 
+def command_shell(args: List[str]) -> int:
+    """Run ``args`` (default: an interactive shell) with the venv's ROS 2 environment."""
+    env = ros_env(os.environ.get('ROS_DOMAIN_ID') or str(RUN_DEFAULT_DOMAIN_ID))
+    command = args or [os.environ.get('SHELL', '/bin/bash')]
+    if not args:
+        log(f'shell with ros2, bringup and ppm-* on PATH; ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, '
+            'discovery LOCALHOST; `exit` to leave')
+    return run_foreground(command, env)
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     """Run ``tools/dev COMMAND [args...]``; return the exit status."""
     argv = sys.argv[1:] if argv is None else argv
-    commands = {'run': command_run, 'test': command_test}
+    commands = {'run': command_run, 'test': command_test, 'shell': command_shell}
     if not argv or argv[0] not in ('setup', *commands) or (argv[0] == 'setup' and argv[1:]):
         print(__doc__, file=sys.stderr)
         return 2

@@ -161,9 +161,9 @@ def parameter_file_names(path: pathlib.Path) -> List[str]:
     Raises ParameterError when the file is not a ROS 2 parameter file.
     """
     try:
-        document = yaml.safe_load(pathlib.Path(path).read_text())
-    except (OSError, yaml.YAMLError) as error:
-        raise ParameterError(f'parameter file {path}: {error}') from error
+        document = yaml.safe_load(pathlib.Path(path).read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
+        raise ParameterError(f'parameter file {path}: {" ".join(str(error).split())}') from None
     if not isinstance(document, Mapping):
         raise ParameterError(f'parameter file {path}: expected a mapping of node names')
     names = []
@@ -236,3 +236,57 @@ def check_overrides(nodes: Sequence[Node], known: Iterable[str],
         raise ParameterError(
             'unknown parameter(s) ' + ', '.join(map(repr, unknown)) + ': no node of ppm_driver '
             'declares them (named poses: the geometry\'s own; see docs/parameters.md)')
+
+
+def command_line_parameters(args: Sequence[str]) -> List[Tuple[Optional[str], str, Any]]:
+    """Return the ``-p [node:]name:=value`` items of the ROS arguments, values parsed as YAML.
+
+    rclpy drops a ``-p`` whose type differs from the parameter file's value of the same name
+    without a word; :func:`check_command_line_parameters` uses these to notice.
+    """
+    items, inside = [], False
+    iterator = iter(args)
+    for arg in iterator:
+        if arg == '--ros-args':
+            inside = True
+        elif arg == '--':
+            inside = False
+        elif inside and arg in ('-p', '--param'):
+            rule = next(iterator, '')
+            name, separator, text = rule.partition(':=')
+            if not separator:
+                continue
+            node, _, name = name.rpartition(':')
+            try:
+                value = yaml.safe_load(text)
+            except yaml.YAMLError:
+                value = text
+            items.append((node or None, name, value))
+    return items
+
+
+def check_command_line_parameters(nodes: Sequence[Node], args: Sequence[str]) -> None:
+    """Refuse a ``-p`` that did not reach the node declaring it (ParameterError)."""
+    for node_name, name, value in command_line_parameters(args):
+        for node in nodes:
+            if node_name not in (None, node.get_name()) or not node.has_parameter(name):
+                continue
+            actual = node.get_parameter(name).value
+            if not _same_value(actual, value):
+                kind = node.get_parameter(name).type_.name.lower()
+                raise ParameterError(
+                    f'parameter {name!r}: -p {name}:={value!r} was not applied '
+                    f'({node.get_fully_qualified_name()} has {actual!r}): the value must be of '
+                    f'type {kind}, and a node prefix the node\'s full name')
+
+
+def _same_value(actual: Any, given: Any) -> bool:
+    if isinstance(actual, (list, tuple)) or hasattr(actual, 'tolist'):
+        actual = list(actual.tolist() if hasattr(actual, 'tolist') else actual)
+        return isinstance(given, list) and len(given) == len(actual) and all(
+            _same_value(a, g) for a, g in zip(actual, given))
+    if isinstance(actual, bool) or isinstance(given, bool):
+        return actual == given and isinstance(actual, bool) == isinstance(given, bool)
+    if isinstance(actual, (int, float)) and isinstance(given, (int, float)):
+        return float(actual) == float(given)
+    return actual == given

@@ -19,6 +19,7 @@
 import dataclasses
 import gc
 import logging
+import pathlib
 import signal
 import sys
 import threading
@@ -33,6 +34,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from ppm_driver.nodes._logging import install_library_logging
+from ppm_driver.nodes._params import check_command_line_parameters, parameter_file_names
 from ppm_driver.nodes.errors import NodeError, StartupError
 
 #: Exceptions that mean "this configuration cannot start": reported in one line, exit code 1.
@@ -70,8 +72,9 @@ class ExecutorSpec:
 class Launch:
     """What a console script runs: its executors, and an optional start step.
 
-    ``start`` runs in the main thread once the executors spin and no other process serves
-    these nodes' names (e.g. configure and enable the drives, start the demo cycle). A
+    Nodes log their ``ready_message`` (if any) once every node is built; so a start-up error
+    is the only line a failed start prints. ``start`` runs in the main thread once the
+    executors spin and no other process serves these nodes' names (e.g. configure and enable the drives, start the demo cycle). A
     start-up error raised there ends the process with exit status 1.
     """
 
@@ -132,9 +135,17 @@ class SpinThread:
             LOGGER.error(message)
 
     def stop(self, timeout: float) -> None:
-        """Stop spinning, then wait for the callbacks still running (at most ``timeout``)."""
+        """Stop spinning, then wait for the callbacks still running (at most ``timeout``).
+
+        A multi-threaded executor may still have callbacks queued in its thread pool that
+        start after the spin loop ended; they need the executor's guard condition, which
+        ``Executor.shutdown`` destroys. The pool (rclpy 7.1: ``_executor``) is drained first.
+        """
         self._stop.set()
         self._thread.join(timeout)
+        pool = getattr(self.executor, '_executor', None)
+        if pool is not None:
+            pool.shutdown(wait=True)
         wait_for_callbacks(self.executor, timeout)
         self.executor.shutdown(timeout_sec=0.0)
 
@@ -197,6 +208,24 @@ def check_not_running_elsewhere(nodes: Sequence[Node], wait: float = DUPLICATE_C
         time.sleep(0.1)
 
 
+def checked(node: Node, *checks: Callable[[Node], None]) -> Node:
+    """Return ``node`` once every check passed; destroy it first when one raises."""
+    try:
+        for check in checks:
+            check(node)
+    except BaseException:
+        node.destroy_node()
+        raise
+    return node
+
+
+def check_parameter_files(args: Sequence[str]) -> None:
+    """Refuse an unreadable ``--params-file`` with one line naming it, before rcl parses it."""
+    for flag, path in zip(args, list(args)[1:]):
+        if flag == '--params-file':
+            parameter_file_names(pathlib.Path(path))
+
+
 def run_nodes(build: Callable[[], 'Launch | Sequence[Node]'], args: Optional[List[str]] = None,
               threads: int = 1) -> int:
     """Initialise rclpy, build the nodes, spin until a signal, shut down in order.
@@ -207,6 +236,11 @@ def run_nodes(build: Callable[[], 'Launch | Sequence[Node]'], args: Optional[Lis
     logging.basicConfig(level=logging.WARNING, format='[%(levelname)s] [%(name)s]: %(message)s')
     latch = _SignalLatch()
     latch.install()
+    try:
+        check_parameter_files(sys.argv if args is None else args)
+    except NodeError as error:
+        print(f'error: {_one_line(error)}', file=sys.stderr)
+        return EXIT_FAILURE
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as error:   # noqa: B902 - rcl's parse errors are plain RCLErrors
@@ -222,10 +256,14 @@ def run_nodes(build: Callable[[], 'Launch | Sequence[Node]'], args: Optional[Lis
             launch = built if isinstance(built, Launch) else Launch(
                 [ExecutorSpec(list(built), threads)])
             undo_logging = install_library_logging(launch.nodes)
+            check_command_line_parameters(launch.nodes, sys.argv if args is None else args)
             check_not_running_elsewhere(launch.nodes)
             spinners = [SpinThread(spec) for spec in launch.executors]
             for spinner in spinners:
                 spinner.start()
+            for node in launch.nodes:
+                if getattr(node, 'ready_message', None):
+                    node.get_logger().info(node.ready_message)
             if launch.start is not None and not latch.requested.is_set():
                 launch.start()
         except STARTUP_ERRORS as error:

@@ -15,7 +15,7 @@ from ppm_driver.nodes import _convert
 from ppm_driver.nodes._catalog import known_parameter_names
 from ppm_driver.nodes._params import (check_overrides, GEOMETRY, NODE_OPTIONS,
                                       declare_parameters)
-from ppm_driver.nodes._runner import run_nodes
+from ppm_driver.nodes._runner import checked, run_nodes
 
 NODE_NAME = 'kinematics'
 PARAMETERS = (GEOMETRY,)
@@ -53,7 +53,7 @@ class KinematicsNode(Node):
         self.geometry = kinematics.load_geometry(values['geometry'])
         self.create_service(SolveIK, 'solve_ik', self.on_solve_ik)
         self.create_service(SolveFK, 'solve_fk', self.on_solve_fk)
-        self.get_logger().info(f'geometry {self.geometry.name!r}: serving solve_ik, solve_fk')
+        self.ready_message = f'geometry {self.geometry.name!r}: serving solve_ik, solve_fk'
 
     def on_solve_ik(self, request: SolveIK.Request,
                     response: SolveIK.Response) -> SolveIK.Response:
@@ -111,11 +111,8 @@ class KinematicsNode(Node):
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run the kinematics node until Ctrl-C."""
-    def build():
-        node = KinematicsNode()
-        check_overrides([node], known_parameter_names(), ('named_poses.',))
-        return [node]
-    return run_nodes(build, args)
+    return run_nodes(lambda: [checked(KinematicsNode(), lambda node: check_overrides(
+        [node], known_parameter_names(), ('named_poses.',)))], args)
 
 
 if __name__ == '__main__':

@@ -45,7 +45,7 @@ from ppm_driver.nodes._lifecycle import GuardedLifecycleNode
 from ppm_driver.nodes._catalog import known_parameter_names
 from ppm_driver.nodes._params import (check_overrides, GEOMETRY, NODE_OPTIONS, ParamSpec,
                                       STATE_RATE, declare_parameters)
-from ppm_driver.nodes._runner import run_nodes
+from ppm_driver.nodes._runner import checked, ExecutorSpec, Launch, run_nodes
 from ppm_driver.nodes._sim import SIM_PARAMETERS, SimulatedDrives, simulation_config
 from ppm_driver.nodes.errors import ParameterError
 
@@ -145,7 +145,7 @@ class ServoInterfaceNode(GuardedLifecycleNode):
             self.create_timer(period, self._publish_states, callback_group=publishing)
         if self.sim is not None:
             self.sim.start(self.config, period)
-        self.get_logger().info(
+        self.ready_message = (
             f'drives {", ".join(f"{a.name}=node {a.node_id}" for a in self.config.axes)} on '
             f'{self.config.interface}:{self.config.channel} ({self.config.source})'
             + (' with simulated drives in this process' if self.sim else ''))
@@ -386,11 +386,9 @@ def _only_not_booted(system: 'servo.DriveSystem') -> bool:
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run servo_interface on its own (topic interface for the other nodes)."""
-    from ppm_driver.nodes._runner import ExecutorSpec, Launch
-
     def build() -> Launch:
-        node = ServoInterfaceNode()
-        check_overrides([node], known_parameter_names(), ('named_poses.',))
+        node = checked(ServoInterfaceNode(), lambda node: check_overrides(
+            [node], known_parameter_names(), ('named_poses.',)))
         return Launch([ExecutorSpec([node], threads=4)],
                       start=node.start if node.autostart else None)
     return run_nodes(build, args)

@@ -30,7 +30,7 @@ from ppm_driver.nodes._linkage import LINKS, linkage_points, rail_segments
 from ppm_driver.nodes._catalog import known_parameter_names
 from ppm_driver.nodes._params import (check_overrides, GEOMETRY, NODE_OPTIONS, ParamSpec,
                                       STATE_RATE, declare_parameters)
-from ppm_driver.nodes._runner import run_nodes
+from ppm_driver.nodes._runner import checked, run_nodes
 
 NODE_NAME = 'state_publisher'
 JOINT_NAMES = ('slider_1', 'slider_2', 'slider_3')
@@ -221,11 +221,8 @@ def _point(values) -> Point:
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run state_publisher on its own (drives from servo/drive_states)."""
-    def build():
-        node = StatePublisherNode()
-        check_overrides([node], known_parameter_names(), ('named_poses.',))
-        return [node]
-    return run_nodes(build, args)
+    return run_nodes(lambda: [checked(StatePublisherNode(), lambda node: check_overrides(
+        [node], known_parameter_names(), ('named_poses.',)))], args)
 
 
 if __name__ == '__main__':

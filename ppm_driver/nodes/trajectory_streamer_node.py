@@ -41,7 +41,7 @@ from ppm_driver.nodes._drives import DriveHub, SyncClock, TopicDrives
 from ppm_driver.nodes._catalog import known_parameter_names
 from ppm_driver.nodes._params import (check_overrides, GEOMETRY, NODE_OPTIONS, ParamSpec,
                                       STATE_RATE, declare_parameters)
-from ppm_driver.nodes._runner import run_nodes
+from ppm_driver.nodes._runner import checked, run_nodes
 from ppm_driver.nodes.errors import (DrivesUnavailableError, GoalError, NodeError,
                                      ParameterError)
 
@@ -175,7 +175,7 @@ class TrajectoryStreamerNode(Node):
             cancel_callback=lambda goal: CancelResponse.ACCEPT, callback_group=group)
         self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory, 10,
                                  callback_group=group)
-        self.get_logger().info(
+        self.ready_message = (
             f'geometry {self.geometry.name!r}, streaming at {self.config.control_rate:g} Hz; '
             f'named poses: {", ".join(self.geometry.named_poses)}')
 
@@ -417,11 +417,8 @@ def _with_named_poses(geometry: 'kinematics.Geometry', values: dict) -> 'kinemat
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run trajectory_streamer on its own (drives over servo/drive_states, servo/setpoints)."""
-    def build():
-        node = TrajectoryStreamerNode()
-        check_overrides([node], known_parameter_names(node.geometry))
-        return [node]
-    return run_nodes(build, args, threads=EXECUTOR_THREADS)
+    return run_nodes(lambda: [checked(TrajectoryStreamerNode(), lambda node: check_overrides(
+        [node], known_parameter_names(node.geometry)))], args, threads=EXECUTOR_THREADS)
 
 
 if __name__ == '__main__':

@@ -6,90 +6,26 @@ test process talks to them through real DDS with one rclpy context and ONE persi
 spinning in a background thread (building an executor per call costs ~20 ms here).
 """
 
-import os
-import pathlib
-import signal
-import subprocess
-import sys
 import threading
 import time
 import uuid
-from typing import Any, Callable, Dict, List, Optional
+from typing import Any, Callable, Dict, List
 
 import pytest
 import rclpy
 from rclpy.action import ActionClient
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from support.processes import node_command, NodeProcess
 
 #: How long a node process may take to offer its services (DDS discovery + imports) [s].
 STARTUP_TIMEOUT = 40.0
-#: How long a process gets to exit after SIGINT before it is killed [s].
-SHUTDOWN_TIMEOUT = 15.0
 #: Default timeout of one service call [s].
 CALL_TIMEOUT = 10.0
 #: Pause after a client first sees its server [s]. Discovery is not symmetric: the client may
 #: see the server before the server has matched the client's response reader, and a request
 #: sent in that window is answered into the void (a known DDS race, worst on a loaded machine).
 DISCOVERY_SETTLE = 1.0
-
-
-def require_local_ros_environment() -> Dict[str, str]:
-    """Return the environment for a node subprocess; refuse one that could leave loopback."""
-    environment = dict(os.environ)
-    if environment.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST' \
-            or not environment.get('ROS_DOMAIN_ID'):
-        raise RuntimeError('ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and ROS_DOMAIN_ID must be '
-                           'set (test/conftest.py does) before a node process starts')
-    environment['PYTHONUNBUFFERED'] = '1'
-    return environment
-
-
-class NodeProcess:
-    """A node console script run as a subprocess; its output goes to a log file."""
-
-    def __init__(self, module: str, args: List[str], log_path: pathlib.Path) -> None:
-        self.log_path = log_path
-        self._log = open(log_path, 'w')
-        self.command = [sys.executable, '-m', f'ppm_driver.nodes.{module}', *args]
-        self.process = subprocess.Popen(
-            self.command, stdout=self._log, stderr=subprocess.STDOUT,
-            env=require_local_ros_environment(), start_new_session=True)
-
-    def log(self) -> str:
-        """Return everything the process printed so far."""
-        self._log.flush()
-        return self.log_path.read_text()
-
-    def running(self) -> bool:
-        """Whether the process is still alive."""
-        return self.process.poll() is None
-
-    def wait_for_log(self, text: str, timeout: float) -> bool:
-        """Wait until ``text`` appears in the log (False on timeout or exit)."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if text in self.log():
-                return True
-            if not self.running():
-                return text in self.log()
-            time.sleep(0.1)
-        return False
-
-    def stop(self) -> Optional[int]:
-        """SIGINT, then kill after SHUTDOWN_TIMEOUT; returns the exit code (None if killed)."""
-        code = None
-        if self.running():
-            self.process.send_signal(signal.SIGINT)
-            try:
-                code = self.process.wait(SHUTDOWN_TIMEOUT)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.process.pid, signal.SIGKILL)
-                self.process.wait()
-        else:
-            code = self.process.returncode
-        self._log.close()
-        return code
 
 
 class Recorder:
@@ -244,7 +180,7 @@ def start_node_process(tmp_path_factory):
 
     def start(module: str, *args: str) -> NodeProcess:
         log = tmp_path_factory.mktemp('node_logs') / f'{module}_{len(started)}.log'
-        process = NodeProcess(module, list(args), log)
+        process = NodeProcess(node_command(module, *args), log)
         started.append(process)
         return process
 
