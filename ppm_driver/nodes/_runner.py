@@ -72,10 +72,11 @@ class ExecutorSpec:
 class Launch:
     """What a console script runs: its executors, and an optional start step.
 
-    Nodes log their ``ready_message`` (if any) once every node is built; so a start-up error
-    is the only line a failed start prints. ``start`` runs in the main thread once the
-    executors spin and no other process serves these nodes' names (e.g. configure and enable the drives, start the demo cycle). A
-    start-up error raised there ends the process with exit status 1.
+    Nodes log their ``ready_message`` (if any) once every node is built, so that a start-up
+    error is the only line a failed start prints. ``start`` runs in the main thread once the
+    executors spin and no other process serves these nodes' names (e.g. configure and enable
+    the drives, start the demo cycle); a start-up error raised there ends the process with
+    exit status 1.
     """
 
     executors: List[ExecutorSpec]

@@ -28,8 +28,8 @@ EXPECTED = {
     'ros2 service call /ppm/solve_ik ppm_interfaces/srv/SolveIK '
     '"{y: 0.0, z: 0.6, beta: 0.0}"': [r'success=True', r'joints=array\(\[-0\.16'],
     'ros2 action send_goal /ppm/move_to ppm_interfaces/action/MoveTo '
-    '"{named_pose: chute_left}" --feedback': [r'Goal accepted', r'progress:',
-                                             r'Goal finished with status: SUCCEEDED'],
+    '"{named_pose: chute_left}" --feedback': [
+        r'Goal accepted', r'progress:', r'Goal finished with status: SUCCEEDED'],
     'ros2 action send_goal /ppm/move_to ppm_interfaces/action/MoveTo '
     '"{named_pose: no_such_pose}"': [r'Goal was rejected'],
     'ros2 service call /ppm/stop std_srvs/srv/Trigger': [r'success=True', r'quick stop'],
@@ -37,8 +37,8 @@ EXPECTED = {
     'ros2 action send_goal /ppm/move_to ppm_interfaces/action/MoveTo '
     '"{named_pose: pick}"': [r'Goal finished with status: SUCCEEDED'],
     'ros2 param get /ppm/trajectory_streamer speed_scaling': [r'Double value is: 0\.5'],
-    'ros2 interface show ppm_interfaces/action/MoveTo': [r'string named_pose', r'STOPPED=-8',
-                                                        r'# Feedback'],
+    'ros2 interface show ppm_interfaces/action/MoveTo': [
+        r'string named_pose', r'STOPPED=-8', r'# Feedback'],
 }
 #: The lifecycle state the second ``lifecycle get`` (after the quick stop) must show.
 AFTER_STOP = r'^inactive \[2\]'
