@@ -105,7 +105,7 @@ def start_process(tmp_path_factory) -> Callable[..., NodeProcess]:
     def start(command: Sequence[str], ready: Optional[str] = None,
               timeout: float = STARTUP_TIMEOUT) -> NodeProcess:
         log = tmp_path_factory.mktemp('ros2cli_logs') / f'process_{len(started)}.log'
-        process = NodeProcess(command, log)
+        process = NodeProcess([str(part) for part in command], log, env=ros2_environment())
         started.append(process)
         if ready is not None and not process.wait_for_log(ready, timeout):
             process.stop()

@@ -42,9 +42,11 @@ class NodeProcess:
 
     :param command: the command (e.g. :func:`node_command`, or ``ros2 run ...``).
     :param log_path: base name of the two output files.
+    :param env: its environment (default: :func:`require_local_ros_environment`).
     """
 
-    def __init__(self, command: Sequence[str], log_path: pathlib.Path) -> None:
+    def __init__(self, command: Sequence[str], log_path: pathlib.Path,
+                 env: Optional[Dict[str, str]] = None) -> None:
         self.log_path = log_path
         self.err_path = log_path.with_suffix('.err')
         self._out = open(log_path, 'w')
@@ -52,7 +54,7 @@ class NodeProcess:
         self.command = list(command)
         self.process = subprocess.Popen(
             self.command, stdout=self._out, stderr=self._err,
-            env=require_local_ros_environment(), start_new_session=True)
+            env=env or require_local_ros_environment(), start_new_session=True)
 
     def log(self) -> str:
         """Return everything the process printed so far (stdout, then stderr)."""
@@ -60,12 +62,14 @@ class NodeProcess:
 
     def stdout(self) -> str:
         """Return what the process printed on standard output so far."""
-        self._out.flush()
+        if not self._out.closed:
+            self._out.flush()
         return self.log_path.read_text()
 
     def stderr(self) -> str:
         """Return what the process printed on standard error so far."""
-        self._err.flush()
+        if not self._err.closed:
+            self._err.flush()
         return self.err_path.read_text()
 
     def running(self) -> bool:
@@ -84,9 +88,12 @@ class NodeProcess:
         return False
 
     def send_signal(self, signum: int = signal.SIGINT) -> None:
-        """Send ``signum`` to the process."""
+        """Send ``signum`` to the process's group, as a terminal's Ctrl-C does.
+
+        ``ros2 run`` relies on that: it waits for its child to take the same signal.
+        """
         if self.running():
-            self.process.send_signal(signum)
+            os.killpg(self.process.pid, signum)
 
     def wait(self, timeout: float = SHUTDOWN_TIMEOUT) -> Optional[int]:
         """Wait for the exit; kill after ``timeout`` and return None."""
