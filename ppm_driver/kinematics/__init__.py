@@ -7,27 +7,30 @@ Section 6) and vectorised batch versions. SI units throughout: metres and radian
 
 from ppm_driver.kinematics.batch import (solve_forward_batch, solve_forward_batch_all,
                                          solve_inverse_batch, solve_inverse_batch_all)
-from ppm_driver.kinematics.errors import (GeometryError, InvalidInputError, KinematicsError,
-                                          SingularityError, UnreachableError)
+from ppm_driver.kinematics.errors import (AssemblyModeError, GeometryError, InvalidInputError,
+                                          KinematicsError, SingularityError, UnreachableError)
 from ppm_driver.kinematics.geometry import Geometry, load_geometry
 from ppm_driver.kinematics.jacobians import (conditioning, jacobians, joint_velocities,
                                              platform_twist)
 from ppm_driver.kinematics.singularities import (classify, DEFAULT_THRESHOLDS,
                                                  classify_batch, singularity_margins,
                                                  singularity_margins_batch)
-from ppm_driver.kinematics.solvers import (identify_modes, solve_forward, solve_forward_all,
-                                           solve_inverse, solve_inverse_all)
+from ppm_driver.kinematics.solvers import (identify_modes, MODE_ROUND_TRIP_TOLERANCE,
+                                           pose_distance, solve_forward, solve_forward_all,
+                                           solve_inverse, solve_inverse_all,
+                                           solve_inverse_checked)
 from ppm_driver.kinematics.types import (AssemblyMode, ForwardSolution, InverseSolution, Joints,
                                          MARGIN_FIELDS, Pose, SingularityMargins,
                                          SingularityReport, SingularityThresholds, WorkingMode)
 
 __all__ = [
-    'AssemblyMode', 'DEFAULT_THRESHOLDS', 'ForwardSolution', 'Geometry', 'GeometryError',
-    'InvalidInputError', 'InverseSolution', 'Joints', 'KinematicsError', 'MARGIN_FIELDS',
-    'Pose', 'SingularityError', 'SingularityMargins', 'SingularityReport',
+    'AssemblyMode', 'AssemblyModeError', 'DEFAULT_THRESHOLDS', 'ForwardSolution', 'Geometry',
+    'GeometryError', 'InvalidInputError', 'InverseSolution', 'Joints', 'KinematicsError',
+    'MARGIN_FIELDS', 'Pose', 'SingularityError', 'SingularityMargins', 'SingularityReport',
     'SingularityThresholds', 'UnreachableError', 'WorkingMode', 'classify', 'classify_batch',
     'conditioning', 'identify_modes', 'jacobians', 'joint_velocities', 'load_geometry',
-    'platform_twist', 'singularity_margins', 'singularity_margins_batch', 'solve_forward',
-    'solve_forward_all', 'solve_forward_batch', 'solve_forward_batch_all', 'solve_inverse',
-    'solve_inverse_all', 'solve_inverse_batch', 'solve_inverse_batch_all',
+    'MODE_ROUND_TRIP_TOLERANCE', 'platform_twist', 'pose_distance', 'singularity_margins',
+    'singularity_margins_batch', 'solve_forward', 'solve_forward_all', 'solve_forward_batch',
+    'solve_forward_batch_all', 'solve_inverse', 'solve_inverse_all', 'solve_inverse_batch',
+    'solve_inverse_batch_all', 'solve_inverse_checked',
 ]

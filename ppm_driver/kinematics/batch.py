@@ -3,7 +3,9 @@
 Inputs are float arrays of shape (N, 3) in SI units: poses ``[y, z, beta]``, joints
 ``[y1, y2, y3]``. Every function returns the solutions and a boolean ``valid`` mask; rows
 without a real solution in a mode are NaN. Non-finite inputs raise InvalidInputError (naming
-the first bad row), so NaN in an output always means "no real solution".
+the first bad row), so NaN in an output always means "no real solution". Rows far outside the
+mechanism (beyond ``Geometry.coordinate_bound``, or |beta| above one turn), which the scalar
+solvers refuse with InvalidInputError, have no solution here: the mechanism cannot be there.
 """
 
 from typing import TYPE_CHECKING, Optional, Tuple
@@ -32,6 +34,22 @@ def _rows(name: str, values) -> np.ndarray:
     return array
 
 
+def _inside(geometry: 'Geometry', array: np.ndarray,
+            poses: bool) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+    """Return ``(array, inside)``: rows beyond the solvers' bounds zeroed, and their mask.
+
+    ``inside`` is None when every row is inside (the common case: no copy is made).
+    """
+    k = geometry._k
+    bound = k.coordinate_bound
+    limit = np.array((bound, bound, k.beta_bound if poses else bound))
+    if len(array) == 0 or (np.all(array.max(axis=0) <= limit)
+                           and np.all(array.min(axis=0) >= -limit)):
+        return array, None
+    inside = np.all(np.abs(array) <= limit, axis=1)
+    return np.where(inside[:, None], array, 0.0), inside
+
+
 def _signs(mode, names: Tuple[str, str, str], default) -> Tuple[float, float, float]:
     chosen = default if mode is None else mode
     try:
@@ -47,7 +65,7 @@ def solve_inverse_batch(geometry: 'Geometry', poses,
 
     Returns ``(joints (N, 3), valid (N,))``; invalid rows are NaN.
     """
-    poses = _rows('poses', poses)
+    poses, inside = _inside(geometry, _rows('poses', poses), poses=True)
     k = geometry._k
     u, w, v = _signs(mode, ('u', 'w', 'v'), geometry.working_mode)
     y, z, beta = poses[:, 0], poses[:, 1], poses[:, 2]
@@ -72,8 +90,8 @@ def solve_inverse_batch(geometry: 'Geometry', poses,
         z_c3 = np.sin(beta)
         z_c3 *= k.l7
         z_c3 += z
-        z_c3 += root6                                                # Eq. (17), minus l1 below
-        z_c3 -= k.l1
+        z_c3 += root6                                                # Eq. (17), minus h3 below
+        z_c3 -= k.b3_height
         np.multiply(z_c3, z_c3, out=z_c3)
         root5 = np.subtract(k.l5sq, z_c3, out=z_c3)
         valid &= root5 >= -k.l5sq_eps
@@ -85,6 +103,8 @@ def solve_inverse_batch(geometry: 'Geometry', poses,
         np.add(y, root2, out=joints[:, 1])                           # Eq. (15)
         root5 *= v
         np.add(y, root5, out=joints[:, 2])                           # Eq. (16)
+    if inside is not None:
+        valid &= inside
     joints[~valid] = np.nan
     return joints, valid
 
@@ -95,7 +115,7 @@ def solve_inverse_batch_all(geometry: 'Geometry', poses) -> Tuple[np.ndarray, np
     Returns ``(joints (N, 8, 3), valid (N, 8))``, modes in WorkingMode.all() order (Table 2:
     index = 4 [u = -1] + 2 [w = -1] + [v = -1]).
     """
-    poses = _rows('poses', poses)
+    poses, inside = _inside(geometry, _rows('poses', poses), poses=True)
     k = geometry._k
     y, z, beta = (np.ascontiguousarray(column) for column in poses.T)
     count = len(poses)
@@ -118,13 +138,15 @@ def solve_inverse_batch_all(geometry: 'Geometry', poses) -> Tuple[np.ndarray, np
     by_mode[:, 1, :, :, 1] = (centre - root2)[:, None, None]
     for index, w in enumerate((1.0, -1.0)):
         dc = z_f + w * root6                                                     # Eq. (17)
-        dc -= k.l1
+        dc -= k.b3_height
         dc *= dc
         root5 = k.l5sq - dc
         valid_by_mode[:, :, index, :] = (ok & (root5 >= -k.l5sq_eps))[:, None, None]
         root5 = np.sqrt(np.maximum(root5, 0.0, out=root5), out=root5)
         by_mode[:, :, index, 0, 2] = (y + root5)[:, None]                         # Eq. (16)
         by_mode[:, :, index, 1, 2] = (y - root5)[:, None]
+    if inside is not None:
+        valid &= inside[:, None]
     np.copyto(joints, np.nan, where=~valid[..., None])
     return joints, valid
 
@@ -150,7 +172,7 @@ def solve_forward_batch(geometry: 'Geometry', joints,
 
     Returns ``(poses (N, 3), valid (N,))``; invalid rows are NaN.
     """
-    joints = _rows('joints', joints)
+    joints, inside = _inside(geometry, _rows('joints', joints), poses=False)
     k = geometry._k
     m, n, q = _signs(mode, ('m', 'n', 'q'), geometry.assembly_mode)
     y1, y2, y3 = joints[:, 0], joints[:, 1], joints[:, 2]
@@ -164,9 +186,11 @@ def solve_forward_batch(geometry: 'Geometry', joints,
         e3 = y - y3
         root5 = k.l5sq - e3 * e3
         valid &= root5 >= -k.l5sq_eps
-        z_c3 = k.l1 + n * np.sqrt(np.maximum(root5, 0.0))            # Eq. (11)
+        z_c3 = k.b3_height + n * np.sqrt(np.maximum(root5, 0.0))     # Eq. (11)
         beta, ok = _beta(k, z - z_c3, q)                             # Eq. (12)
     valid &= ok
+    if inside is not None:
+        valid &= inside
     poses[:, 1] = z
     poses[:, 2] = beta
     poses[~valid] = np.nan
@@ -179,7 +203,7 @@ def solve_forward_batch_all(geometry: 'Geometry', joints) -> Tuple[np.ndarray, n
     Returns ``(poses (N, 8, 3), valid (N, 8))``, modes in AssemblyMode.all() order (Table 1:
     index = 4 [m = -1] + 2 [n = -1] + [q = +1]).
     """
-    joints = _rows('joints', joints)
+    joints, inside = _inside(geometry, _rows('joints', joints), poses=False)
     k = geometry._k
     y1, y2, y3 = (np.ascontiguousarray(column) for column in joints.T)
     count = len(joints)
@@ -201,10 +225,12 @@ def solve_forward_batch_all(geometry: 'Geometry', joints) -> Tuple[np.ndarray, n
         z = k.l1 + m * root2                                                     # Eq. (10)
         by_mode[:, m_index, :, :, 1] = z[:, None, None]
         for n_index, n in enumerate((1.0, -1.0)):
-            dz = z - (k.l1 + n * root5)                                          # Eq. (11)
+            dz = z - (k.b3_height + n * root5)                                   # Eq. (11)
             for q_index, q in enumerate((-1.0, 1.0)):
                 beta, ok_beta = _beta(k, dz, q)                                  # Eq. (12)
                 by_mode[:, m_index, n_index, q_index, 2] = beta
                 valid_by_mode[:, m_index, n_index, q_index] = ok & ok_beta
+    if inside is not None:
+        valid &= inside[:, None]
     np.copyto(poses, np.nan, where=~valid[..., None])
     return poses, valid

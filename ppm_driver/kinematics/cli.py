@@ -5,14 +5,18 @@ Usage::
     ppm-kinematics ik --geometry NAME|PATH [--units m|mm] --y Y --z Z --beta B [--all] [--json]
     ppm-kinematics fk --geometry NAME|PATH [--units m|mm] --y1 A --y2 B --y3 C [--all] [--json]
     ppm-kinematics ik|fk ... --batch FILE     (CSV with header y,z,beta or y1,y2,y3; '-' = stdin)
-    ppm-kinematics workspace --geometry NAME --beta B [B ...] --out FILE.png [--units m|mm]
-    ppm-kinematics sorting-check [--geometry sorting_cell] [--json]
+    ppm-kinematics workspace --geometry NAME [--beta B [B ...]] --out FILE.png [--units m|mm]
+    ppm-kinematics sorting-check [--geometry NAME [--geometry NAME ...]] [--json]
 
 Lengths are metres, or millimetres with ``--units mm`` (input and output); angles radians.
-``--json`` prints one JSON object per line. Without ``--all`` only the configured mode is shown.
+``--json`` prints one JSON object per line. Without ``--all`` only the configured mode is shown,
+and ``ik`` answers only poses that the configured assembly mode gives back from the joints
+(solve_inverse_checked). ``workspace`` draws beta = -45, 0 and +45 deg unless told otherwise;
+``sorting-check`` reports sorting_cell and sorting_cell_as_printed unless told otherwise.
 
 Exit status: 0 success; 1 a single pose (or joint vector) has no real solution in the
-configured mode (reason on stderr); 2 bad arguments, values, CSV or geometry file.
+configured modes (reason on stderr); 2 bad arguments, values (also coordinates far outside the
+mechanism), CSV or geometry file.
 """
 
 import argparse
@@ -25,8 +29,8 @@ from typing import Dict, List, Optional, Sequence
 
 from ppm_driver.kinematics.errors import KinematicsError, UnreachableError
 from ppm_driver.kinematics.geometry import Geometry, load_geometry
-from ppm_driver.kinematics.solvers import (solve_forward, solve_forward_all, solve_inverse,
-                                           solve_inverse_all)
+from ppm_driver.kinematics.solvers import (solve_forward, solve_forward_all, solve_inverse_all,
+                                           solve_inverse_checked)
 from ppm_driver.kinematics.types import Joints, Pose
 
 PROG = 'ppm-kinematics'
@@ -35,6 +39,8 @@ UNIT_SCALE = {'m': 1.0, 'mm': 1e-3}     # metres per unit
 IK_COLUMNS = ('y', 'z', 'beta')
 FK_COLUMNS = ('y1', 'y2', 'y3')
 ANGLES = frozenset({'beta'})
+#: [rad] default tilts of the workspace map: the paper's task, -45, 0 and +45 deg.
+WORKSPACE_BETAS = (-math.pi / 4, 0.0, math.pi / 4)
 
 
 class UsageError(Exception):
@@ -57,10 +63,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0])
     commands = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
 
-    def common(sub: argparse.ArgumentParser, required: bool = True) -> None:
-        sub.add_argument('--geometry', required=required, default='sorting_cell',
-                         help="shipped geometry name ('paper_example', 'sorting_cell') or "
-                              'path to a geometry YAML file')
+    def common(sub: argparse.ArgumentParser) -> None:
+        sub.add_argument('--geometry', required=True,
+                         help="shipped geometry name ('paper_example', 'sorting_cell', "
+                              "'sorting_cell_as_printed') or path to a geometry YAML file")
 
     def units(sub: argparse.ArgumentParser) -> None:
         sub.add_argument('--units', choices=tuple(UNIT_SCALE), default='m',
@@ -83,16 +89,20 @@ def build_parser() -> argparse.ArgumentParser:
     workspace = commands.add_parser('workspace', help='PNG map of the usable (y, z) region')
     common(workspace)
     units(workspace)
-    workspace.add_argument('--beta', type=finite_float, nargs='+', required=True,
-                           help='platform tilt(s) [rad], one map panel each')
+    workspace.add_argument('--beta', type=finite_float, nargs='+', default=WORKSPACE_BETAS,
+                           help='platform tilt(s) [rad], one map panel each (default: -45, '
+                                '0 and +45 deg)')
     workspace.add_argument('--out', required=True, help='output PNG file')
     workspace.add_argument('--resolution', type=int, default=200,
                            help='grid points per axis (10..2000, default 200)')
 
     sorting = commands.add_parser('sorting-check',
                                   help="Section 6's sorting task: +/-45 deg singularity-free?")
-    common(sorting, required=False)
-    sorting.add_argument('--json', action='store_true', help='print the report as JSON')
+    sorting.add_argument('--geometry', action='append',
+                         help='geometry name or YAML path; repeat for several (default: '
+                              'sorting_cell and sorting_cell_as_printed)')
+    sorting.add_argument('--json', action='store_true',
+                         help='print each report as one JSON object per line')
     return parser
 
 
@@ -130,7 +140,7 @@ def _entries(geometry: Geometry, command: str, value, show_all: bool) -> List[_E
     if command == 'ik':
         if show_all:
             return [_Entry(s.mode, s.joints, s.real) for s in solve_inverse_all(geometry, value)]
-        return [_Entry(geometry.working_mode, solve_inverse(geometry, value))]
+        return [_Entry(geometry.working_mode, solve_inverse_checked(geometry, value))]
     if show_all:
         return [_Entry(s.mode, s.pose, s.real) for s in solve_forward_all(geometry, value)]
     return [_Entry(geometry.assembly_mode, solve_forward(geometry, value))]
@@ -270,13 +280,15 @@ def _workspace_command(args: argparse.Namespace, geometry: Geometry) -> int:
     return EXIT_OK
 
 
-def _sorting_command(args: argparse.Namespace, geometry: Geometry) -> int:
-    from ppm_driver.kinematics.sorting_check import format_report, run_sorting_check
-    report = run_sorting_check(geometry)
+def _sorting_command(args: argparse.Namespace) -> int:
+    from ppm_driver.kinematics.sorting_check import (format_report, run_sorting_check,
+                                                     SORTING_GEOMETRIES)
+    geometries = [load_geometry(name) for name in args.geometry or SORTING_GEOMETRIES]
+    reports = [run_sorting_check(geometry) for geometry in geometries]
     if args.json:
-        print(json.dumps(report, allow_nan=False))
+        print('\n'.join(json.dumps(report, allow_nan=False) for report in reports))
     else:
-        print(format_report(report))
+        print('\n\n'.join(format_report(report) for report in reports))
     return EXIT_OK
 
 
@@ -288,12 +300,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except SystemExit as stop:       # argparse already printed the usage message
         return int(stop.code or 0)
     try:
+        if args.command == 'sorting-check':
+            return _sorting_command(args)
         geometry = load_geometry(args.geometry)
         if args.command in ('ik', 'fk'):
             return _solve_command(args, geometry)
-        if args.command == 'workspace':
-            return _workspace_command(args, geometry)
-        return _sorting_command(args, geometry)
+        return _workspace_command(args, geometry)
     except (UsageError, KinematicsError, OSError) as error:
         print(f'{PROG}: error: {error}', file=sys.stderr)
         return EXIT_USAGE

@@ -7,23 +7,30 @@ angles are always radians)::
     name: sorting_cell            # optional, default: the file name without .yaml
     description: free text        # optional
     length_unit: mm               # optional, 'm' (default) or 'mm'
-    links: {a: .., l0: .., l1: .., ..., l7: .., l8: ..}   # l0, l8 optional (Table 3)
+    links: {a: .., l0: .., l1: .., ..., l7: .., l8: .., b3_height: ..}  # l0, l8, b3_height
     derived: {l7: 2 * a * sqrt(2)}  # optional: relations computed if absent, checked if given
     joint_limits: {y1: [lower, upper], y2: [..], y3: [..]}
     assembly_mode: {m: 1, n: 1, q: -1}
     working_mode: {u: 1, w: -1, v: -1}
     named_poses: {home: {y: .., z: .., beta: ..}, pick: .., chute_left: .., chute_right: ..}
+    destinations: [{name: .., y: .., z: .., beta: ..}, ...]   # optional, the cell's chutes
     singularity_thresholds: {warn: {field: value, ...}, reject: {...}}  # missing: defaults
 
 ``l0`` (Table 3) implies ``l1 = l0 + l6``; ``l8`` only changes the stiffness and is ignored by
-the kinematics. Every rule below raises GeometryError naming the key and the file.
+the kinematics. ``b3_height`` is the height A3B3 of B3 above the rail of loop II (default
+``l1``, the paper's model A_i B_i = l1 for i = 1, 2, 3); the sorting cell's reading of Table 3
+puts B3 at ``l0``, l6 below B1 and B2. Every rule below raises GeometryError naming the key
+and the file.
 
 * links: positive finite numbers; ``l6 < 2a + l7`` (Eq. (12) then has ``B + C < 0``, which
   keeps beta finite and the meaning of ``q`` fixed); derived relations hold to 1 um.
 * joint_limits: finite, lower < upper.  Modes: each sign +1 or -1.
-* named_poses: home, pick, chute_left and chute_right present; each reachable in the working
-  mode, mapped back onto itself by the assembly mode (the two modes describe the same
-  configuration) and not below any reject threshold (strokes included).
+* named_poses and destinations: home, pick, chute_left and chute_right present in one of the
+  two; each pose reachable in the working mode, mapped back onto itself by the assembly mode
+  (solve_inverse_checked: the two modes describe the same configuration) and not below any
+  reject threshold (strokes included). Destination names are unique and differ from the names
+  under ``named_poses``; every destination is also a named pose (``Geometry.named_poses``),
+  and ``Geometry.destinations`` lists their names in file order.
 * singularity_thresholds: known fields, 0 < reject <= warn < inf.
 """
 
@@ -33,24 +40,26 @@ import math
 import operator
 import pathlib
 import types
-from typing import Any, Callable, Dict, Mapping, Tuple
+from typing import Any, Callable, Dict, Mapping, Optional, Tuple
 
-from ppm_driver.kinematics.errors import GeometryError, InvalidInputError, KinematicsError
+from ppm_driver.kinematics.errors import (AssemblyModeError, GeometryError, InvalidInputError,
+                                          KinematicsError)
 from ppm_driver.kinematics.singularities import (classify, DEFAULT_THRESHOLDS,
                                                  singularity_margins)
-from ppm_driver.kinematics.solvers import solve_forward, solve_inverse
+from ppm_driver.kinematics.solvers import solve_inverse_checked
 from ppm_driver.kinematics.types import (ANGLE_FIELDS, AssemblyMode, MARGIN_FIELDS, Pose,
                                          SingularityMargins, SingularityThresholds,
                                          WorkingMode)
 
 LINK_NAMES = ('a', 'l1', 'l2', 'l3', 'l4', 'l5', 'l6', 'l7')
-OPTIONAL_LINK_NAMES = ('l0', 'l8')
+OPTIONAL_LINK_NAMES = ('l0', 'l8', 'b3_height')
 JOINT_NAMES = ('y1', 'y2', 'y3')
 REQUIRED_POSES = ('home', 'pick', 'chute_left', 'chute_right')
 LENGTH_UNITS = {'m': 1.0, 'mm': 1e-3}
 TOP_LEVEL_KEYS = frozenset({'name', 'description', 'length_unit', 'links', 'derived',
                             'joint_limits', 'assembly_mode', 'working_mode', 'named_poses',
-                            'singularity_thresholds'})
+                            'destinations', 'singularity_thresholds'})
+POSE_KEYS = ('y', 'z', 'beta')
 
 #: [m] largest disagreement accepted between a given length and its derived relation.
 DERIVED_TOLERANCE = 1e-6
@@ -58,21 +67,31 @@ DERIVED_TOLERANCE = 1e-6
 #: Relative rounding allowance of a square-root radicand (see _Constants).
 ROOT_TOLERANCE = 1e-12
 
-#: [m] a named pose must map back onto itself through IK then FK to this accuracy.
-ROUND_TRIP_TOLERANCE = 1e-9
+
+#: Poses and joints with a length coordinate beyond this many times the size of the
+#: mechanism (its largest stroke end plus the sum of its lengths a, l1 .. l7: more than any
+#: coordinate a configuration can have) are refused by the solvers with InvalidInputError:
+#: there the closed forms lose the link lengths to rounding (y = 1e17 gives y1 = y).
+COORDINATE_BOUND_FACTOR = 10.0
+
+#: [rad] largest |beta| the solvers accept: one turn (the platform's tilt stays within
+#: (-pi, pi); larger angles are the same pose, or a typo).
+BETA_BOUND = 2.0 * math.pi
 
 
 class _Constants:
     """Precomputed constants of a geometry for the solvers (SI)."""
 
-    __slots__ = ('a', 'l1', 'l2', 'l3', 'l4', 'l5', 'l6', 'l7', 'two_a', 'two_l2',
+    __slots__ = ('a', 'l1', 'l2', 'l3', 'l4', 'l5', 'l6', 'l7', 'b3_height', 'two_a', 'two_l2',
                  'two_l2_sq', 'knee_sq', 'two_l3', 'l4sq', 'l5sq', 'l6sq', 'l4sq_eps',
                  'l5sq_eps', 'l6sq_eps', 'disc_eps', 'fk_b', 'fk_b_sq', 'fk_c0',
-                 'm', 'n', 'q', 'u', 'w', 'v', 'lower', 'upper')
+                 'm', 'n', 'q', 'u', 'w', 'v', 'lower', 'upper', 'coordinate_bound',
+                 'beta_bound')
 
     def __init__(self, geometry: 'Geometry') -> None:
         for name in LINK_NAMES:
             setattr(self, name, float(getattr(geometry, name)))
+        self.b3_height = float(geometry.b3_height)
         self.two_a = 2.0 * self.a
         self.two_l2 = 2.0 * self.l2
         self.two_l2_sq = self.two_l2 * self.two_l2
@@ -96,6 +115,10 @@ class _Constants:
                                   geometry.working_mode.v)
         self.lower = tuple(float(lower) for lower, _ in geometry.joint_limits)
         self.upper = tuple(float(upper) for _, upper in geometry.joint_limits)
+        size = max(abs(end) for end in self.lower + self.upper) + sum(
+            getattr(self, name) for name in LINK_NAMES)
+        self.coordinate_bound = COORDINATE_BOUND_FACTOR * size
+        self.beta_bound = BETA_BOUND
 
 
 def _is_number(value: Any) -> bool:
@@ -106,10 +129,12 @@ def _is_number(value: Any) -> bool:
 class Geometry:
     """Link lengths [m], slider strokes [m], default modes, named poses and thresholds.
 
-    Parameters follow Section 4: rails 2a apart; ``A_i B_i = l1``; ``B1C1 = C1D = l2``;
-    ``DE = EC2 = l3``; ``B2C2 = l4``; ``B3C3 = l5``; ``C3F = l6``; ``EF = l7``.
-    ``joint_limits`` holds the (lower, upper) stroke of y1, y2, y3. Construction validates
-    everything (see the module docstring) and raises GeometryError.
+    Parameters follow Section 4: rails 2a apart; ``A1B1 = A2B2 = l1``; ``A3B3 = b3_height``
+    (None: ``l1``, the paper's model); ``B1C1 = C1D = l2``; ``DE = EC2 = l3``; ``B2C2 = l4``;
+    ``B3C3 = l5``; ``C3F = l6``; ``EF = l7``. ``joint_limits`` holds the (lower, upper) stroke
+    of y1, y2, y3. ``named_poses`` includes the ``destinations`` (their names, in file
+    order). Construction validates everything (see the module docstring) and raises
+    GeometryError.
     """
 
     a: float
@@ -126,6 +151,8 @@ class Geometry:
     named_poses: Mapping[str, Pose] = dataclasses.field(hash=False)
     thresholds: SingularityThresholds = DEFAULT_THRESHOLDS
     name: str = 'custom'
+    b3_height: Optional[float] = None
+    destinations: Tuple[str, ...] = ()
     _k: _Constants = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -134,6 +161,13 @@ class Geometry:
             if not (_is_number(value) and math.isfinite(value) and value > 0.0):
                 raise GeometryError(f'must be a positive finite length [m], got {value!r}',
                                     key=f'links.{name}')
+        if self.b3_height is None:
+            object.__setattr__(self, 'b3_height', self.l1)
+        if not (_is_number(self.b3_height) and math.isfinite(self.b3_height)
+                and self.b3_height > 0.0):
+            raise GeometryError(f'must be a positive finite length [m], got '
+                                f'{self.b3_height!r}', key='links.b3_height')
+        object.__setattr__(self, 'b3_height', float(self.b3_height))
         if not self.l6 < 2.0 * self.a + self.l7:
             raise GeometryError(
                 f'l6 = {self.l6!r} m must be shorter than 2a + l7 = {2 * self.a + self.l7!r} m '
@@ -151,6 +185,7 @@ class Geometry:
         object.__setattr__(self, 'named_poses', types.MappingProxyType(dict(self.named_poses)))
         object.__setattr__(self, 'joint_limits',
                            tuple((float(lo), float(hi)) for lo, hi in self.joint_limits))
+        self._check_destinations()
         object.__setattr__(self, '_k', _Constants(self))
         self._check_named_poses()
 
@@ -170,25 +205,37 @@ class Geometry:
                 raise GeometryError(f'lower {lower!r} m must be below upper {upper!r} m',
                                     key=key)
 
+    def _check_destinations(self) -> None:
+        names = self.destinations
+        if not isinstance(names, (tuple, list)):
+            raise GeometryError(f'must be a sequence of pose names, got {names!r}',
+                                key='destinations')
+        object.__setattr__(self, 'destinations', tuple(names))
+        for index, name in enumerate(self.destinations):
+            key = f'destinations[{index}].name'
+            if not isinstance(name, str) or not name:
+                raise GeometryError(f'must be a non-empty string, got {name!r}', key=key)
+            if name in self.destinations[:index]:
+                raise GeometryError(f'destination {name!r} is listed twice', key=key)
+            if name not in self.named_poses:
+                raise GeometryError(f'destination {name!r} has no pose in named_poses',
+                                    key=key)
+
     def _check_named_poses(self) -> None:
         for name in REQUIRED_POSES:
             if name not in self.named_poses:
                 raise GeometryError(f'required pose {name!r} is missing', key='named_poses')
         for name, pose in self.named_poses.items():
-            key = f'named_poses.{name}'
+            key = (f'destinations[{self.destinations.index(name)}]'
+                   if name in self.destinations else f'named_poses.{name}')
             if not isinstance(pose, Pose):
                 raise GeometryError(f'must be a Pose, got {pose!r}', key=key)
             try:
-                joints = solve_inverse(self, pose)
-                back = solve_forward(self, joints)
+                joints = solve_inverse_checked(self, pose)
+            except AssemblyModeError as error:
+                raise GeometryError(f'{name}: {error}', key=key) from None
             except KinematicsError as error:
                 raise GeometryError(f'{pose} [SI] is not reachable: {error}', key=key) from None
-            error = max(abs(back.y - pose.y), abs(back.z - pose.z),
-                        self.l7 * abs(math.remainder(back.beta - pose.beta, 2 * math.pi)))
-            if error > ROUND_TRIP_TOLERANCE:
-                raise GeometryError(
-                    f'{pose} [SI] in working mode {self.working_mode} is not in assembly mode '
-                    f'{self.assembly_mode} (that mode gives {back})', key=key)
             report = classify(singularity_margins(self, joints, pose), self.thresholds)
             if report.level == 'reject':
                 raise GeometryError(
@@ -372,6 +419,35 @@ def _parse_thresholds(data: Mapping[str, Any], scale: float) -> SingularityThres
                             key=f'{key}.{field}') from None
 
 
+def _parse_pose(entry: Any, key: str, scale: float, extra: Tuple[str, ...] = ()) -> Pose:
+    entry = _mapping(entry, key)
+    _unknown_keys(entry, POSE_KEYS + extra, key)
+    y, z, beta = (_number(entry.get(axis), f'{key}.{axis}') for axis in POSE_KEYS)
+    return Pose(y * scale, z * scale, beta)
+
+
+def _parse_destinations(section: Any, named: Mapping[str, Pose],
+                        scale: float) -> Dict[str, Pose]:
+    """Return the destinations {name: pose} in file order (names checked, poses parsed)."""
+    if not isinstance(section, list):
+        raise GeometryError(f'must be a list of {{name, y, z, beta}}, got {section!r}',
+                            key='destinations')
+    destinations: Dict[str, Pose] = {}
+    for index, entry in enumerate(section):
+        key = f'destinations[{index}]'
+        name = _mapping(entry, key).get('name')
+        if not isinstance(name, str) or not name:
+            raise GeometryError(f'needs a non-empty string name, got {name!r}',
+                                key=f'{key}.name')
+        if name in named:
+            raise GeometryError(f'{name!r} is also under named_poses (one name, one pose)',
+                                key=f'{key}.name')
+        if name in destinations:
+            raise GeometryError(f'destination {name!r} is listed twice', key=f'{key}.name')
+        destinations[name] = _parse_pose(entry, key, scale, extra=('name',))
+    return destinations
+
+
 def _from_mapping(cls, data: Mapping[str, Any], source: str) -> Geometry:
     data = _mapping(data, '(top level)')
     _unknown_keys(data, TOP_LEVEL_KEYS, '(top level)')
@@ -392,14 +468,10 @@ def _from_mapping(cls, data: Mapping[str, Any], source: str) -> Geometry:
         if not lower < upper:
             raise GeometryError(f'lower {lower!r} must be below upper {upper!r} {unit}', key=key)
         limits.append((lower * scale, upper * scale))
-    poses_section = _mapping(data.get('named_poses'), 'named_poses')
-    poses = {}
-    for name, entry in poses_section.items():
-        key = f'named_poses.{name}'
-        entry = _mapping(entry, key)
-        _unknown_keys(entry, ('y', 'z', 'beta'), key)
-        values = [_number(entry.get(axis), f'{key}.{axis}') for axis in ('y', 'z', 'beta')]
-        poses[str(name)] = Pose(values[0] * scale, values[1] * scale, values[2])
+    poses = {str(name): _parse_pose(entry, f'named_poses.{name}', scale)
+             for name, entry in _mapping(data.get('named_poses'), 'named_poses').items()}
+    destinations = _parse_destinations(data.get('destinations', []), poses, scale)
+    poses.update(destinations)
     name = data.get('name', pathlib.Path(source).stem if source != '<mapping>' else 'custom')
     if not isinstance(name, str) or not name:
         raise GeometryError(f'must be a non-empty string, got {name!r}', key='name')
@@ -409,7 +481,9 @@ def _from_mapping(cls, data: Mapping[str, Any], source: str) -> Geometry:
                working_mode=_parse_mode(data, 'working_mode', ('u', 'w', 'v'), WorkingMode),
                named_poses=poses,
                thresholds=_parse_thresholds(data, scale),
-               name=name)
+               name=name,
+               b3_height=links['b3_height'] * scale if 'b3_height' in links else None,
+               destinations=tuple(destinations))
 
 
 def load_geometry(name_or_path: str) -> Geometry:

@@ -6,22 +6,23 @@ velocities ``(dy1, dy2, dy3)/dt`` [m/s]. The constraints (SI, zF = z + l7 sin(be
 * f1 = (y - y1)^2 - l3^2 = 0                                  (chain A, Eq. (9))
 * f2 = (y + l3 - y2)^2 + (z - l1)^2 - l4^2 = 0                (leg B2C2, Eq. (10))
 * f3 = (2a - l7 cos(beta))^2 + (zF - zc3)^2 - l6^2 = 0        (link C3F, Eq. (12))
-  with zc3 = l1 + n sqrt(l5^2 - (y - y3)^2)                    (leg B3C3, Eq. (11))
+  with zc3 = h3 + n sqrt(l5^2 - (y - y3)^2)                    (leg B3C3, Eq. (11))
 
-Differentiating f3 through zc3 gives the paper's row, whose f31 and g33 carry the denominator
-``sqrt(l5^2 - (y - y3)^2) = |zc3 - l1|``. Row 3 here is that row multiplied by ``zc3 - l1``
+where h3 is the height of B3 (``Geometry.b3_height``; l1 in the paper). Differentiating f3
+through zc3 gives the paper's row, whose f31 and g33 carry the denominator
+``sqrt(l5^2 - (y - y3)^2) = |zc3 - h3|``. Row 3 here is that row multiplied by ``zc3 - h3``
 (the same equation, no denominator)::
 
     A = [[2(y - y1),             0,                     0  ],
          [2(y + l3 - y2),        2(z - l1),             0  ],
-         [2(zF - zc3)(y - y3),   2(zF - zc3)(zc3 - l1), f33]]
-    f33 = 2 (zc3 - l1) l7 ((2a - l7 cos b) sin b + (zF - zc3) cos b)
-        = 2 (zc3 - l1) (EF x FC3),  |EF x FC3| = l6 l7 sin(theta),  theta = angle E-F-C3
+         [2(zF - zc3)(y - y3),   2(zF - zc3)(zc3 - h3), f33]]
+    f33 = 2 (zc3 - h3) l7 ((2a - l7 cos b) sin b + (zF - zc3) cos b)
+        = 2 (zc3 - h3) (EF x FC3),  |EF x FC3| = l6 l7 sin(theta),  theta = angle E-F-C3
     B = diag(-2(y - y1), -2(y + l3 - y2), -2(zF - zc3)(y - y3))
 
 A is lower triangular: ``det A = f11 f22 f33`` with ``f11 = 2 l3`` constant (no singularity),
 ``f22 = 0`` when E is level with B2, and ``f33 = 0`` when theta is 0 or pi *or* when C3 is level
-with B3 (the factor ``zc3 - l1``, margin ``parallel_leg3``). ``det B = 0`` when leg B2C2 is
+with B3 (the factor ``zc3 - h3``, margin ``parallel_leg3``). ``det B = 0`` when leg B2C2 is
 vertical (g22) or when C3 is level with F or leg B3C3 is vertical (g33), Fig. 7.
 """
 
@@ -51,7 +52,7 @@ def jacobians(geometry: 'Geometry', joints: Joints, pose: Pose) -> Tuple[np.ndar
     d1 = 2.0 * (y - joints.y1)
     d2 = 2.0 * (y + k.l3 - joints.y2)
     gap = z_f - z_c3
-    lift = z_c3 - k.l1
+    lift = z_c3 - k.b3_height
     d3 = 2.0 * gap * (y - joints.y3)
     f33 = 2.0 * lift * k.l7 * ((k.two_a - k.l7 * cb) * sb + gap * cb)
     parallel = np.array([[d1, 0.0, 0.0],

@@ -48,13 +48,13 @@ def loop_two_point(geometry: 'Geometry', joints: Joints, pose: Pose) -> Tuple[fl
     root6 = math.sqrt(max(0.0, k.l6sq - h * h))
     e3 = y - joints.y3
     candidates = [z_f + sign * root6 for sign in (1.0, -1.0)]
-    z_c3 = min(candidates, key=lambda c: abs(math.hypot(e3, c - k.l1) - k.l5))
+    z_c3 = min(candidates, key=lambda c: abs(math.hypot(e3, c - k.b3_height) - k.l5))
     residuals = (
         ('Eq. (9) y = y1 + l3', abs(y - joints.y1 - k.l3)),
         ('B2C2 = l4', abs(math.hypot(y + k.l3 - joints.y2, z - k.l1) - k.l4)),
         ('|z - l1| <= 2 l2', max(0.0, abs(z - k.l1) - k.two_l2)),
         ('C3F = l6', abs(math.hypot(h, z_f - z_c3) - k.l6)),
-        ('B3C3 = l5', abs(math.hypot(e3, z_c3 - k.l1) - k.l5)),
+        ('B3C3 = l5', abs(math.hypot(e3, z_c3 - k.b3_height) - k.l5)),
     )
     name, worst = max(residuals, key=lambda item: item[1])
     if worst > CONSISTENCY_TOLERANCE:
@@ -89,7 +89,7 @@ def singularity_margins(geometry: 'Geometry', joints: Joints, pose: Pose) -> Sin
         parallel_theta=_theta_margin(k, math.cos(pose.beta), math.sin(pose.beta), z_c3, z_f),
         knee=max(0.0, min(dz, k.two_l2 - dz)),
         stroke=max(0.0, stroke),
-        parallel_leg3=abs(z_c3 - k.l1))
+        parallel_leg3=abs(z_c3 - k.b3_height))
 
 
 def _as_rows(name: str, values) -> np.ndarray:
@@ -125,8 +125,8 @@ def singularity_margins_batch(geometry: 'Geometry', joints, poses) -> Dict[str, 
     root6 = np.sqrt(np.maximum(0.0, k.l6sq - h * h))
     e3 = y - y3
     upper_c3, lower_c3 = z_f + root6, z_f - root6
-    error_upper = np.abs(np.hypot(e3, upper_c3 - k.l1) - k.l5)
-    error_lower = np.abs(np.hypot(e3, lower_c3 - k.l1) - k.l5)
+    error_upper = np.abs(np.hypot(e3, upper_c3 - k.b3_height) - k.l5)
+    error_lower = np.abs(np.hypot(e3, lower_c3 - k.b3_height) - k.l5)
     z_c3 = np.where(error_upper <= error_lower, upper_c3, lower_c3)
     dz = np.abs(z - k.l1)
     residual = np.maximum.reduce([
@@ -154,7 +154,7 @@ def singularity_margins_batch(geometry: 'Geometry', joints, poses) -> Dict[str, 
         'parallel_theta': np.minimum(theta, np.pi - theta),
         'knee': np.maximum(0.0, np.minimum(dz, k.two_l2 - dz)),
         'stroke': np.maximum(0.0, stroke),
-        'parallel_leg3': np.abs(z_c3 - k.l1),
+        'parallel_leg3': np.abs(z_c3 - k.b3_height),
     }
 
 

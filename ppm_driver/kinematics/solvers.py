@@ -1,11 +1,13 @@
 """Direct (Eqs. (9)-(12)) and inverse (Eqs. (14)-(17)) kinematics, scalar, in closed form.
 
 Notation of the paper (Section 4), SI units: the chains A and B run on the rail at x = +a, the
-loop II on the rail at x = -a; sliders at ``y1``, ``y2``, ``y3``; ``A_i B_i = l1``.
+loop II on the rail at x = -a; sliders at ``y1``, ``y2``, ``y3``; ``A1B1 = A2B2 = l1`` and
+``A3B3 = h3`` (``Geometry.b3_height``; the paper has ``h3 = l1``, and so has every equation
+below with h3 written for the l1 of Eqs. (11) and (16)).
 
 * E = O' = (a, y1 + l3, z) is the platform reference point; D = (a, y1, z), C2 = (a, y1 + 2 l3, z).
 * F = (a - l7 cos(beta), y, z + l7 sin(beta)) is the far end of the platform bar EF = l7.
-* C3 = (-a, y, zc3) is the top of the parallelogram leg B3C3 = l5, B3 = (-a, y3, l1); C3F = l6.
+* C3 = (-a, y, zc3) is the top of the parallelogram leg B3C3 = l5, B3 = (-a, y3, h3); C3F = l6.
 * Chain A's knee (B1C1 = C1D = l2) needs ``|z - l1| <= 2 l2``; both solvers check it.
 
 The sign of each square root is a branch: AssemblyMode (m, n, q) for the direct problem,
@@ -15,13 +17,18 @@ The conventions are mutually consistent: solve_forward(solve_inverse(p, wm), am)
 paper's Table 1 and Table 2 configuration is AssemblyMode(+1, +1, -1) / WorkingMode(+1, -1, -1).
 
 The scalar solvers use the math module only (no numpy): solve_inverse is on the control path.
-They do not check the slider strokes: that is the ``stroke`` singularity margin's job.
+They do not check the slider strokes: that is the ``stroke`` singularity margin's job. They
+refuse coordinates far outside the mechanism (``Geometry.coordinate_bound``, |beta| above one
+turn) with InvalidInputError, where rounding would swallow the link lengths.
+
+solve_inverse_checked is the inverse kinematics for targets: it also requires the configured
+assembly mode to give the pose back (AssemblyModeError names the mode the pose would need).
 """
 
 import math
 from typing import TYPE_CHECKING, List, Optional, Tuple
 
-from ppm_driver.kinematics.errors import InvalidInputError, UnreachableError
+from ppm_driver.kinematics.errors import AssemblyModeError, InvalidInputError, UnreachableError
 from ppm_driver.kinematics.types import (_make_joints, _make_pose, AssemblyMode,
                                          ForwardSolution, InverseSolution, Joints, Pose,
                                          WorkingMode)
@@ -32,6 +39,14 @@ if TYPE_CHECKING:  # pragma: no cover
 #: [m] largest disagreement between given joints and pose accepted by identify_modes (the
 #: paper's Tables give values rounded to 0.01 mm, which disagree by about 0.02 mm).
 MODE_MATCH_TOLERANCE = 1e-4
+
+#: [m] solve_inverse_checked: the pose that the configured assembly mode gives for the joints
+#: must lie this close to the requested one (the largest of |dy|, |dz| and l7 |dbeta|, which
+#: is how far F moves). 1 um is one count of the drives' encoders. Rounding of the closed
+#: forms stays below 2e-8 m even at a double root (sqrt of a radicand rounded by eps l^2),
+#: while the pose of another assembly branch lies twice its distance from the singularity
+#: where the branches meet away: centimetres above the reject thresholds of the margins.
+MODE_ROUND_TRIP_TOLERANCE = 1e-6
 
 _sqrt = math.sqrt
 _cos = math.cos
@@ -68,7 +83,7 @@ def _reason_c3f(k, h: float) -> str:
 
 
 def _reason_leg3(k, dc: float, w: int) -> str:
-    return (f'Eq. (16): |zc3 - l1| = {abs(dc):.6g} m exceeds l5 = {k.l5:.6g} m for w = {w:+d} '
+    return (f'Eq. (16): |zc3 - h3| = {abs(dc):.6g} m exceeds l5 = {k.l5:.6g} m for w = {w:+d} '
             '(leg B3C3 cannot reach C3)')
 
 
@@ -96,6 +111,10 @@ def solve_inverse(geometry: 'Geometry', pose: Pose,
         beta = pose.beta
     except AttributeError:
         raise InvalidInputError(f'solve_inverse needs a WorkingMode, got {mode!r}') from None
+    bound = k.coordinate_bound
+    if not (-bound <= y <= bound and -bound <= z <= bound
+            and -k.beta_bound <= beta <= k.beta_bound):
+        raise InvalidInputError(_far_outside(geometry, pose, ('y', 'z')))
     dz = z - k.l1
     root2 = k.l4sq - dz * dz
     if root2 < 0.0 or dz * dz > k.knee_sq:
@@ -111,7 +130,7 @@ def solve_inverse(geometry: 'Geometry', pose: Pose,
             raise UnreachableError(_unreachable_inverse(u, w, v, _reason_c3f(k, h)))
         root6 = 0.0
     zc3 = z + k.l7 * _sin(beta) + w * _sqrt(root6)                         # Eq. (17)
-    dc = zc3 - k.l1
+    dc = zc3 - k.b3_height
     root5 = k.l5sq - dc * dc
     if root5 < 0.0:
         if root5 < -k.l5sq_eps:
@@ -126,12 +145,24 @@ def _unreachable_inverse(u: int, w: int, v: int, reason: str) -> str:
     return f'no real inverse solution in working mode (u={u:+d}, w={w:+d}, v={v:+d}): {reason}'
 
 
+def _far_outside(geometry: 'Geometry', value, names: Tuple[str, ...]) -> str:
+    """Return why ``value`` (a Pose or Joints) is refused as far outside the mechanism."""
+    k = geometry._k
+    angle = ' and |beta| at most one turn (2 pi rad)' if isinstance(value, Pose) else ''
+    return (f'{value} is far outside the workspace of geometry {geometry.name!r}: '
+            f'|{"|, |".join(names)}| must be at most {k.coordinate_bound:g} m (10 times the '
+            f'size of the mechanism){angle}')
+
+
 def solve_inverse_all(geometry: 'Geometry', pose: Pose) -> List[InverseSolution]:
     """Return the 8 working modes of ``pose`` in Table 2's order, each marked real or not."""
     if not isinstance(pose, Pose):
         raise InvalidInputError(f'solve_inverse_all needs a Pose, got {pose!r}')
     k = geometry._k
     y, z, beta = pose.y, pose.z, pose.beta
+    if not (abs(y) <= k.coordinate_bound and abs(z) <= k.coordinate_bound
+            and abs(beta) <= k.beta_bound):
+        raise InvalidInputError(_far_outside(geometry, pose, ('y', 'z')))
     dz = z - k.l1
     root2 = _clamp(k.l4sq - dz * dz, k.l4sq_eps)
     leg2_reason = ''
@@ -148,7 +179,7 @@ def solve_inverse_all(geometry: 'Geometry', pose: Pose) -> List[InverseSolution]
         if not reason and root6 < 0.0:
             reason = _reason_c3f(k, h)
         if not reason:
-            dc = z_f + mode.w * _sqrt(root6) - k.l1
+            dc = z_f + mode.w * _sqrt(root6) - k.b3_height
             root5 = _clamp(k.l5sq - dc * dc, k.l5sq_eps)
             if root5 < 0.0:
                 reason = _reason_leg3(k, dc, mode.w)
@@ -212,6 +243,9 @@ def solve_forward(geometry: 'Geometry', joints: Joints,
         y3 = joints.y3
     except AttributeError:
         raise InvalidInputError(f'solve_forward needs an AssemblyMode, got {mode!r}') from None
+    bound = k.coordinate_bound
+    if not (-bound <= y1 <= bound and -bound <= y2 <= bound and -bound <= y3 <= bound):
+        raise InvalidInputError(_far_outside(geometry, joints, ('y1', 'y2', 'y3')))
     y = y1 + k.l3                                                          # Eq. (9)
     e2 = y1 + k.two_l3 - y2
     root2 = k.l4sq - e2 * e2
@@ -229,7 +263,7 @@ def solve_forward(geometry: 'Geometry', joints: Joints,
         if root5 < -k.l5sq_eps:
             raise UnreachableError(_unreachable_forward(m, n, q, _reason_fk_leg3(k, e3)))
         root5 = 0.0
-    zc3 = k.l1 + n * _sqrt(root5)                                          # Eq. (11)
+    zc3 = k.b3_height + n * _sqrt(root5)                                   # Eq. (11)
     a_coef, denominator, discriminant = _beta_roots(k, z - zc3)
     if discriminant < 0.0:
         if discriminant < -k.disc_eps:
@@ -249,6 +283,8 @@ def solve_forward_all(geometry: 'Geometry', joints: Joints) -> List[ForwardSolut
     if not isinstance(joints, Joints):
         raise InvalidInputError(f'solve_forward_all needs Joints, got {joints!r}')
     k = geometry._k
+    if not max(abs(joints.y1), abs(joints.y2), abs(joints.y3)) <= k.coordinate_bound:
+        raise InvalidInputError(_far_outside(geometry, joints, ('y1', 'y2', 'y3')))
     y = joints.y1 + k.l3
     e2 = joints.y1 + k.two_l3 - joints.y2
     root2 = _clamp(k.l4sq - e2 * e2, k.l4sq_eps)
@@ -267,7 +303,7 @@ def solve_forward_all(geometry: 'Geometry', joints: Joints) -> List[ForwardSolut
             solutions.append(ForwardSolution(mode, None, False, common))
             continue
         z = k.l1 + mode.m * _sqrt(root2)
-        zc3 = k.l1 + mode.n * _sqrt(root5)
+        zc3 = k.b3_height + mode.n * _sqrt(root5)
         a_coef, denominator, discriminant = _beta_roots(k, z - zc3)
         discriminant = _clamp(discriminant, k.disc_eps)
         if discriminant < 0.0:
@@ -277,6 +313,48 @@ def solve_forward_all(geometry: 'Geometry', joints: Joints) -> List[ForwardSolut
         beta = 2.0 * _atan((a_coef + mode.q * _sqrt(discriminant)) / denominator)
         solutions.append(ForwardSolution(mode, _make_pose(y, z, beta), True))
     return solutions
+
+
+# ---------------------------------------------------------------------------------------------
+# Inverse kinematics of targets: both configured modes
+# ---------------------------------------------------------------------------------------------
+
+def pose_distance(geometry: 'Geometry', first: Pose, second: Pose) -> float:
+    """Return max(|dy|, |dz|, l7 |dbeta|) [m] between two poses (beta compared modulo 2 pi)."""
+    return max(abs(first.y - second.y), abs(first.z - second.z),
+               geometry._k.l7 * abs(_wrap_angle(first.beta - second.beta)))
+
+
+def solve_inverse_checked(geometry: 'Geometry', pose: Pose) -> Joints:
+    """Return the joints [m] of ``pose`` in the configured modes, or raise.
+
+    Inverse kinematics in the configured working mode (Eqs. (14)-(17)), then direct kinematics
+    of those joints in the configured assembly mode (Eqs. (9)-(12)) must give ``pose`` back to
+    MODE_ROUND_TRIP_TOLERANCE: only then do the joints put the platform at ``pose``. Raises
+    UnreachableError when the working mode has no real solution, and AssemblyModeError (an
+    UnreachableError) naming the assembly mode the pose would need otherwise.
+    """
+    joints = solve_inverse(geometry, pose)
+    try:
+        back = solve_forward(geometry, joints)
+    except UnreachableError as error:
+        why = f'for which that mode has no real solution ({error})'
+    else:
+        if pose_distance(geometry, back, pose) <= MODE_ROUND_TRIP_TOLERANCE:
+            return joints
+        why = f'which that mode puts at {back}'
+    required = None
+    for solution in solve_forward_all(geometry, joints):
+        if solution.real and \
+                pose_distance(geometry, solution.pose, pose) <= MODE_ROUND_TRIP_TOLERANCE:
+            required = solution.mode
+            break
+    need = (f'the pose needs assembly mode {_mode_text(required)}' if required is not None
+            else 'no assembly mode gives the pose back')
+    raise AssemblyModeError(
+        f'{pose} is not in the configured assembly mode {_mode_text(geometry.assembly_mode)}: '
+        f'working mode {_mode_text(geometry.working_mode)} gives joints {joints}, {why}; '
+        f'{need}', required)
 
 
 # ---------------------------------------------------------------------------------------------

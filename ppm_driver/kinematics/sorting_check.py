@@ -1,18 +1,20 @@
-"""Section 6's sorting task checked on a geometry (default: the Table 3 sorting cell).
+"""Section 6's sorting task checked on a geometry (default: the Table 3 sorting cells).
 
 The task: pick at beta = 0 from the conveyor, drop at beta = +/-45 deg to either side, anywhere
 along the cell's y range, without crossing a singularity (every margin above its reject
-threshold, in the configured modes, parallel_theta >= 0.2 rad as Section 6 demands). Checked:
+threshold, in the configured modes, sin(theta) >= 1/5 as Eq. (22) demands). Checked:
 
 1. ``theta``: Section 6's criterion alone. theta (angle E-F-C3) depends on beta and the C3
    branch w only, so it is swept over beta in [-45, +45] deg.
 2. ``tilts``: each tilt of the paper's task (0, +45, -45 deg) at its best height z, and the
    range of tilts usable at some height. A tilt that is not usable gets the reason from the
-   loop-closure budget: the legs allow ``zc3 - z`` only inside ``budget`` (from l5, l4, 2 l2
-   and the configured signs m, n), while the tilt needs ``l7 sin(beta) + w sqrt(...)``.
-3. ``named_task``: the shipped poses, moving in straight lines in (z, beta) from pick to each
-   chute at every y of the cell's range (the y over which all sliders stay inside their
-   strokes during the whole task); the smallest margins met.
+   loop-closure budget: the legs allow ``zc3 - z`` only inside ``budget`` (from l5, l4, 2 l2,
+   the height of B3 against B1, B2 and the configured signs m, n), while the tilt needs
+   ``l7 sin(beta) + w sqrt(...)``.
+3. ``named_task``: the shipped poses, moving in straight lines in (z, beta) from pick to
+   chute_left and chute_right at every y of the cell's range (the y over which all sliders
+   stay inside their strokes during the whole task), and in straight lines in (y, z, beta)
+   from pick to every destination of the geometry; the smallest margins met.
 
 Nothing is assumed from the paper: run_sorting_check reports what the equations give.
 """
@@ -30,7 +32,9 @@ if TYPE_CHECKING:  # pragma: no cover
     from ppm_driver.kinematics.geometry import Geometry
 
 PAPER_TILT = math.pi / 4          # [rad] the paper's drop angle, +/-45 deg
-THETA_MIN = 0.2                   # [rad] Section 6: theta >= 2/10
+THETA_MIN = math.asin(0.2)        # [rad] Eq. (22): sin(theta) >= 1/5, theta >= 0.2014 rad
+#: The geometries `ppm-kinematics sorting-check` reports without --geometry.
+SORTING_GEOMETRIES = ('sorting_cell', 'sorting_cell_as_printed')
 BETA_SAMPLES = 721                # beta grid over [-pi/2, pi/2] (0.25 deg)
 Z_SAMPLES = 301                   # z grid over the configured side of l1
 PATH_STEPS = 101                  # samples along each pick -> chute segment
@@ -59,14 +63,16 @@ def _theta_margin(geometry: 'Geometry', beta: np.ndarray) -> np.ndarray:
 def c3_budget(geometry: 'Geometry') -> Tuple[float, float]:
     """Return the open interval [m] of ``zc3 - z`` that the legs allow in the configured modes.
 
-    ``z - l1`` lies between 0 and ``m min(l4, 2 l2)`` (chain A and leg B2C2), ``zc3 - l1``
-    between 0 and ``n l5`` (leg B3C3): their difference is bounded by both.
+    ``z - l1`` lies between 0 and ``m min(l4, 2 l2)`` (chain A and leg B2C2), ``zc3 - h3``
+    between 0 and ``n l5`` (leg B3C3, B3 at height h3): ``zc3 - z = (zc3 - h3) - (z - l1) +
+    (h3 - l1)`` is bounded by both.
     """
     k = geometry._k
     reach = min(k.l4, k.two_l2)
     z_side = sorted((0.0, k.m * reach))
     c3_side = sorted((0.0, k.n * k.l5))
-    return c3_side[0] - z_side[1], c3_side[1] - z_side[0]
+    offset = k.b3_height - k.l1
+    return c3_side[0] - z_side[1] + offset, c3_side[1] - z_side[0] + offset
 
 
 def _mm(value: float) -> float:
@@ -193,6 +199,25 @@ def _named_task_report(geometry: 'Geometry') -> Dict[str, Any]:
     return report
 
 
+def _destinations_report(geometry: 'Geometry') -> List[Dict[str, Any]]:
+    """Straight lines in (y, z, beta) from pick to each destination: the worst level met."""
+    pick = geometry.named_poses['pick'].as_array()
+    steps = np.linspace(0.0, 1.0, PATH_STEPS)[:, None]
+    entries = []
+    for name in geometry.destinations:
+        target = geometry.named_poses[name].as_array()
+        evaluation = evaluate_poses(geometry, pick + steps * (target - pick))
+        worst = int(np.max(evaluation.level))
+        entry: Dict[str, Any] = {'name': name, 'usable': bool(worst <= LEVEL_WARN),
+                                 'worst_level': LEVELS[worst]}
+        if entry['usable']:
+            index = int(np.nanargmin(evaluation.ratio))
+            entry.update(smallest_ratio=float(evaluation.ratio[index]),
+                         nearest=MARGIN_FIELDS[int(evaluation.nearest[index])])
+        entries.append(entry)
+    return entries
+
+
 def run_sorting_check(geometry: 'Geometry', tilt: float = PAPER_TILT) -> Dict[str, Any]:
     """Run the three checks of the module docstring; return a JSON-ready report."""
     if not (math.isfinite(tilt) and 0.0 < tilt < math.pi / 2):
@@ -225,9 +250,12 @@ def run_sorting_check(geometry: 'Geometry', tilt: float = PAPER_TILT) -> Dict[st
             [_mm(shift[0]), _mm(shift[1])] if shift[0] < shift[1] else None)
     low, high = _usable_tilt_range(geometry, y_mid)
     named = _named_task_report(geometry)
+    named['destinations'] = _destinations_report(geometry)
+    if not all(entry['usable'] for entry in named['destinations']):
+        named['singularity_free'] = False
     paper_task_ok = theta_report['holds'] and all(entry['usable'] for entry in tilts)
     links = {name: _mm(getattr(geometry, name))
-             for name in ('a', 'l1', 'l2', 'l3', 'l4', 'l5', 'l6', 'l7')}
+             for name in ('a', 'l1', 'l2', 'l3', 'l4', 'l5', 'l6', 'l7', 'b3_height')}
     return {
         'geometry': geometry.name,
         'links_mm': links,
@@ -246,7 +274,7 @@ def run_sorting_check(geometry: 'Geometry', tilt: float = PAPER_TILT) -> Dict[st
 def _verdict(theta: Dict[str, Any], tilts: List[Dict[str, Any]], named: Dict[str, Any],
              paper_task_ok: bool, tilt_range: Tuple[float, float]) -> str:
     lines = []
-    lines.append('theta >= 0.2 rad over the tilt range: '
+    lines.append('sin(theta) >= 1/5 over the tilt range: '
                  + ('holds' if theta['holds'] else 'does NOT hold'))
     if paper_task_ok:
         lines.append('the +/-45 deg task is singularity-free in the configured modes')
@@ -275,7 +303,8 @@ def format_report(report: Dict[str, Any]) -> str:
         out.append('   link C3F cannot reach x = -a anywhere in the range')
     else:
         out.append(f"   smallest margin {theta['min_theta_margin_rad']:.4f} rad at beta = "
-                   f"{theta['at_beta_deg']:+.2f} deg; required >= {theta['required_rad']} rad: "
+                   f"{theta['at_beta_deg']:+.2f} deg; required >= {theta['required_rad']:.4f} "
+                   "rad (Eq. (22), sin(theta) >= 1/5): "
                    + ('HOLDS' if theta['holds'] else 'FAILS'))
     out.append('2. the paper\'s task, each tilt at its best height z (y in the middle):')
     for entry in report['tilts']:
@@ -297,8 +326,7 @@ def format_report(report: Dict[str, Any]) -> str:
         shift = budget['fitting_shift_of_b3_mm']
         if not budget['fits'] and shift:
             out.append(f'   it would fit with B3 moved by {shift[0]:+.1f} .. {shift[1]:+.1f} mm '
-                       'in z relative to B1, B2 (negative: lower; margins not counted), but '
-                       "the paper's model puts all three at l1")
+                       'in z from where it is (negative: lower; margins not counted)')
     low, high = report['usable_tilt_range_deg']
     out.append(f'   usable tilt range at some height: {low:+.2f} .. {high:+.2f} deg')
     out.append('   paper task (+/-45 deg) singularity-free: '
@@ -307,7 +335,7 @@ def format_report(report: Dict[str, Any]) -> str:
     out.append('3. shipped named poses, ' + named['path'] + ':')
     if 'poses' in named:
         for name, pose in named['poses'].items():
-            out.append(f"   {name:12s} y = {pose['y_mm']:8.1f} mm  z = {pose['z_mm']:7.1f} mm  "
+            out.append(f"   {name:14s} y = {pose['y_mm']:8.1f} mm  z = {pose['z_mm']:7.1f} mm  "
                        f"beta = {pose['beta_rad']:+.4f} rad ({pose['beta_deg']:+.1f} deg)")
     if named.get('y_range_mm'):
         out.append('   y range (sliders clear of the stroke warn band): '
@@ -319,5 +347,10 @@ def format_report(report: Dict[str, Any]) -> str:
                    f"worst level {named['worst_level']}")
     if 'reason' in named:
         out.append('   ' + named['reason'])
+    for entry in named['destinations']:
+        head = f"   pick -> {entry['name']} (straight in y, z, beta): "
+        out.append(head + (f"{entry['worst_level']}, smallest ratio "
+                           f"{entry['smallest_ratio']:.3g} ({entry['nearest']})"
+                           if entry['usable'] else f"NOT usable ({entry['worst_level']})"))
     out.append('Verdict: ' + report['verdict'])
     return '\n'.join(out)

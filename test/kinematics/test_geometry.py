@@ -4,13 +4,16 @@ Each bad file must raise GeometryError whose message names the file and the offe
 """
 
 import copy
+import dataclasses
 import math
 
+import numpy as np
 import pytest
 import yaml
 
 from ppm_driver.config_paths import resolve_named_or_path
 from ppm_driver.kinematics import (AssemblyMode, Geometry, GeometryError, load_geometry, Pose,
+                                   solve_forward, solve_inverse, solve_inverse_checked,
                                    WorkingMode)
 
 
@@ -39,15 +42,35 @@ def test_paper_example_values(paper) -> None:
     assert paper.named_poses['chute_left'].beta > 0 > paper.named_poses['chute_right'].beta
 
 
-def test_sorting_cell_values(cell) -> None:
-    """Table 3 with its relations l1 = l0 + l6, l5 = l4, l7 = 2a sqrt(2)."""
-    assert cell.l1 == pytest.approx(0.010 + 0.256)
-    assert cell.l5 == cell.l4 == pytest.approx(0.670)
-    assert cell.l7 == pytest.approx(2 * 0.3 * math.sqrt(2), abs=1e-15)
-    assert (cell.a, cell.l2, cell.l3, cell.l6) == pytest.approx((0.3, 0.335, 0.16, 0.256))
-    assert cell.named_poses['pick'].beta == 0.0
-    assert cell.named_poses['chute_left'].beta == pytest.approx(math.pi / 4)
-    assert cell.thresholds.reject.parallel_theta == 0.2
+def test_sorting_cell_values(cell, printed) -> None:
+    """Table 3 with its relations l1 = l0 + l6, l5 = l4, l7 = 2a sqrt(2); B3 at l0 or at l1."""
+    for geometry in (cell, printed):
+        assert geometry.l1 == pytest.approx(0.010 + 0.256)
+        assert geometry.l5 == geometry.l4 == pytest.approx(0.670)
+        assert geometry.l7 == pytest.approx(2 * 0.3 * math.sqrt(2), abs=1e-15)
+        assert (geometry.a, geometry.l2, geometry.l3, geometry.l6) == pytest.approx(
+            (0.3, 0.335, 0.16, 0.256))
+        assert geometry.named_poses['pick'].beta == 0.0
+        assert geometry.named_poses['chute_left'].beta == pytest.approx(math.pi / 4)
+    assert cell.b3_height == pytest.approx(0.010) and printed.b3_height == printed.l1
+    assert cell.named_poses['chute_right'].beta == pytest.approx(-math.pi / 4)
+    assert printed.named_poses['chute_right'].beta == -0.45
+    assert cell.thresholds.reject.parallel_theta == pytest.approx(math.asin(0.2), abs=1e-4)
+    assert cell.thresholds.reject.parallel_theta >= math.asin(0.2)    # Eq. (22)
+    assert printed.thresholds.reject.parallel_theta == 0.2
+
+
+def test_sorting_cell_destinations_stay_inside_the_drive_limits(cell) -> None:
+    """Three chutes per side along the rail, each a named pose, sliders within +-1.40 m."""
+    assert len(cell.destinations) == 6 and {'chute_left', 'chute_right'} <= set(
+        cell.destinations)
+    for side, sign in (('left', 1), ('right', -1)):
+        poses = [cell.named_poses[name] for name in cell.destinations if side in name]
+        assert len({pose.y for pose in poses}) == 3
+        assert all(pose.beta == pytest.approx(sign * math.pi / 4) for pose in poses)
+    for name, pose in cell.named_poses.items():
+        joints = solve_inverse_checked(cell, pose)
+        assert np.all(np.abs(joints.as_array()) <= 1.40), (name, joints)
 
 
 def test_millimetres_and_metres_agree(tmp_path, paper) -> None:
@@ -198,3 +221,73 @@ def test_direct_construction_validates(paper) -> None:
     with pytest.raises(TypeError):
         geometry.named_poses['new'] = Pose(0.0, 0.4, 0.0)     # read-only
     hash(geometry)
+
+
+def _with_destinations(extra):
+    """Return the shipped sorting_cell mapping with ``extra`` destinations appended."""
+    data = shipped('sorting_cell')
+    data['destinations'] = data['destinations'] + list(extra)
+    return data
+
+
+LEFT = {'y': 250.0, 'z': 316.0, 'beta': 0.7853981633974483}
+BAD_DESTINATIONS = [
+    ('not a list', dict(shipped('sorting_cell'), destinations={'x': LEFT}), 'destinations'),
+    ('no name', _with_destinations([LEFT]), 'destinations[6].name'),
+    ('clash', _with_destinations([dict(LEFT, name='pick')]), 'destinations[6].name'),
+    ('twice', _with_destinations([dict(LEFT, name='chute_left')]), 'destinations[6].name'),
+    ('unknown key', _with_destinations([dict(LEFT, name='x', w=1)]), 'destinations[6]'),
+    ('missing z', _with_destinations([{'name': 'x', 'y': 0.0, 'beta': 0.0}]),
+     'destinations[6].z'),
+    ('unreachable', _with_destinations([dict(LEFT, name='x', z=600.0)]), 'destinations[6]'),
+    ('past the stroke', _with_destinations([dict(LEFT, name='x', y=1400.0)]),
+     'destinations[6]'),
+    ('singular', _with_destinations([dict(LEFT, name='x', z=270.0)]), 'destinations[6]'),
+    ('b3 negative', edit(shipped('sorting_cell'), 'derived.b3_height', 'l0 - l6'),
+     'derived.b3_height'),
+    ('b3 text', edit(edit(shipped('sorting_cell'), 'derived.b3_height', None),
+                     'links.b3_height', 'low'), 'links.b3_height'),
+]
+
+
+@pytest.mark.parametrize('data, key', [case[1:] for case in BAD_DESTINATIONS],
+                         ids=[case[0] for case in BAD_DESTINATIONS])
+def test_bad_destinations_and_b3_height(tmp_path, data, key) -> None:
+    """Destinations are validated like named poses; names are unique; B3's height positive."""
+    path_on_disk = write(tmp_path, data)
+    with pytest.raises(GeometryError) as caught:
+        load_geometry(str(path_on_disk))
+    assert caught.value.key == key and str(path_on_disk) in str(caught.value)
+
+
+def test_destinations_are_named_poses_in_file_order(tmp_path, cell) -> None:
+    """Geometry.destinations keeps the file order; each is a named pose; none by default."""
+    data = shipped('sorting_cell')
+    assert cell.destinations == tuple(entry['name'] for entry in data['destinations'])
+    for entry in data['destinations']:
+        pose = cell.named_poses[entry['name']]
+        assert (pose.y, pose.z, pose.beta) == pytest.approx(
+            (entry['y'] * 1e-3, entry['z'] * 1e-3, entry['beta']))
+    assert load_geometry('paper_example').destinations == ()
+    data['destinations'].reverse()
+    reordered = load_geometry(str(write(tmp_path, data)))
+    assert reordered.destinations == tuple(reversed(cell.destinations))
+    moved = dict(cell.named_poses, chute_left_2=Pose(0.45, 0.316, math.pi / 4))
+    assert dataclasses.replace(cell, named_poses=moved).destinations == cell.destinations
+    with pytest.raises(GeometryError, match='has no pose') as caught:
+        dataclasses.replace(cell, destinations=cell.destinations + ('chute_nowhere',))
+    assert caught.value.key == 'destinations[6].name'
+
+
+def test_b3_height_defaults_to_l1(paper, cell) -> None:
+    """Without b3_height B3 sits at l1 (the paper's model); given, it is used by the solvers."""
+    assert paper.b3_height == paper.l1
+    lowered = dataclasses.replace(paper, b3_height=paper.l1 - 0.01)
+    pose = Pose(-0.08459, 0.42872, 0.3045)               # Table 2's pose
+    down = Pose(pose.y, pose.z - 0.01, pose.beta)        # platform and B3 10 mm lower
+    assert solve_inverse_checked(lowered, down).y3 == pytest.approx(
+        solve_inverse_checked(paper, pose).y3, abs=1e-12)
+    assert solve_forward(lowered, solve_inverse(lowered, down)).as_array() == pytest.approx(
+        down.as_array(), abs=1e-12)
+    with pytest.raises(GeometryError, match='links.b3_height'):
+        dataclasses.replace(paper, b3_height=float('nan'))

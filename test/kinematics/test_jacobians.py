@@ -25,7 +25,7 @@ def constraints(geometry, twist_point, joint_point, n: int) -> np.ndarray:
     y1, y2, y3 = joint_point
     f1 = (y - y1) ** 2 - geometry.l3 ** 2
     f2 = (y + geometry.l3 - y2) ** 2 + (z - geometry.l1) ** 2 - geometry.l4 ** 2
-    z_c3 = geometry.l1 + n * math.sqrt(geometry.l5 ** 2 - (y - y3) ** 2)
+    z_c3 = geometry.b3_height + n * math.sqrt(geometry.l5 ** 2 - (y - y3) ** 2)
     z_f = z + geometry.l7 * math.sin(beta)
     f3 = ((2 * geometry.a - geometry.l7 * math.cos(beta)) ** 2 + (z_f - z_c3) ** 2
           - geometry.l6 ** 2)
@@ -73,15 +73,19 @@ def close(actual: np.ndarray, expected: np.ndarray) -> None:
 
 
 def test_jacobian_entries_match_finite_differences(geometry) -> None:
-    """Rows 1, 2 are the gradients of f1, f2; row 3 is (zc3 - l1) times the gradient of F3."""
+    """Rows 1, 2 are the gradients of f1, f2; row 3 is (zc3 - h3) times the gradient of F3.
+
+    h3 is the height of B3: l1 in paper_example and sorting_cell_as_printed, l0 = l1 - l6 in
+    sorting_cell, so the offset is covered.
+    """
     for joints, pose in sample_configurations(geometry):
         parallel, serial = jacobians(geometry, joints, pose)
         n = geometry.assembly_mode.n
-        z_c3 = geometry.l1 + n * math.sqrt(geometry.l5 ** 2 - (pose.y - joints.y3) ** 2)
+        z_c3 = geometry.b3_height + n * math.sqrt(geometry.l5 ** 2 - (pose.y - joints.y3) ** 2)
         assert constraints(geometry, pose.as_array(), joints.as_array(), n) == pytest.approx(
             np.zeros(3), abs=1e-12)
         d_pose, d_joints = numeric_gradients(geometry, joints, pose, n)
-        scale = np.array([1.0, 1.0, z_c3 - geometry.l1])[:, None]
+        scale = np.array([1.0, 1.0, z_c3 - geometry.b3_height])[:, None]
         close(parallel, d_pose * scale)
         close(serial, d_joints * scale)
         assert parallel[0, 1] == parallel[0, 2] == parallel[1, 2] == 0.0   # lower triangular

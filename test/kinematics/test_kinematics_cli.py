@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ppm_driver.kinematics import load_geometry, Pose, solve_inverse, WorkingMode
-from ppm_driver.kinematics.cli import main
+from ppm_driver.kinematics.cli import main, WORKSPACE_BETAS
 
 PICK_MM = ['--y', '-84.59', '--z', '428.72', '--beta', '0.3045']
 
@@ -76,14 +76,14 @@ def test_table_output(capsys) -> None:
 def test_batch_csv_rows_in_order(tmp_path, capsys, cell) -> None:
     """One JSON line per CSV row, in order; an unreachable row gives an error object."""
     batch = tmp_path / 'poses.csv'
-    batch.write_text('y,z,beta\n0,600,0\n\n100,500,0.7853981633974483\n0,2000,0\n',
+    batch.write_text('y,z,beta\n0,600,0\n\n100,316,0.7853981633974483\n0,2000,0\n',
                      encoding='utf-8')
     status, out, _ = run(capsys, 'ik', '--geometry', 'sorting_cell', '--units', 'mm',
                          '--batch', str(batch), '--json')
     assert status == 0
     lines = [json.loads(line) for line in out.strip().splitlines()]
     assert [line['input']['y'] for line in lines] == [0.0, 100.0, 0.0]
-    expected = solve_inverse(cell, Pose(0.1, 0.5, 0.7853981633974483))
+    expected = solve_inverse(cell, Pose(0.1, 0.316, 0.7853981633974483))
     assert lines[1]['solutions'][0]['joints']['y3'] == pytest.approx(expected.y3 * 1e3)
     assert 'Eq. (15)' in lines[2]['error'] and 'solutions' not in lines[2]
 
@@ -127,6 +127,10 @@ def test_bad_batch_files(tmp_path, capsys, content, message) -> None:
     (['ik', '--geometry', 'paper_example', '--units', 'inch', '--y', '0', '--z', '0.4',
       '--beta', '0'], 'invalid choice'),
     (['ik', '--geometry', 'paper_example', '--batch', '/no/such/file.csv'], 'cannot read'),
+    (['ik', '--geometry', 'sorting_cell', '--y', '1e17', '--z', '0.6', '--beta', '0'],
+     'far outside the workspace of geometry \'sorting_cell\': |y|, |z| must be at most 50.0553 m'),
+    (['fk', '--geometry', 'paper_example', '--y1', '0', '--y2=-1e9', '--y3', '0'],
+     'must be at most 30.2 m'),
     (['fly'], 'invalid choice'),
 ])
 def test_bad_arguments(capsys, argv, message) -> None:
@@ -141,6 +145,22 @@ def test_unreachable_single_pose(capsys) -> None:
                            '0.9', '--beta', '0')
     assert status == 1 and out == ''
     assert len(err.strip().splitlines()) == 1 and 'Eq. (15)' in err
+
+
+@pytest.mark.parametrize('geometry, pose, mode', [
+    ('sorting_cell_as_printed', ('0', '0.7', '-0.785398'), '(m=+1, n=-1, q=-1)'),
+    ('paper_example', ('0', '0', '0'), '(m=-1, n=-1, q=-1)'),
+])
+def test_pose_of_another_assembly_mode(capsys, geometry, pose, mode) -> None:
+    """Issue 8's repros: exit 1, the reason (with the mode the pose needs) on stderr."""
+    y, z, beta = pose
+    status, out, err = run(capsys, 'ik', '--geometry', geometry, '--y', y, '--z', z,
+                           '--beta', beta)
+    assert status == 1 and out == ''
+    assert 'not in the configured assembly mode' in err and f'needs assembly mode {mode}' in err
+    status, out, _ = run(capsys, 'ik', '--geometry', geometry, '--y', y, '--z', z,
+                         '--beta', beta, '--all')        # all 8 modes: still answered
+    assert status == 0 and 'yes' in out
 
 
 def test_geometry_by_path(tmp_path, capsys) -> None:
@@ -187,6 +207,25 @@ def test_workspace_png(tmp_path, capsys) -> None:
     assert len(usable) == 2 and all(0 < value < 100 for value in usable)
 
 
+def test_workspace_default_is_the_papers_task(tmp_path, capsys, cell) -> None:
+    """Without --beta the map shows -45, 0 and +45 deg, each with usable area and its chutes."""
+    out = tmp_path / 'task.png'
+    status, text, err = run(capsys, 'workspace', '--geometry', 'sorting_cell', '--out', str(out),
+                            '--resolution', '60')
+    assert status == 0, err
+    betas = [float(line.split()[2]) for line in text.splitlines() if line.startswith('beta')]
+    assert betas == pytest.approx([-np.pi / 4, 0.0, np.pi / 4], abs=1e-6)
+    usable = [float(line.split(': ')[1].split('%')[0]) for line in text.splitlines()
+              if line.startswith('beta')]
+    assert all(value > 0 for value in usable)
+    from ppm_driver.kinematics.workspace import workspace_slices
+    slices = workspace_slices(cell, WORKSPACE_BETAS, resolution=60)
+    assert [piece.usable_fraction > 0 for piece in slices] == [True, True, True]
+    on_slices = {name for name, pose in cell.named_poses.items()     # marked on the map
+                 if any(abs(pose.beta - beta) < 1e-9 for beta in WORKSPACE_BETAS)}
+    assert set(cell.destinations) | {'pick', 'home'} == on_slices
+
+
 def test_workspace_bad_beta(tmp_path, capsys) -> None:
     """A NaN tilt is refused before any file is written."""
     out = tmp_path / 'map.png'
@@ -196,25 +235,45 @@ def test_workspace_bad_beta(tmp_path, capsys) -> None:
 
 
 def test_sorting_check_json(capsys) -> None:
-    """sorting-check --json parses and reports what the equations give for Table 3."""
+    """sorting-check --json: one report per geometry, both sorting cells by default."""
     status, out, _ = run(capsys, 'sorting-check', '--json')
     assert status == 0
-    report = json.loads(out)
-    assert report['geometry'] == 'sorting_cell'
-    assert report['theta']['holds'] is True
-    assert 0.2 <= report['theta']['min_theta_margin_rad'] < 0.21     # Eq. (23): tight at 256
-    usable = {round(entry['beta_deg']): entry['usable'] for entry in report['tilts']}
+    reports = {report['geometry']: report
+               for report in (json.loads(line) for line in out.strip().splitlines())}
+    assert sorted(reports) == ['sorting_cell', 'sorting_cell_as_printed']
+    for report in reports.values():
+        assert report['theta']['holds'] is True
+        assert 0.2014 <= report['theta']['min_theta_margin_rad'] < 0.21  # Eq. (23): tight at 256
+        assert report['theta']['at_beta_deg'] == pytest.approx(4.95, abs=0.05)
+        assert report['named_task']['singularity_free'] is True
+    printed, offset = reports['sorting_cell_as_printed'], reports['sorting_cell']
+    usable = {round(entry['beta_deg']): entry['usable'] for entry in printed['tilts']}
     assert usable == {0: True, 45: True, -45: False}
-    assert report['paper_task_singularity_free'] is False
-    assert report['c3_budget']['fits'] is False
-    assert report['named_task']['singularity_free'] is True
-    low, high = report['usable_tilt_range_deg']
+    assert printed['paper_task_singularity_free'] is False
+    assert printed['c3_budget']['fits'] is False
+    low, high = printed['usable_tilt_range_deg']
     assert low < -25 and high > 45
-    cell = load_geometry('sorting_cell')
-    assert low <= np.degrees(cell.named_poses['chute_right'].beta)
+    assert low <= np.degrees(load_geometry('sorting_cell_as_printed').named_poses[
+        'chute_right'].beta)
+    # B3 at l0 = 10 mm: the paper's task fits, in the paper's modes, both chutes at 45 deg.
+    assert offset['links_mm']['b3_height'] == 10.0
+    usable = {round(entry['beta_deg']): entry['usable'] for entry in offset['tilts']}
+    assert usable == {0: True, 45: True, -45: True}
+    assert offset['paper_task_singularity_free'] is True and offset['c3_budget']['fits'] is True
+    low, high = offset['usable_tilt_range_deg']
+    assert low < -45 and high > 45
+    assert [entry['name'] for entry in offset['named_task']['destinations']] == list(
+        load_geometry('sorting_cell').destinations)
+    assert all(entry['usable'] for entry in offset['named_task']['destinations'])
 
 
 def test_sorting_check_text(capsys) -> None:
-    """The text form names the verdict."""
-    status, out, _ = run(capsys, 'sorting-check', '--geometry', 'sorting_cell')
-    assert status == 0 and 'Verdict:' in out and 'NOT singularity-free' in out
+    """The text form names each geometry and its verdict."""
+    status, out, _ = run(capsys, 'sorting-check')
+    assert status == 0 and out.count('Verdict:') == 2
+    printed = out[out.index("'sorting_cell_as_printed'"):]
+    assert 'NOT singularity-free' in printed and 'NOT usable: needs zc3 - z' in printed
+    offset = out[:out.index("'sorting_cell_as_printed'")]
+    assert "'sorting_cell'" in offset and 'NOT' not in offset
+    status, out, _ = run(capsys, 'sorting-check', '--geometry', 'paper_example')
+    assert status == 0 and out.count('Verdict:') == 1 and "'paper_example'" in out

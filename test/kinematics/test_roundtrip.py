@@ -1,9 +1,10 @@
-"""FK(IK(p)) == p and IK(FK(q)) == q in every mode, property-based, both geometries.
+"""FK(IK(p)) == p and IK(FK(q)) == q in every mode, property-based, every shipped geometry.
 
 The expected partner mode is computed here from the documented geometric meaning of each
 sign (AssemblyMode, WorkingMode), so these tests also pin the branch conventions. Samples are
 kept off the singularities on purpose (every margin above 1 mm or 1 mrad), where the closed
-forms lose accuracy like any root near a double root.
+forms lose accuracy like any root near a double root. sorting_cell has B3 below B1 and B2
+(b3_height = l0), the other two have it at l1.
 """
 
 import math
@@ -15,7 +16,8 @@ from ppm_driver.kinematics import (AssemblyMode, identify_modes, Joints, Kinemat
                                    load_geometry, Pose, singularity_margins, solve_forward,
                                    solve_inverse, WorkingMode)
 
-GEOMETRIES = {name: load_geometry(name) for name in ('paper_example', 'sorting_cell')}
+GEOMETRIES = {name: load_geometry(name)
+              for name in ('paper_example', 'sorting_cell', 'sorting_cell_as_printed')}
 TOLERANCE = 1e-9           # m and rad
 MIN_MARGIN = 1e-3          # m (and rad for parallel_theta), away from every singularity
 SETTINGS = settings(max_examples=40, deadline=None,
@@ -41,7 +43,7 @@ def expected_assembly_mode(geometry, pose: Pose, z_c3: float, x_f: float,
     """Assembly mode from its documented meaning: m, n by heights; q by F above line E-C3."""
     # Line E = (a, z) to C3 = (-a, zc3) in the x-z plane, evaluated at x_f.
     z_line = pose.z + (z_c3 - pose.z) * (geometry.a - x_f) / (2 * geometry.a)
-    return AssemblyMode(sign(pose.z - geometry.l1), sign(z_c3 - geometry.l1),
+    return AssemblyMode(sign(pose.z - geometry.l1), sign(z_c3 - geometry.b3_height),
                         -1 if z_f > z_line else 1)
 
 
@@ -98,7 +100,7 @@ def test_inverse_of_forward_is_identity(name, mode, y1, reach2, reach3) -> None:
     except KinematicsError:
         assume(False)
     assume(clear_of_singularities(geometry, joints, pose))
-    z_c3 = geometry.l1 + mode.n * math.sqrt(geometry.l5 ** 2 - (y - joints.y3) ** 2)
+    z_c3 = geometry.b3_height + mode.n * math.sqrt(geometry.l5 ** 2 - (y - joints.y3) ** 2)
     z_f = pose.z + geometry.l7 * math.sin(pose.beta)
     working = WorkingMode(sign(joints.y2 - y - geometry.l3), sign(z_c3 - z_f),
                           sign(joints.y3 - y))
