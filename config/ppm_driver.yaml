@@ -30,13 +30,6 @@
       feedback_hz: 20.0        # move_to feedback
       stream_hz: 500.0         # setpoints to the drives: the SYNC rate (servo cycle_time)
 
-    # Trajectory limits of the sliders y1, y2, y3. bringup refuses values above the drives'
-    # max_velocity / max_acceleration in the servo config (0.5 m/s, 5 m/s^2 there); these
-    # keep 10 % in hand for the drives' tracking.
-    limits:
-      max_velocity: [0.45, 0.45, 0.45]           # m/s
-      max_acceleration: [4.5, 4.5, 4.5]          # m/s^2
-      max_jerk: [100.0, 100.0, 100.0]            # m/s^3
     speed_scaling: 1.0         # default velocity scaling of move_to goals that give 0
     tolerances:                # joint_trajectory_controller's meaning, per slider
       path: [0.005, 0.005, 0.005]      # m, |actual - commanded| in motion (0: off)

@@ -28,14 +28,14 @@ axes:
     node_id: 1
     counts_per_metre: 1000000     # encoder counts per metre of slider travel (1 um)
     direction: 1                  # +1: counts grow towards +y
-    lower_limit: -0.8             # m, software limits (also written to 0x607D)
-    upper_limit: 0.8
+    lower_limit: -1.45            # m, software limits (also written to 0x607D), 50 mm inside
+    upper_limit: 1.45             # the +-1.5 m strokes of the sorting_cell geometry
     homing_offset: 0.0            # m, axis position at the homing switch (0x607C)
     homing_method: 17             # CiA 402: negative limit switch
     homing_speed: 0.01            # m/s
     homing_acceleration: 0.1      # m/s^2
-    max_velocity: 0.5             # m/s (0x607F)
-    max_acceleration: 5.0         # m/s^2 (0x60C5)
+    max_velocity: 2.5             # m/s (0x607F): the ceiling of config/motion.yaml (2.0)
+    max_acceleration: 6.0         # m/s^2 (0x60C5): the ceiling of config/motion.yaml (5.0)
     quick_stop_deceleration: 10.0 # m/s^2 (0x6085)
     following_error_limit: 0.005  # m (0x6065 and the driver's own check)
     following_error_timeout: 0.01 # s (0x6066)
@@ -43,14 +43,14 @@ axes:
     node_id: 2
     counts_per_metre: 1000000
     direction: 1
-    lower_limit: -0.8
-    upper_limit: 0.8
+    lower_limit: -1.45
+    upper_limit: 1.45
     homing_offset: 0.0
     homing_method: 17
     homing_speed: 0.01
     homing_acceleration: 0.1
-    max_velocity: 0.5
-    max_acceleration: 5.0
+    max_velocity: 2.5
+    max_acceleration: 6.0
     quick_stop_deceleration: 10.0
     following_error_limit: 0.005
     following_error_timeout: 0.01
@@ -58,14 +58,14 @@ axes:
     node_id: 3
     counts_per_metre: 1000000
     direction: 1
-    lower_limit: -0.8
-    upper_limit: 0.8
+    lower_limit: -1.45
+    upper_limit: 1.45
     homing_offset: 0.0
     homing_method: 17
     homing_speed: 0.01
     homing_acceleration: 0.1
-    max_velocity: 0.5
-    max_acceleration: 5.0
+    max_velocity: 2.5
+    max_acceleration: 6.0
     quick_stop_deceleration: 10.0
     following_error_limit: 0.005
     following_error_timeout: 0.01

@@ -28,12 +28,12 @@ axes:
     node_id: 1
     counts_per_metre: 1000000
     direction: 1
-    lower_limit: -0.8
-    upper_limit: 0.8
+    lower_limit: -1.45
+    upper_limit: 1.45
     homing_offset: 0.0
     homing_method: 35          # current position: instant in the fake
-    max_velocity: 0.5
-    max_acceleration: 5.0
+    max_velocity: 2.5
+    max_acceleration: 6.0
     quick_stop_deceleration: 10.0
     following_error_limit: 0.02   # wider than the cell: the fakes share a loaded CPU
     following_error_timeout: 0.05
@@ -41,12 +41,12 @@ axes:
     node_id: 2
     counts_per_metre: 1000000
     direction: -1              # one reversed axis, so the sign handling is exercised
-    lower_limit: -0.8
-    upper_limit: 0.8
+    lower_limit: -1.45
+    upper_limit: 1.45
     homing_offset: 0.0
     homing_method: 35
-    max_velocity: 0.5
-    max_acceleration: 5.0
+    max_velocity: 2.5
+    max_acceleration: 6.0
     quick_stop_deceleration: 10.0
     following_error_limit: 0.02   # wider than the cell: the fakes share a loaded CPU
     following_error_timeout: 0.05
@@ -54,12 +54,12 @@ axes:
     node_id: 3
     counts_per_metre: 1000000
     direction: 1
-    lower_limit: -0.8
-    upper_limit: 0.8
+    lower_limit: -1.45
+    upper_limit: 1.45
     homing_offset: 0.0
     homing_method: 35
-    max_velocity: 0.5
-    max_acceleration: 5.0
+    max_velocity: 2.5
+    max_acceleration: 6.0
     quick_stop_deceleration: 10.0
     following_error_limit: 0.02   # wider than the cell: the fakes share a loaded CPU
     following_error_timeout: 0.05

@@ -17,21 +17,23 @@ from ppm_driver.motion.config import (
     Limits, load_motion_config, MotionConfig, SingularityPolicy, Tolerances)
 from ppm_driver.motion.errors import (
     AxisFaultError, GoalToleranceError, GuardTripError, InvalidTargetError, MotionConfigError,
-    MotionError, PlanRejectedError, RuckigError)
+    MotionError, PlanRejectedError, RuckigError, SetpointRefusedError)
 from ppm_driver.motion.generator import JerkLimitedGenerator, MotionState
-from ppm_driver.motion.guards import GuardReport, Violation, ViolationKind
+from ppm_driver.motion.guards import GuardReport, PositionLimits, Violation, ViolationKind
 from ppm_driver.motion.planner import Plan, Planner, Segment, Waypoint
 from ppm_driver.motion.spaces import MotionSpace
-from ppm_driver.motion.streamer import (
-    Feedback, MotionResult, ResultCode, run_until_idle, StreamerRunner, StreamerState,
-    TrajectoryStreamer)
+from ppm_driver.motion.results import (
+    Feedback, MotionResult, ResultCode, StreamerState, StreamerStats)
+from ppm_driver.motion.runner import run_until_idle, StreamerRunner
+from ppm_driver.motion.streamer import TrajectoryStreamer
 
 __all__ = [
     'AxisFaultError', 'AxisInterface', 'Clock', 'Feedback', 'GoalToleranceError',
     'GuardReport', 'GuardTripError', 'InvalidTargetError', 'JerkLimitedGenerator', 'Limits',
     'load_motion_config', 'MonotonicClock', 'MotionConfig', 'MotionConfigError', 'MotionError',
     'MotionResult', 'MotionSpace', 'MotionState', 'Plan', 'Planner', 'PlanRejectedError',
-    'ResultCode', 'RuckigError', 'run_until_idle', 'Segment', 'SimulatedAxes',
-    'SimulatedClock', 'SingularityPolicy', 'StreamerRunner', 'StreamerState', 'Tolerances',
-    'TrajectoryStreamer', 'Violation', 'ViolationKind', 'Waypoint',
+    'PositionLimits', 'ResultCode', 'RuckigError', 'run_until_idle', 'Segment',
+    'SetpointRefusedError', 'SimulatedAxes', 'SimulatedClock', 'SingularityPolicy',
+    'StreamerRunner', 'StreamerState', 'StreamerStats', 'Tolerances', 'TrajectoryStreamer',
+    'Violation', 'ViolationKind', 'Waypoint',
 ]

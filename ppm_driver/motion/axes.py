@@ -7,7 +7,7 @@ not import the servo layer.
 import math
 from typing import Callable, List, Optional, Protocol, Sequence, Tuple, runtime_checkable
 
-from ppm_driver.motion.errors import AxisFaultError, InvalidTargetError
+from ppm_driver.motion.errors import AxisFaultError, InvalidTargetError, SetpointRefusedError
 
 Vector3 = Tuple[float, float, float]
 
@@ -21,7 +21,11 @@ class AxisInterface(Protocol):
         ...
 
     def send_setpoints(self, positions: Sequence[float]) -> None:
-        """Send one cyclic position setpoint per slider [m]; raise on a drive fault."""
+        """Send one cyclic position setpoint per slider [m]; raise on a drive fault.
+
+        Raise :class:`~ppm_driver.motion.errors.SetpointRefusedError` when the drives refuse
+        the setpoint without a fault (it is not applied); any other exception is a fault.
+        """
         ...
 
 
@@ -32,7 +36,8 @@ class SimulatedAxes:
     :param lag_cycles: the actual position is the setpoint sent this many cycles ago
         (0 = the latest setpoint, an ideal cyclic synchronous position drive).
     :param limits: optional ((lower, upper), ...) per slider [m]; a setpoint outside raises
-        :class:`AxisFaultError` and is not applied, like the servo layer's ``LimitError``.
+        :class:`SetpointRefusedError` and is not applied, as the servo layer's ``LimitError``
+        does (which the node translates into SetpointRefusedError).
     :param record: keep every setpoint in :attr:`history`.
     """
 
@@ -65,15 +70,20 @@ class SimulatedAxes:
         return tuple(p + o for p, o in zip(self._setpoints[index], self.offset))
 
     def send_setpoints(self, positions: Sequence[float]) -> None:
-        """Apply one setpoint [m]; raises :class:`AxisFaultError` on an injected fault."""
+        """Apply one setpoint [m].
+
+        Raises :class:`AxisFaultError` on an injected fault and
+        :class:`SetpointRefusedError` outside the limits.
+        """
         if self._fault is not None and self.sent >= self._fault[0]:
             raise self._fault[1]()
         values = _vector3(positions, 'setpoint')
         if self._limits is not None:
             for index, (value, (lower, upper)) in enumerate(zip(values, self._limits)):
                 if not lower <= value <= upper:
-                    raise AxisFaultError(f'setpoint of axis {index + 1} {value:.6f} m outside '
-                                         f'[{lower:.6f}, {upper:.6f}] m (not sent)')
+                    raise SetpointRefusedError(f'setpoint of axis {index + 1} {value:.6f} m '
+                                               f'outside [{lower:.6f}, {upper:.6f}] m (not '
+                                               'applied)')
         if self._record:
             self._setpoints.append(values)
         else:

@@ -10,8 +10,10 @@ Examples::
 
 A pose is ``Y,Z,BETA`` (lengths in ``--units``, beta in radians) or a named pose of the
 geometry; joints are ``Y1,Y2,Y3``. ``--to-pose``/``--to-joints`` may be repeated: the targets
-are chained in the order given. A rejected plan is an answer (exit 0, ``"ok": false``); bad
-input exits 2 and an error in planning exits 1, each with a message on stderr.
+are chained in the order given. A pose must be one of the configured modes (the configured
+assembly mode must give it back from its joints, solve_inverse_checked). A rejected plan is an
+answer (exit 0, ``"ok": false``); bad input (including such a pose) exits 2 and an error in
+planning exits 1, each with a message on stderr.
 """
 
 import argparse
@@ -21,7 +23,7 @@ import sys
 from typing import Dict, List, Optional, Sequence
 
 from ppm_driver.kinematics import (
-    Geometry, Joints, KinematicsError, load_geometry, MARGIN_FIELDS, Pose, solve_inverse)
+    Geometry, Joints, KinematicsError, load_geometry, MARGIN_FIELDS, Pose, solve_inverse_checked)
 from ppm_driver.motion.config import load_motion_config
 from ppm_driver.motion.errors import InvalidTargetError, MotionError
 from ppm_driver.motion.planner import Plan, Planner
@@ -115,7 +117,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         waypoints: List[Target] = [
             _parse_pose(geometry, text, scale, '--to-pose') if kind == 'pose'
             else _parse_joints(text, scale, '--to-joints') for kind, text in targets]
-        start_joints = solve_inverse(geometry, start) if isinstance(start, Pose) else start
+        start_joints = (solve_inverse_checked(geometry, start) if isinstance(start, Pose)
+                        else start)
         plan = Planner(geometry, motion).plan(start_joints, waypoints, args.space,
                                               args.speed_scaling)
     except (ValueError, KinematicsError, InvalidTargetError) as error:

@@ -7,6 +7,9 @@ angles (the beta task limits) are always radians.
 Speed scaling ``s`` in (0, 1] is time scaling, as in joint_trajectory_controller: the trajectory
 runs ``1/s`` times slower, so velocity limits scale by ``s``, accelerations by ``s**2`` and jerk
 by ``s**3`` (:meth:`Limits.time_scaled`).
+
+What a goal may ask is bounded: a speed scaling of at least ``min_speed_scaling`` and a plan of
+at most ``max_plan_duration`` seconds (the planner refuses longer ones before sampling them).
 """
 
 import dataclasses
@@ -23,6 +26,9 @@ Vector3 = Tuple[float, float, float]
 
 DEFAULT_CONTROL_RATE_HZ = 250.0
 MAX_CONTROL_RATE_HZ = 4000.0
+DEFAULT_MIN_SPEED_SCALING = 0.05
+DEFAULT_MAX_PLAN_DURATION = 60.0      # s
+MAX_PLAN_DURATION_LIMIT = 3600.0      # s, largest max_plan_duration a config may set
 LENGTH_UNITS = {'m': 1.0, 'mm': 1e-3}
 
 
@@ -78,7 +84,11 @@ class SingularityPolicy:
 
 @dataclasses.dataclass(frozen=True)
 class MotionConfig:
-    """All settings of the planner and the streamer (SI units)."""
+    """All settings of the planner and the streamer (SI units).
+
+    ``speed_scaling`` is the default of goals that give none; ``min_speed_scaling`` the
+    smallest a goal may ask; ``max_plan_duration`` [s] the longest plan the planner accepts.
+    """
 
     control_rate: float
     joint_limits: Limits
@@ -88,6 +98,8 @@ class MotionConfig:
     singularity: SingularityPolicy
     max_platform_speed_factor: float
     source: str = '<defaults>'
+    min_speed_scaling: float = DEFAULT_MIN_SPEED_SCALING
+    max_plan_duration: float = DEFAULT_MAX_PLAN_DURATION
 
     @property
     def cycle_time(self) -> float:
@@ -108,7 +120,8 @@ class MotionConfig:
         if not isinstance(data, Mapping):
             raise MotionConfigError(f'{source}: top level must be a mapping')
         known = {'length_unit', 'control_rate', 'joint_limits', 'task_limits', 'speed_scaling',
-                 'tolerances', 'singularity', 'guards'}
+                 'min_speed_scaling', 'max_plan_duration', 'tolerances', 'singularity',
+                 'guards'}
         unknown = sorted(set(data) - known)
         if unknown:
             raise MotionConfigError(f'{source}: unknown key(s) {unknown}')
@@ -123,8 +136,16 @@ class MotionConfig:
                         'joint_limits', source)
         task = _limits(_section(data, 'task_limits', source), (unit, unit, 1.0),
                        'task_limits', source)
+        minimum = _number(data.get('min_speed_scaling', DEFAULT_MIN_SPEED_SCALING),
+                          'min_speed_scaling', source)
+        check_speed_scaling(minimum, f'{source}: min_speed_scaling', MotionConfigError)
         scaling = _number(data.get('speed_scaling', 1.0), 'speed_scaling', source)
-        check_speed_scaling(scaling, f'{source}: speed_scaling', MotionConfigError)
+        check_speed_scaling(scaling, f'{source}: speed_scaling', MotionConfigError, minimum)
+        longest = _number(data.get('max_plan_duration', DEFAULT_MAX_PLAN_DURATION),
+                          'max_plan_duration', source)
+        if not 0.0 < longest <= MAX_PLAN_DURATION_LIMIT:
+            raise MotionConfigError(f'{source}: max_plan_duration must be in (0, '
+                                    f'{MAX_PLAN_DURATION_LIMIT:g}] s, got {longest}')
         tol = _section(data, 'tolerances', source, required=False)
         tolerances = Tolerances(
             path=_vector(tol.get('path', (0.0, 0.0, 0.0)), 'tolerances.path', source, unit,
@@ -148,7 +169,8 @@ class MotionConfig:
         return cls(control_rate=rate, joint_limits=joint, task_limits=task,
                    speed_scaling=scaling, tolerances=tolerances,
                    singularity=SingularityPolicy(slow, safety),
-                   max_platform_speed_factor=factor, source=source)
+                   max_platform_speed_factor=factor, source=source,
+                   min_speed_scaling=minimum, max_plan_duration=longest)
 
 
 def load_motion_config(name_or_path: str = 'motion') -> MotionConfig:
@@ -165,11 +187,14 @@ def load_motion_config(name_or_path: str = 'motion') -> MotionConfig:
 
 
 def check_speed_scaling(value: float, what: str = 'speed_scaling',
-                        error: type = InvalidTargetError) -> float:
-    """Return ``value`` if it is a finite number in (0, 1], else raise ``error``."""
+                        error: type = InvalidTargetError, minimum: float = 0.0) -> float:
+    """Return ``value`` if it is a finite number in (0, 1] and >= ``minimum``, else raise."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) \
             or not math.isfinite(value) or not 0.0 < value <= 1.0:
         raise error(f'{what} must be in (0, 1], got {value!r}')
+    if value < minimum:
+        raise error(f'{what} {value!r} is below min_speed_scaling {minimum:g} of the motion '
+                    'config (a goal that slow would plan and run for too long)')
     return float(value)
 
 

@@ -9,10 +9,15 @@
      +-- GuardTripError              a guard tripped during motion; the axes were brought to rest
      +-- RuckigError                 Ruckig returned a negative result; carries its name
      +-- GoalToleranceError          the goal was not reached within the goal time tolerance
+     +-- SetpointRefusedError        the drives refused a setpoint (raised by an AxisInterface)
+     +-- AxisFaultError              a simulated drive fault (SimulatedAxes)
 
 Faults raised by the :class:`~ppm_driver.motion.axes.AxisInterface` (for the real drives the
-servo layer's ``DriveFaultError``, ``LimitError``, ``BusError``) are not wrapped: the streamer
-records them in its result and re-raises them unchanged.
+servo layer's ``DriveFaultError``, ``BusError``) are not wrapped: the streamer records them in
+its result and re-raises them unchanged. A refused setpoint is different: the adapter between
+the layers (the ROS node) translates the servo layer's ``LimitError`` into
+:class:`SetpointRefusedError`, and the streamer stops jerk-limited and ends the goal with
+``ResultCode.SETPOINT_REFUSED``.
 """
 
 from typing import Optional, Sequence
@@ -78,6 +83,15 @@ class RuckigError(MotionError):
 
 class GoalToleranceError(MotionError):
     """The final setpoint was sent but the axes did not settle within the goal tolerances."""
+
+
+class SetpointRefusedError(MotionError):
+    """The drives refused a setpoint (e.g. outside their software limits); it was not applied.
+
+    An :meth:`AxisInterface.send_setpoints` raises it; the streamer then stops jerk-limited
+    from the last accepted setpoint and ends the goal as ``SETPOINT_REFUSED`` (its message
+    starts with "setpoint refused").
+    """
 
 
 class AxisFaultError(MotionError):

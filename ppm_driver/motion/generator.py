@@ -192,6 +192,24 @@ class JerkLimitedGenerator:
                               'result not listed in ruckig.Result') from None
 
 
+def cycle_count(trajectory: ruckig.Trajectory, cycle_time: float) -> int:
+    """Return the number of control cycles (setpoints) of a trajectory, at least 1."""
+    return max(1, int(round(trajectory.duration / cycle_time)))
+
+
+def sample_positions(trajectory: ruckig.Trajectory, cycle_time: float, first: int,
+                     last: int) -> Tuple[np.ndarray, np.ndarray]:
+    """Return ``(times, positions)`` of cycles ``first`` .. ``last`` (inclusive, 1 = first).
+
+    Times are ``k * cycle_time`` clamped to the duration, as :func:`sample` gives them.
+    """
+    duration = trajectory.duration
+    times = np.minimum(np.arange(first, last + 1) * cycle_time, duration)
+    at_time = trajectory.at_time
+    positions = np.array([at_time(t)[0] for t in times.tolist()], dtype=float)
+    return times, positions.reshape(-1, trajectory.degrees_of_freedom)
+
+
 def sample(trajectory: ruckig.Trajectory, cycle_time: float,
            include_start: bool = False) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Sample a trajectory once per cycle, as the streamer's ``update`` calls will see it.

@@ -5,7 +5,8 @@ each sample is checked for, in this order of kinds:
 
 * ``WORKSPACE``: the configured working mode's inverse kinematics (Cartesian motion) or the
   configured assembly mode's forward kinematics (joint motion) has no real solution;
-* ``JOINT_POSITION``: a slider outside the geometry's ``joint_limits``;
+* ``JOINT_POSITION``: a slider outside its position limits (:class:`PositionLimits`: the
+  geometry's ``joint_limits`` intersected with the drives' software limits, if known);
 * ``JOINT_VELOCITY`` / ``JOINT_ACCELERATION`` / ``JOINT_JERK``: first, second and third
   differences of consecutive setpoints over the cycle time beyond the drive limits;
 * ``SINGULARITY``: a singularity margin below its reject threshold (serial legs, parallel
@@ -18,6 +19,10 @@ each sample is checked for, in this order of kinds:
 
 Samples between the warn and the reject thresholds are not violations; the planner slows the
 segment down there (or rejects it with ``SINGULARITY_WARN`` if configured so).
+
+:func:`check_trajectory` samples and checks a Ruckig trajectory ``CHUNK_CYCLES`` cycles at a
+time, carrying what the checks need across the chunks, so the memory of planning stays bounded
+whatever the duration.
 """
 
 import dataclasses
@@ -28,16 +33,24 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from ppm_driver.kinematics import (
-    classify, Geometry, identify_modes, Joints, KinematicsError, Pose, singularity_margins,
-    singularity_margins_batch, SingularityMargins, solve_forward, solve_forward_batch,
-    solve_inverse, solve_inverse_batch)
+    classify, Geometry, identify_modes, Joints, KinematicsError, MODE_ROUND_TRIP_TOLERANCE, Pose,
+    singularity_margins, singularity_margins_batch, SingularityMargins, solve_forward,
+    solve_forward_batch, solve_inverse, solve_inverse_batch)
 from ppm_driver.motion.config import MotionConfig
+from ppm_driver.motion.errors import MotionConfigError
+from ppm_driver.motion.generator import cycle_count, sample_positions
 from ppm_driver.motion.spaces import MotionSpace
 
-ROUND_TRIP_TOLERANCE = 1e-6   # m or rad: a kinematics round trip must come back this close
+#: [m] a kinematics round trip must come back this close (the displacement of F for a pose,
+#: slider positions for joints): solve_inverse_checked's tolerance, one encoder count.
+ROUND_TRIP_TOLERANCE = MODE_ROUND_TRIP_TOLERANCE
 LIMIT_TOLERANCE = 1e-6        # relative slack on drive limits (sampling and rounding)
 POSITION_TOLERANCE = 1e-9     # m of slack on the joint position limits
+CHUNK_CYCLES = 2048           # samples checked at a time by check_trajectory
 MARGIN_FIELDS = tuple(field.name for field in dataclasses.fields(SingularityMargins))
+JOINT_NAMES = ('y1', 'y2', 'y3')
+STROKE = 'stroke of the geometry'
+SOFTWARE_LIMIT = "drives' software limit"
 
 
 class ViolationKind(enum.Enum):
@@ -58,6 +71,72 @@ class ViolationKind(enum.Enum):
 #: Violations that slowing down (time scaling) can remove.
 RATE_KINDS = frozenset({ViolationKind.JOINT_VELOCITY, ViolationKind.JOINT_ACCELERATION,
                         ViolationKind.JOINT_JERK})
+
+
+@dataclasses.dataclass(frozen=True)
+class PositionLimits:
+    """Per-slider position limits [m] and where each bound comes from.
+
+    ``lower``/``upper`` are arrays (3,); ``sources`` names each bound (lower, upper) per
+    slider: ``STROKE`` (the geometry's joint_limits) or ``SOFTWARE_LIMIT`` (the drives').
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    sources: Tuple[Tuple[str, str], ...]
+
+    @classmethod
+    def of(cls, geometry: Geometry, software_limits: Optional[Sequence[Sequence[float]]] = None,
+           ) -> 'PositionLimits':
+        """Intersect the geometry's strokes with optional (lower, upper) software limits [m].
+
+        Raises :class:`MotionConfigError` for malformed software limits or an empty
+        intersection.
+        """
+        strokes = [tuple(map(float, pair)) for pair in geometry.joint_limits]
+        if software_limits is None:
+            return cls(np.array([lo for lo, _ in strokes]), np.array([hi for _, hi in strokes]),
+                       ((STROKE, STROKE),) * 3)
+        try:
+            pairs = [tuple(float(value) for value in pair) for pair in software_limits]
+        except (TypeError, ValueError):
+            pairs = []
+        if len(pairs) != 3 or any(len(pair) != 2 for pair in pairs):
+            raise MotionConfigError(f'position_limits must be 3 (lower, upper) pairs [m], got '
+                                    f'{software_limits!r}')
+        lower, upper, sources = [], [], []
+        for name, (stroke_low, stroke_high), (low, high) in zip(JOINT_NAMES, strokes, pairs):
+            if not (math.isfinite(low) and math.isfinite(high) and low < high):
+                raise MotionConfigError(f'position_limits[{name}] must be finite with lower < '
+                                        f'upper, got ({low}, {high})')
+            lower.append(max(low, stroke_low))
+            upper.append(min(high, stroke_high))
+            sources.append((SOFTWARE_LIMIT if low > stroke_low else STROKE,
+                            SOFTWARE_LIMIT if high < stroke_high else STROKE))
+            if not lower[-1] < upper[-1]:
+                raise MotionConfigError(
+                    f'position_limits[{name}] ({low}, {high}) m do not overlap the stroke '
+                    f'({stroke_low}, {stroke_high}) m of geometry {geometry.name!r}')
+        return cls(np.array(lower), np.array(upper), tuple(sources))
+
+    def outside(self, joints: np.ndarray) -> np.ndarray:
+        """Return the mask (N, 3) of slider positions outside the limits (NaN: not outside)."""
+        with np.errstate(invalid='ignore'):
+            return (joints < self.lower - POSITION_TOLERANCE) \
+                | (joints > self.upper + POSITION_TOLERANCE)
+
+    def describe(self, joints: np.ndarray) -> str:
+        """Name every slider of ``joints`` (3,) outside, its value and the limit it passes."""
+        parts = []
+        for index, name in enumerate(JOINT_NAMES):
+            value = joints[index]
+            if value < self.lower[index] - POSITION_TOLERANCE:
+                parts.append(f'{name} = {value:.6f} m is below its lower limit '
+                             f'{self.lower[index]:.6f} m ({self.sources[index][0]})')
+            elif value > self.upper[index] + POSITION_TOLERANCE:
+                parts.append(f'{name} = {value:.6f} m is above its upper limit '
+                             f'{self.upper[index]:.6f} m ({self.sources[index][1]})')
+        return ', '.join(parts)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -137,6 +216,23 @@ class GuardReport:
         return GuardReport(tuple(sorted(first.values(), key=lambda v: v.time)), margins, ratios,
                            min(warn) if warn else None, sum(r.duration for r in reports))
 
+    @staticmethod
+    def concatenate(chunks: Sequence['GuardReport']) -> 'GuardReport':
+        """Combine the reports of consecutive chunks of one segment (segment times).
+
+        As for one report, the peak ratios cover the samples before the first violation that
+        slowing down cannot remove: chunks after the one holding it do not count.
+        """
+        counted = []
+        for chunk in chunks:
+            counted.append(chunk)
+            if any(v.kind not in RATE_KINDS for v in chunk.violations):
+                break
+        merged = GuardReport.merge(list(chunks))
+        ratios = GuardReport.merge(counted).peak_ratios
+        return dataclasses.replace(merged, peak_ratios=ratios,
+                                   duration=chunks[-1].duration if chunks else 0.0)
+
 
 @dataclasses.dataclass
 class SampledPath:
@@ -165,8 +261,12 @@ def threshold_values(level: Any) -> Dict[str, float]:
 
 
 def sample_path(geometry: Geometry, space: MotionSpace, times: np.ndarray,
-                positions: np.ndarray) -> SampledPath:
-    """Complete samples of ``space`` with the other space and the singularity margins."""
+                positions: np.ndarray, beta_before: Optional[float] = None) -> SampledPath:
+    """Complete samples of ``space`` with the other space and the singularity margins.
+
+    ``beta_before`` [rad], the tilt of the sample before these (previous chunk), keeps the
+    unwrapped beta continuous across chunks.
+    """
     positions = np.asarray(positions, dtype=float)
     if space is MotionSpace.JOINT:
         joints = positions
@@ -180,7 +280,10 @@ def sample_path(geometry: Geometry, space: MotionSpace, times: np.ndarray,
         & np.all(np.isfinite(poses), axis=1)
     derived = poses if space is MotionSpace.JOINT else joints
     derived[~valid] = np.nan
-    poses[:, 2] = _unwrap(poses[:, 2])
+    if beta_before is None or not np.isfinite(beta_before):
+        poses[:, 2] = _unwrap(poses[:, 2])
+    else:
+        poses[:, 2] = _unwrap(np.concatenate([[beta_before], poses[:, 2]]))[1:]
     margins = {name: np.full(len(times), np.nan) for name in MARGIN_FIELDS}
     if np.any(valid):
         computed = singularity_margins_batch(geometry, joints[valid], poses[valid])
@@ -191,11 +294,13 @@ def sample_path(geometry: Geometry, space: MotionSpace, times: np.ndarray,
 
 def check_path(geometry: Geometry, config: MotionConfig, space: MotionSpace,
                path: SampledPath, history: np.ndarray, allow_warn_band: bool = True,
-               ) -> GuardReport:
+               limits: Optional[PositionLimits] = None,
+               pose_before: Optional[np.ndarray] = None) -> GuardReport:
     """Check every sample of ``path``; ``history`` holds >= 3 previous joint setpoints [m].
 
     Finite differences start from ``history`` so that the junction with what was already
-    sent is checked too.
+    sent is checked too; ``pose_before`` (the pose of the sample before, from a previous
+    chunk) does the same for the platform velocity. ``limits`` default to the strokes.
     """
     dt = config.cycle_time
     found: List[Violation] = []
@@ -207,21 +312,17 @@ def check_path(geometry: Geometry, config: MotionConfig, space: MotionSpace,
 
     first(ViolationKind.WORKSPACE, ~path.valid,
           lambda i: _workspace_detail(geometry, space, path, i))
-    lower = np.array([limit[0] for limit in geometry.joint_limits])
-    upper = np.array([limit[1] for limit in geometry.joint_limits])
-    with np.errstate(invalid='ignore'):
-        outside = (path.joints < lower - POSITION_TOLERANCE) \
-            | (path.joints > upper + POSITION_TOLERANCE)
-    first(ViolationKind.JOINT_POSITION, np.any(outside, axis=1),
-          lambda i: _limit_detail(path.joints[i], lower, upper))
+    limits = limits or PositionLimits.of(geometry)
+    first(ViolationKind.JOINT_POSITION, np.any(limits.outside(path.joints), axis=1),
+          lambda i: limits.describe(path.joints[i]))
 
     derivatives = joint_differences(history, path.joints, dt)
-    limits = config.joint_limits
+    rates = config.joint_limits
     ratio_arrays: Dict[str, np.ndarray] = {}
     for order, (name, limit, kind) in enumerate((
-            ('joint_velocity', limits.max_velocity, ViolationKind.JOINT_VELOCITY),
-            ('joint_acceleration', limits.max_acceleration, ViolationKind.JOINT_ACCELERATION),
-            ('joint_jerk', limits.max_jerk, ViolationKind.JOINT_JERK))):
+            ('joint_velocity', rates.max_velocity, ViolationKind.JOINT_VELOCITY),
+            ('joint_acceleration', rates.max_acceleration, ViolationKind.JOINT_ACCELERATION),
+            ('joint_jerk', rates.max_jerk, ViolationKind.JOINT_JERK))):
         ratio = np.abs(derivatives[order]) / np.asarray(limit)
         ratio_arrays[name] = ratio
         with np.errstate(invalid='ignore'):
@@ -246,7 +347,8 @@ def check_path(geometry: Geometry, config: MotionConfig, space: MotionSpace,
               lambda i: _margin_detail(path, i, warn, 'warn'))
 
     _check_modes(geometry, space, path, first)
-    platform = np.diff(np.vstack([_pose_before(path), path.poses]), axis=0) / dt
+    before = path.poses[:1] if pose_before is None else np.reshape(pose_before, (1, 3))
+    platform = np.diff(np.vstack([before, path.poses]), axis=0) / dt
     platform_ratio = np.abs(platform) / np.asarray(config.task_limits.max_velocity)
     ratio_arrays['platform_velocity'] = platform_ratio
     ratio_arrays['platform_velocity_warn_band'] = np.where(in_warn[:, None], platform_ratio,
@@ -267,6 +369,34 @@ def check_path(geometry: Geometry, config: MotionConfig, space: MotionSpace,
     duration = float(path.times[-1]) if len(path.times) else 0.0
     return GuardReport(tuple(sorted(found, key=lambda v: v.time)), min_margins, ratios,
                        warn_time, duration)
+
+
+def check_trajectory(geometry: Geometry, config: MotionConfig, space: MotionSpace,
+                     trajectory, history: np.ndarray, allow_warn_band: bool = True,
+                     limits: Optional[PositionLimits] = None
+                     ) -> Tuple[GuardReport, np.ndarray, int]:
+    """Sample a Ruckig trajectory once per cycle and check it, CHUNK_CYCLES samples at a time.
+
+    Returns ``(report, last, count)``: the report over all samples (as :func:`check_path` of
+    the whole path would give it), the last three joint setpoints [m] (the history of what
+    follows; earlier rows from ``history`` for a short trajectory) and the number of samples.
+    Memory is bounded by the chunk size, whatever the duration.
+    """
+    dt = config.cycle_time
+    count = cycle_count(trajectory, dt)
+    history = np.asarray(history, dtype=float)[-3:]
+    reports: List[GuardReport] = []
+    pose_before = None
+    for first_cycle in range(1, count + 1, CHUNK_CYCLES):
+        last_cycle = min(count, first_cycle + CHUNK_CYCLES - 1)
+        times, positions = sample_positions(trajectory, dt, first_cycle, last_cycle)
+        path = sample_path(geometry, space, times, positions,
+                           None if pose_before is None else pose_before[2])
+        reports.append(check_path(geometry, config, space, path, history, allow_warn_band,
+                                  limits, pose_before))
+        history = np.vstack([history, path.joints])[-3:]
+        pose_before = path.poses[-1]
+    return GuardReport.concatenate(reports), history, count
 
 
 def joint_differences(history: np.ndarray, joints: np.ndarray,
@@ -305,10 +435,9 @@ class CycleGuard:
     Rate limits are not re-checked: they hold by construction of the checked plan.
     """
 
-    def __init__(self, geometry: Geometry):
+    def __init__(self, geometry: Geometry, limits: Optional[PositionLimits] = None):
         self._geometry = geometry
-        self._lower = np.array([limit[0] for limit in geometry.joint_limits])
-        self._upper = np.array([limit[1] for limit in geometry.joint_limits])
+        self._limits = limits or PositionLimits.of(geometry)
 
     def evaluate(self, space: MotionSpace, position: np.ndarray) -> CycleCheck:
         """Complete ``position`` of ``space`` with the other space and check it."""
@@ -325,16 +454,16 @@ class CycleGuard:
                 pose = np.asarray(position, dtype=float)
                 joints = solve_inverse(geometry, Pose(*map(float, pose))).as_array()
                 back = solve_forward(geometry, Joints(*map(float, joints))).as_array()
-                mode_error = float(np.max(np.abs(_wrapped(back - pose))))
+                mode_error = float(np.max(np.abs(_wrapped(back - pose)) * _pose_weights(
+                    geometry)))
                 mode_kind = ViolationKind.ASSEMBLY_MODE
         except KinematicsError as error:
             return CycleCheck(joints, None if space is MotionSpace.JOINT else pose, None,
                               'reject', f'{ViolationKind.WORKSPACE.value}: {error}')
-        if np.any(joints < self._lower - POSITION_TOLERANCE) \
-                or np.any(joints > self._upper + POSITION_TOLERANCE):
+        if np.any(self._limits.outside(joints)):
             return CycleCheck(joints, pose, None, 'reject',
                               f'{ViolationKind.JOINT_POSITION.value}: '
-                              f'{_limit_detail(joints, self._lower, self._upper)}')
+                              f'{self._limits.describe(joints)}')
         margins = singularity_margins(geometry, Joints(*map(float, joints)),
                                       Pose(*map(float, pose)))
         report = classify(margins, geometry.thresholds)
@@ -346,6 +475,11 @@ class CycleGuard:
             return CycleCheck(joints, pose, margins, 'reject',
                               f'{mode_kind.value} (round trip off by {mode_error:.3g})')
         return CycleCheck(joints, pose, margins, report.level, None)
+
+
+def _pose_weights(geometry: Geometry) -> np.ndarray:
+    """Weights turning a pose difference (dy, dz, dbeta) into displacements of F [m]."""
+    return np.array((1.0, 1.0, geometry.l7))
 
 
 def _wrapped(difference: np.ndarray) -> np.ndarray:
@@ -364,8 +498,8 @@ def _check_modes(geometry: Geometry, space: MotionSpace, path: SampledPath, firs
         kind = ViolationKind.WORKING_MODE
     else:
         back, ok = solve_forward_batch(geometry, path.joints[index])
-        error = np.max(np.abs(_wrapped(np.asarray(back, dtype=float) - path.poses[index])),
-                       axis=1)
+        error = np.max(np.abs(_wrapped(np.asarray(back, dtype=float) - path.poses[index]))
+                       * _pose_weights(geometry), axis=1)
         kind = ViolationKind.ASSEMBLY_MODE
     with np.errstate(invalid='ignore'):
         bad_local = ~np.asarray(ok, dtype=bool) | ~(error <= ROUND_TRIP_TOLERANCE)
@@ -400,13 +534,6 @@ def _workspace_detail(geometry: Geometry, space: MotionSpace, path: SampledPath,
     return f'no real solution at {where}'
 
 
-def _limit_detail(joints: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> str:
-    parts = [f'y{i + 1}={joints[i]:.6f} m outside [{lower[i]:.6f}, {upper[i]:.6f}]'
-             for i in range(3) if not lower[i] - POSITION_TOLERANCE <= joints[i]
-             <= upper[i] + POSITION_TOLERANCE]
-    return ', '.join(parts)
-
-
 def _ratio_detail(name: str, ratio: np.ndarray) -> str:
     axis = int(np.nanargmax(ratio))
     return f'y{axis + 1} at {ratio[axis]:.3f} x its {name.replace("joint_", "")} limit'
@@ -417,10 +544,6 @@ def _margin_detail(path: SampledPath, index: int, thresholds: Dict[str, float],
     parts = [f'{name} {path.margins[name][index]:.6g} < {level} {limit:.6g}'
              for name, limit in thresholds.items() if path.margins[name][index] < limit]
     return ', '.join(parts)
-
-
-def _pose_before(path: SampledPath) -> np.ndarray:
-    return path.poses[:1] if len(path.poses) else np.zeros((0, 3))
 
 
 def _unwrap(beta: np.ndarray) -> np.ndarray:

@@ -3,7 +3,13 @@
 A plan is a sequence of segments, one per waypoint, each a time-synchronised, jerk-limited
 Ruckig move from the end state of the previous one (never Ruckig's intermediate waypoints).
 Each segment is sampled at the control rate exactly as the streamer will execute it and
-checked by :func:`~ppm_driver.motion.guards.check_path`.
+checked by :func:`~ppm_driver.motion.guards.check_trajectory` (in chunks: the memory of a plan
+does not grow with its duration; :meth:`Plan.samples` samples again, for plots and tests).
+
+Before anything is sampled, a plan is refused (:class:`PlanRejectedError`) when it would last
+longer than the config's ``max_plan_duration`` or a target lies outside the position limits
+(the geometry's strokes intersected with the drives' software limits given to the Planner),
+and a speed scaling below ``min_speed_scaling`` is refused (:class:`InvalidTargetError`).
 
 Slowing down instead of rejecting (time scaling with factor ``s``: velocity * s,
 acceleration * s^2, jerk * s^3, so the joint rates of the same path scale the same way):
@@ -20,9 +26,9 @@ The scale is uniform over a segment; a segment is slowed down as a whole.
 
 A plan that starts while moving (preemption) first tries to go straight to the new target;
 if that fails a guard it tries again with a jerk-limited stop of the sliders first (Ruckig's
-velocity interface in joint space, which keeps the drive limits by construction), then the
-move from rest. Either way the plan starts from the current position, velocity and
-acceleration.
+velocity interface in joint space at the full drive limits, whatever the speed scaling: a
+slowed-down stop would overshoot), then the move from rest. Either way the plan starts from
+the current position, velocity and acceleration.
 """
 
 import dataclasses
@@ -32,12 +38,13 @@ import numpy as np
 
 from ppm_driver.kinematics import Geometry, Joints, KinematicsError, Pose
 from ppm_driver.motion.config import check_speed_scaling, Limits, MotionConfig
-from ppm_driver.motion.errors import InvalidTargetError, PlanRejectedError, RuckigError
+from ppm_driver.motion.errors import (
+    InvalidTargetError, MotionError, PlanRejectedError, RuckigError)
 from ppm_driver.motion.generator import JerkLimitedGenerator, MotionState, sample
 from ppm_driver.motion.guards import (
-    check_path, GuardReport, MARGIN_FIELDS, sample_path, SampledPath)
+    check_trajectory, GuardReport, MARGIN_FIELDS, PositionLimits, sample_path, ViolationKind)
 from ppm_driver.motion.spaces import (
-    as_position, convert_state, MotionSpace, resolve_target, Target)
+    as_position, convert_state, joints_of, MotionSpace, resolve_target, Target)
 
 MAX_SLOWDOWN_ITERATIONS = 6
 MIN_SLOWDOWN = 0.02  # a segment slowed down below this fraction of its speed is not useful
@@ -66,7 +73,9 @@ class Segment:
     ``start``, ``target_position`` and ``target_velocity`` are in the segment's ``space``;
     ``limits`` are already scaled by ``scale`` (speed scaling times ``slowdown``). A segment
     with ``is_stop`` brakes to rest (velocity interface) before the waypoint's own segment.
-    ``start_time`` and ``duration`` [s] are whole multiples of the cycle time.
+    ``start_time`` and ``duration`` [s] are whole multiples of the cycle time; ``cycles`` is
+    the number of setpoints, ``last_joints`` (3, 3) the last three joint setpoints [m] (rows
+    before the segment's own from the preceding history when it is shorter).
     """
 
     waypoint_index: int
@@ -82,7 +91,8 @@ class Segment:
     duration: float
     end_state: MotionState
     goal_joints: np.ndarray
-    path: SampledPath
+    cycles: int
+    last_joints: np.ndarray
     report: GuardReport
     is_stop: bool = False
     trajectory: Optional[object] = dataclasses.field(default=None, repr=False, compare=False)
@@ -96,6 +106,7 @@ class Plan:
     report: GuardReport
     speed_scaling: float
     cycle_time: float
+    geometry: Optional[Geometry] = dataclasses.field(default=None, repr=False, compare=False)
 
     @property
     def ok(self) -> bool:
@@ -142,22 +153,51 @@ class Plan:
                                             np.array(acceleration), jerk)
         raise InvalidTargetError(f'cycle {cycle} is not inside the plan')
 
+    def joints_at(self, cycle: int) -> np.ndarray:
+        """Return the joint setpoint [m] of control cycle ``cycle`` (1 = the first).
+
+        Exactly the setpoint the streamer sends (NaN where a Cartesian one has no inverse
+        solution). Raises :class:`InvalidTargetError` if ``cycle`` is not inside the plan.
+        """
+        segment, state = self.state_at(cycle)
+        if segment.space is MotionSpace.JOINT:
+            return state.position
+        try:
+            return joints_of(self.geometry, state.position)
+        except KinematicsError:
+            return np.full(3, np.nan)
+
     def samples(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
-        """Return (times, joints, poses, margins) of every cycle, concatenated."""
-        times = np.concatenate([s.path.times + s.start_time for s in self.segments])
-        joints = np.vstack([s.path.joints for s in self.segments])
-        poses = np.vstack([s.path.poses for s in self.segments])
-        margins = {name: np.concatenate([s.path.margins[name] for s in self.segments])
+        """Return (times, joints, poses, margins) of every cycle, concatenated.
+
+        Samples the segments again (memory grows with the duration: for plots and tests).
+        """
+        paths = []
+        for segment in self.segments:
+            times, positions, _, _ = sample(segment.trajectory, self.cycle_time)
+            paths.append(sample_path(self.geometry, segment.space, times, positions))
+        times = np.concatenate([p.times + s.start_time for p, s in zip(paths, self.segments)])
+        joints = np.vstack([path.joints for path in paths])
+        poses = np.vstack([path.poses for path in paths])
+        margins = {name: np.concatenate([path.margins[name] for path in paths])
                    for name in MARGIN_FIELDS}
         return times, joints, poses, margins
 
 
 class Planner:
-    """Plans and checks motions of one geometry with one motion config."""
+    """Plans and checks motions of one geometry with one motion config.
 
-    def __init__(self, geometry: Geometry, config: MotionConfig):
+    :param position_limits: optional (lower, upper) per slider [m], the drives' software
+        limits; intersected with the geometry's strokes (:attr:`position_limits`), every
+        target and every sample must stay inside. Raises :class:`MotionConfigError` when
+        malformed or not overlapping the strokes.
+    """
+
+    def __init__(self, geometry: Geometry, config: MotionConfig,
+                 position_limits: Optional[Sequence[Sequence[float]]] = None):
         self.geometry = geometry
         self.config = config
+        self.position_limits = PositionLimits.of(geometry, position_limits)
         self._generator = JerkLimitedGenerator(config.cycle_time)
 
     def plan(self, start: Union[MotionState, Joints, Sequence[float]],
@@ -174,17 +214,22 @@ class Planner:
         :param start: kinematic state in ``start_space`` or slider positions at rest [m].
         :param waypoints: targets (Joints, Pose, pose names) or :class:`Waypoint` objects.
         :param space: where Ruckig interpolates (``'joint'`` or ``'cartesian'``).
-        :param speed_scaling: time scaling in (0, 1]; default the config's.
+        :param speed_scaling: time scaling in [min_speed_scaling, 1]; default the config's.
         :param history: >= 3 previous joint setpoints [m], for the rate checks at the junction.
-        :raises InvalidTargetError: malformed waypoints or a target outside the workspace.
+        :raises InvalidTargetError: malformed waypoints, a target outside the workspace of the
+            configured modes, a speed scaling below the config's minimum.
+        :raises PlanRejectedError: a plan longer than max_plan_duration, a target outside the
+            position limits (before anything is sampled).
         :raises RuckigError: Ruckig refused a segment (e.g. a waypoint velocity above limits).
         """
         space = MotionSpace.parse(space)
         scaling = check_speed_scaling(
-            self.config.speed_scaling if speed_scaling is None else speed_scaling)
+            self.config.speed_scaling if speed_scaling is None else speed_scaling,
+            minimum=self.config.min_speed_scaling)
         points = [w if isinstance(w, Waypoint) else Waypoint(w) for w in waypoints]
         if not points:
             raise InvalidTargetError('a motion needs at least one waypoint')
+        self._check_times(points)
         original = self._start_state(start, start_space)
         try:
             state = convert_state(self.geometry, original, start_space, space)
@@ -218,12 +263,30 @@ class Planner:
                               'no profile from the current state, neither direct nor braked')
         return plan
 
+    def _check_times(self, points: List[Waypoint]) -> None:
+        """Refuse bad or too long time_from_start before anything is planned."""
+        asked = 0.0
+        for index, point in enumerate(points):
+            minimum = point.time_from_start
+            if minimum is None:
+                continue
+            if isinstance(minimum, bool) or not isinstance(minimum, (int, float)) \
+                    or not (np.isfinite(minimum) and minimum >= 0.0):
+                raise InvalidTargetError(
+                    f'time_from_start of waypoint {index} must be >= 0, got {minimum!r}')
+            asked += minimum
+        if asked > self.config.max_plan_duration:
+            raise PlanRejectedError(
+                f'the waypoints ask for {asked:.6g} s (time_from_start), more than '
+                f'max_plan_duration {self.config.max_plan_duration:g} s of the motion config',
+                None)
+
     def _chain(self, points: List[Waypoint], space: MotionSpace, state: MotionState,
                scaling: float, history: np.ndarray,
                brake_from: Optional[MotionState] = None) -> Plan:
         segments = self._plan_points(points, space, state, scaling, history, brake_from)
         report = GuardReport.merge([s.report.shifted(s.start_time) for s in segments])
-        return Plan(tuple(segments), report, scaling, self.config.cycle_time)
+        return Plan(tuple(segments), report, scaling, self.config.cycle_time, self.geometry)
 
     def _plan_points(self, points: List[Waypoint], space: MotionSpace, state: MotionState,
                      scaling: float, history: np.ndarray,
@@ -234,27 +297,31 @@ class Planner:
         """
         segments: List[Segment] = []
         elapsed = 0.0
-        if brake_from is not None:
+        if brake_from is not None:     # a stop brakes with the full limits, whatever the scaling
             segment = self._plan_segment(0, MotionSpace.JOINT, brake_from, None, None, None,
-                                         scaling, history, elapsed)
+                                         1.0, history, elapsed)
             segments.append(segment)
             elapsed += segment.duration
             state = convert_state(self.geometry, segment.end_state, MotionSpace.JOINT, space)
-            history = np.vstack([history, segment.path.joints])[-3:]
+            history = segment.last_joints
         for index, point in enumerate(points):
             target = resolve_target(self.geometry, point.target, space)
+            self._check_target_limits(index, target, space)
             velocity = as_position(point.velocity, f'velocity of waypoint {index}')
-            minimum = point.time_from_start
-            if minimum is not None and not (np.isfinite(minimum) and minimum >= 0.0):
-                raise InvalidTargetError(
-                    f'time_from_start of waypoint {index} must be >= 0, got {minimum!r}')
-            segment = self._plan_segment(index, space, state, target, velocity, minimum,
-                                         scaling, history, elapsed)
+            segment = self._plan_segment(index, space, state, target, velocity,
+                                         point.time_from_start, scaling, history, elapsed)
             segments.append(segment)
             elapsed += segment.duration
             state = segment.end_state
-            history = np.vstack([history, segment.path.joints])[-3:]
+            history = segment.last_joints
         return segments
+
+    def _check_target_limits(self, index: int, target: np.ndarray, space: MotionSpace) -> None:
+        """Refuse a target whose sliders lie outside the position limits (before sampling)."""
+        joints = target if space is MotionSpace.JOINT else joints_of(self.geometry, target)
+        if np.any(self.position_limits.outside(joints)):
+            raise PlanRejectedError(f'{ViolationKind.JOINT_POSITION.value}: target of waypoint '
+                                    f'{index}: {self.position_limits.describe(joints)}', None)
 
     def _start_state(self, start, start_space: MotionSpace) -> MotionState:
         if isinstance(start, MotionState):
@@ -277,9 +344,13 @@ class Planner:
         """Plan one segment (a stop if ``target`` is None), slowing it down where needed.
 
         Slowing down stops when the rates are within limits, when it no longer helps (the
-        needed ratio does not fall), below ``MIN_SLOWDOWN`` or when Ruckig refuses the slower
-        input; the best attempt is kept and the guards' verdict on it stands.
+        needed ratio does not fall), below ``MIN_SLOWDOWN``, when Ruckig refuses the slower
+        input or when the slower plan would exceed ``max_plan_duration``; the best attempt is
+        kept and the guards' verdict on it stands. A first attempt beyond
+        ``max_plan_duration`` raises :class:`PlanRejectedError` before it is sampled.
         """
+        longest = self.config.max_plan_duration
+
         def attempt(slowdown: float) -> _Attempt:
             scale = scaling * slowdown
             limits = _covering(self._limits(space).time_scaled(scale), start)
@@ -290,15 +361,22 @@ class Planner:
                 self._generator.set_position_target(start, target, limits, target_velocity,
                                                     minimum)
             trajectory = self._generator.calculate()
-            times, positions, _, _ = sample(trajectory, self.config.cycle_time)
-            path = sample_path(self.geometry, space, times, positions)
-            report = check_path(self.geometry, self.config, space, path, history,
-                                allow_warn_band=self.config.singularity.slow_down_in_warn_band)
+            if start_time + trajectory.duration > longest:
+                raise _TooLong(start_time + trajectory.duration)   # before any sampling
+            report, last, cycles = check_trajectory(
+                self.geometry, self.config, space, trajectory, history,
+                self.config.singularity.slow_down_in_warn_band, self.position_limits)
             needed = 1.0 if target is None else self._needed_ratio(space, report)
-            return _Attempt(slowdown, scale, limits, target_velocity, trajectory, path, report,
-                            needed)
+            return _Attempt(slowdown, scale, limits, target_velocity, trajectory, report, last,
+                            cycles, needed)
 
-        best = attempt(1.0)
+        try:
+            best = attempt(1.0)
+        except _TooLong as too_long:
+            raise PlanRejectedError(
+                f'the motion would take {too_long.duration:.6g} s (through waypoint {index}, '
+                f'speed scaling {scaling:g}), more than max_plan_duration {longest:g} s of the '
+                'motion config', None) from None
         for _ in range(MAX_SLOWDOWN_ITERATIONS):
             if best.needed <= 1.0:
                 break
@@ -307,23 +385,23 @@ class Planner:
                 break
             try:
                 candidate = attempt(slowdown)
-            except RuckigError:
+            except (RuckigError, _TooLong):
                 break
             if candidate.needed >= best.needed:
                 break
             best = candidate
-        trajectory, path = best.trajectory, best.path
+        trajectory = best.trajectory
         end_position, end_velocity, end_acceleration = trajectory.at_time(trajectory.duration)
         end_state = MotionState(np.array(end_position), np.array(end_velocity),
                                 np.array(end_acceleration), np.zeros(3))
         if target is None:
             end_state = MotionState.at_rest(end_state.position)
-        duration = len(path.times) * self.config.cycle_time
+        duration = best.cycles * self.config.cycle_time
         return Segment(index, space, start, end_state.position if target is None
                        else np.asarray(target, dtype=float), best.target_velocity, minimum,
                        best.limits, best.scale, best.slowdown, start_time, duration, end_state,
-                       path.joints[-1], path, best.report, is_stop=target is None,
-                       trajectory=trajectory)
+                       best.last_joints[-1], best.cycles, best.last_joints, best.report,
+                       is_stop=target is None, trajectory=trajectory)
 
     @staticmethod
     def _needed_ratio(space: MotionSpace, report: GuardReport) -> float:
@@ -344,6 +422,14 @@ class Planner:
         return 1.0
 
 
+class _TooLong(MotionError):
+    """A segment would end after max_plan_duration; ``duration`` [s] from the plan start."""
+
+    def __init__(self, duration: float):
+        super().__init__(duration)
+        self.duration = duration
+
+
 @dataclasses.dataclass(frozen=True)
 class _Attempt:
     """One try at a segment with a given slowdown."""
@@ -353,8 +439,9 @@ class _Attempt:
     limits: Limits
     target_velocity: np.ndarray
     trajectory: object
-    path: SampledPath
     report: GuardReport
+    last_joints: np.ndarray
+    cycles: int
     needed: float
 
 

@@ -22,7 +22,7 @@ def plot_plan(plan: Plan, geometry: Geometry, config: MotionConfig, path: str) -
     from matplotlib import pyplot
 
     times, joints, _, margins = plan.samples()
-    start = plan.segments[0].path.joints[:1] if plan.segments else joints[:1]
+    start = joints[:1]
     rates = joint_differences(np.repeat(start, 3, axis=0), joints, config.cycle_time)
     limits = config.joint_limits
     rows = [('position [m]', joints, [lo for lo, _ in geometry.joint_limits]

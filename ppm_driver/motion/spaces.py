@@ -15,7 +15,8 @@ from typing import Callable, Optional, Sequence, Union
 import numpy as np
 
 from ppm_driver.kinematics import (
-    Geometry, Joints, KinematicsError, Pose, solve_forward, solve_inverse)
+    AssemblyModeError, Geometry, Joints, KinematicsError, MODE_ROUND_TRIP_TOLERANCE, Pose,
+    solve_forward, solve_inverse, solve_inverse_checked)
 from ppm_driver.motion.errors import InvalidTargetError
 from ppm_driver.motion.generator import MotionState
 
@@ -55,8 +56,13 @@ def pose_of(geometry: Geometry, joints: Sequence[float]) -> np.ndarray:
 def resolve_target(geometry: Geometry, target: Target, space: MotionSpace) -> np.ndarray:
     """Return ``target`` as a position of ``space`` (joints [m] or pose [m, m, rad]).
 
-    Named targets are the geometry's named poses (e.g. pick, chute_left, chute_right, home).
-    Raises :class:`InvalidTargetError` for an unknown name or a target with no real solution.
+    Named targets are the geometry's named poses (pick, home, the destinations such as
+    chute_left). Every target must be a configuration of both configured modes: a pose goes
+    through :func:`~ppm_driver.kinematics.solve_inverse_checked` (the platform ends at that
+    pose, not at another assembly branch of the same joints), joints must come back through
+    the inverse kinematics of their forward pose. Raises :class:`InvalidTargetError` for an
+    unknown name or a target without a solution in the configured modes (its ``__cause__``
+    is the kinematics error; an ``AssemblyModeError`` carries ``required_mode``).
     """
     if isinstance(target, str):
         if target not in geometry.named_poses:
@@ -70,11 +76,20 @@ def resolve_target(geometry: Geometry, target: Target, space: MotionSpace) -> np
     if not np.all(np.isfinite(values)):
         raise InvalidTargetError(f'target {target} is not finite')
     try:
-        if space is MotionSpace.JOINT:
-            return values if isinstance(target, Joints) else joints_of(geometry, values)
-        return values if isinstance(target, Pose) else pose_of(geometry, values)
+        if isinstance(target, Pose):
+            joints = solve_inverse_checked(geometry, target).as_array()
+            return joints if space is MotionSpace.JOINT else values
+        pose = pose_of(geometry, values)
+        back = joints_of(geometry, pose)
+    except AssemblyModeError as error:
+        raise InvalidTargetError(f'target refused: {error}') from error
     except KinematicsError as error:
-        raise InvalidTargetError(f'target {target} is outside the workspace: {error}') from None
+        raise InvalidTargetError(f'target {target} is outside the workspace: {error}') from error
+    if not np.max(np.abs(back - values)) <= MODE_ROUND_TRIP_TOLERANCE:
+        raise InvalidTargetError(
+            f'target {target} is not in the configured working mode {geometry.working_mode}: '
+            f'its pose {Pose(*pose)} has the joints {Joints(*back)} there')
+    return values if space is MotionSpace.JOINT else pose
 
 
 def convert_state(geometry: Geometry, state: MotionState, source: MotionSpace,

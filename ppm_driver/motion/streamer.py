@@ -4,10 +4,12 @@
 .step` runs one control cycle when called with the current time, so a ROS timer, the
 :class:`StreamerRunner` thread (real clock) or a test loop (:class:`~ppm_driver.motion.clock
 .SimulatedClock`) can drive it. Commands (:meth:`~TrajectoryStreamer.start`, ``stop``,
-``pause``, ...) may come from other threads; they take the same lock as a cycle. A command that
-plans (start, preempt, resume, speed scaling) holds the lock while it plans, which delays the
-next cycle by the planning time (see bench/bench_motion.py), except a preemption with
-``lookahead_cycles`` > 0, which plans outside the lock.
+``pause``, ...) may come from other threads; they take the same lock as a cycle, but only for
+as long as it takes to read or change the state: no command ever plans while holding it, so
+``step()``, ``stop()`` and ``abort()`` never wait for a planning. A command that plans (start,
+preempt, resume, speed scaling) takes a snapshot of the state, plans outside the lock and
+installs the plan atomically if the state is still the one it planned from; if not (cycles
+ran meanwhile, in another thread) it plans again, looking ahead by the planning time.
 
 One cycle while moving: Ruckig ``update`` -> the other space (IK of the working mode or FK of
 the assembly mode) -> :class:`~ppm_driver.motion.guards.CycleGuard` and the path tolerance ->
@@ -17,101 +19,46 @@ interface, target velocity 0): along the running segment's straight line where t
 on it, so the stop stays on the path the guards checked, else of the three sliders in joint
 space with the full drive limits.
 Semantics follow joint_trajectory_controller: path and goal tolerances, goal time tolerance,
-decelerate on cancel, a speed-scaling input.
+decelerate on cancel, a speed-scaling input. A goal that gives no speed scaling always runs at
+the config's ``speed_scaling``. A setpoint the drives refuse (:class:`SetpointRefusedError`
+from ``send_setpoints``) is not retried: the axes stop jerk-limited from the last accepted
+setpoint and the goal ends ``SETPOINT_REFUSED``.
 """
 
 import dataclasses
-import enum
+import math
 import threading
+import time
 from typing import Callable, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from ppm_driver.kinematics import KinematicsError, SingularityMargins
+from ppm_driver.kinematics import KinematicsError
 from ppm_driver.motion.axes import AxisInterface
-from ppm_driver.motion.clock import Clock, MonotonicClock
 from ppm_driver.motion.config import check_speed_scaling, Limits
 from ppm_driver.motion.errors import (
-    GoalToleranceError, GuardTripError, InvalidTargetError, MotionError, RuckigError)
+    GoalToleranceError, GuardTripError, InvalidTargetError, MotionError, RuckigError,
+    SetpointRefusedError)
 from ppm_driver.motion.generator import JerkLimitedGenerator, MotionState
 from ppm_driver.motion.guards import CycleGuard
 from ppm_driver.motion.planner import Plan, Planner, Waypoint
+from ppm_driver.motion.results import (
+    Feedback, MotionResult, ResultCode, StreamerState, StreamerStats)
+from ppm_driver.motion.runner import run_until_idle, StreamerRunner
 from ppm_driver.motion.spaces import convert_state, MotionSpace, Target
+
+__all__ = ['Feedback', 'MotionResult', 'ResultCode', 'run_until_idle', 'StreamerRunner',
+           'StreamerState', 'StreamerStats', 'TrajectoryStreamer']
 
 LATE_CYCLE_FACTOR = 1.5        # a cycle later than this many periods counts as late
 COLLINEAR_TOLERANCE = 1e-9     # relative: a state this close to its segment's line is on it
 EARLY_CYCLE_FRACTION = 0.5     # step() ignores calls earlier than this fraction of a period
-
-
-class StreamerState(enum.Enum):
-    """What the streamer is doing."""
-
-    IDLE = 'idle'            # no goal; nothing is sent
-    MOVING = 'moving'        # executing the plan
-    SETTLING = 'settling'    # plan sent; waiting for the goal tolerance
-    STOPPING = 'stopping'    # jerk-limited stop (cancel, guard trip, Ruckig error)
-    PAUSING = 'pausing'      # jerk-limited stop, the rest of the goal kept
-    PAUSED = 'paused'        # at rest, resume() continues the goal
-
-
-class ResultCode(enum.Enum):
-    """How a goal ended (joint_trajectory_controller's error codes, plus the guards')."""
-
-    SUCCEEDED = 'succeeded'
-    CANCELED = 'canceled'                    # stop(): decelerated to rest
-    PREEMPTED = 'preempted'                  # a new goal replaced it while moving
-    ABORTED = 'aborted'                      # abort(): streaming ended at once
-    GUARD_TRIPPED = 'guard_tripped'
-    PATH_TOLERANCE_VIOLATED = 'path_tolerance_violated'
-    GOAL_TOLERANCE_VIOLATED = 'goal_tolerance_violated'
-    RUCKIG_ERROR = 'ruckig_error'
-    AXIS_FAULT = 'axis_fault'
-
-
-@dataclasses.dataclass(frozen=True)
-class Feedback:
-    """Feedback of one cycle (times [s], positions [m], pose [m, m, rad])."""
-
-    goal_id: int
-    state: StreamerState
-    cycle: int
-    time_from_start: float
-    time_remaining: float
-    progress: float
-    waypoint_index: int
-    desired_joints: Tuple[float, float, float]
-    actual_joints: Tuple[float, float, float]
-    joint_error: Tuple[float, float, float]
-    desired_pose: Optional[Tuple[float, float, float]]
-    margins: Optional[SingularityMargins]
-    singularity_level: str
-    speed_scaling: float
-
-
-@dataclasses.dataclass(frozen=True)
-class MotionResult:
-    """Outcome of one goal; ``error`` is the exception behind a failure (None on success)."""
-
-    goal_id: int
-    code: ResultCode
-    message: str
-    time_from_start: float
-    joints: Tuple[float, float, float]
-    error: Optional[BaseException] = None
-
-    @property
-    def succeeded(self) -> bool:
-        """Return True if the goal was reached within its tolerances."""
-        return self.code is ResultCode.SUCCEEDED
-
-
-@dataclasses.dataclass
-class StreamerStats:
-    """Counters since construction."""
-
-    cycles: int = 0
-    late_cycles: int = 0
-    setpoints_sent: int = 0
+#: A command whose snapshot went stale while it planned in a moving state plans again, looking
+#: ahead by this many times the planning time it measured (in cycles, at least one more).
+LOOKAHEAD_MARGIN = 2.0
+#: Plannings a command tries while the state keeps changing under it (a stop in progress is
+#: waited out: it ends by itself).
+MAX_PLAN_ATTEMPTS = 8
 
 
 @dataclasses.dataclass
@@ -120,6 +67,7 @@ class _Goal:
     waypoints: List[Waypoint]
     space: MotionSpace
     plan: Plan
+    speed_scaling: float
     segment_index: int = 0
     plan_cycles: int = 0        # cycles executed in the current plan
     plan_history: Optional[np.ndarray] = None  # the 3 setpoints before the plan [m]
@@ -132,8 +80,25 @@ class _Goal:
 @dataclasses.dataclass
 class _Pending:
     switch_cycles: int          # switch when the running plan has executed this many cycles
-    goal: _Goal
+    goal: _Goal                 # a new goal, or the running one with its rest replanned
+    plan: Plan
+    waypoints: List[Waypoint]
     speed_scaling: float
+
+
+@dataclasses.dataclass
+class _Snapshot:
+    """What a command planned from: the state it saw and the start it gave the planner."""
+
+    goal: Optional[_Goal]
+    state: StreamerState
+    motion: Optional[MotionState]
+    pending: Optional[_Pending]
+    plan: Optional[Plan]
+    switch: Optional[int]       # None: install at once; else the running plan's cycle
+    start: object               # MotionState (in start_space) or joints at rest
+    start_space: MotionSpace
+    history: Optional[np.ndarray]
 
 
 class TrajectoryStreamer:
@@ -143,12 +108,14 @@ class TrajectoryStreamer:
     :param axes: the drives (``servo.DriveSystem``) or :class:`SimulatedAxes`.
     :param on_feedback: called with a :class:`Feedback` after every active cycle.
     :param on_result: called with a :class:`MotionResult` when a goal ends.
-    :param lookahead_cycles: 0: a goal that preempts a moving one is planned while holding
-        the cycle lock (right for one thread driving both commands and cycles). N > 0: it is
-        planned outside the lock from the state the running plan will have N cycles later,
-        and switched in exactly at that cycle, so cycles keep running while it is planned;
-        if planning takes longer than N cycles the preemption is planned again under the
-        lock. Choose N above the planning time (see bench/bench_motion.py).
+    :param lookahead_cycles: how a command that plans while a goal moves takes over. 0: it
+        plans from the current state and switches at once if no cycle ran meanwhile (one
+        thread driving both commands and cycles), else it plans again N cycles ahead, N from
+        the planning time it measured. N > 0: it plans from the state the running plan will
+        have N cycles later and switches in exactly at that cycle, so setpoints keep flowing
+        while it plans; if planning takes longer than N cycles it plans again further ahead.
+        Choose N above the planning time (see bench/bench_motion.py). Planning never holds
+        the lock that :meth:`step`, :meth:`stop` and :meth:`abort` take.
     """
 
     def __init__(self, planner: Planner, axes: AxisInterface,
@@ -173,12 +140,11 @@ class TrajectoryStreamer:
         self._line = JerkLimitedGenerator(self._dt, dofs=1)   # stops along a segment's line
         self._stop_mode: Optional[str] = None   # None, 'line', 'finish' or 'sliders'
         self._stop_origin = self._stop_unit = None
-        self._guard = CycleGuard(planner.geometry)
+        self._guard = CycleGuard(planner.geometry, planner.position_limits)
         self._lock = threading.RLock()
         self._state = StreamerState.IDLE
         self._goal: Optional[_Goal] = None
         self._next_goal_id = 1
-        self._speed_scaling = config.speed_scaling
         self._space = MotionSpace.JOINT
         self._motion: Optional[MotionState] = None      # state in self._space
         self._joints: Optional[np.ndarray] = None        # last setpoint sent [m]
@@ -211,8 +177,9 @@ class TrajectoryStreamer:
 
     @property
     def speed_scaling(self) -> float:
-        """Return the speed scaling in (0, 1] applied to new plans."""
-        return self._speed_scaling
+        """Return the speed scaling of the active goal, or the config's default when idle."""
+        goal = self._goal
+        return self.planner.config.speed_scaling if goal is None else goal.speed_scaling
 
     # ----------------------------------------------------------------- commands
     def start(self, waypoints: Sequence[Union[Waypoint, Target]],
@@ -220,78 +187,19 @@ class TrajectoryStreamer:
               speed_scaling: Optional[float] = None) -> int:
         """Plan, check and start a goal; return its id.
 
-        While another goal moves, this preempts it: the new plan starts from the current
-        position, velocity and acceleration (no discontinuity) and the old goal ends as
-        ``PREEMPTED``. Raises :class:`PlanRejectedError` (nothing changes, any running goal
-        continues), :class:`InvalidTargetError` or :class:`RuckigError`.
+        ``speed_scaling`` None means the config's ``speed_scaling``, always (a goal's own
+        scaling applies to that goal only). While another goal moves, this preempts it: the
+        new plan starts from the current position, velocity and acceleration (no
+        discontinuity) and the old goal ends as ``PREEMPTED``. Raises
+        :class:`PlanRejectedError` (nothing changes, any running goal continues),
+        :class:`InvalidTargetError` or :class:`RuckigError`.
         """
         space = MotionSpace.parse(space)
         points = [w if isinstance(w, Waypoint) else Waypoint(w) for w in waypoints]
-        scaling = self._speed_scaling if speed_scaling is None \
-            else check_speed_scaling(speed_scaling)
-        ahead = None
-        with self._lock:
-            if self.lookahead_cycles and self._state is StreamerState.MOVING:
-                ahead = self._look_ahead(self.lookahead_cycles)
-        if ahead is not None:
-            running, switch, state, space_now, history = ahead
-            plan = self.planner.plan(state, points, space, scaling, start_space=space_now,
-                                     history=history).raise_if_rejected()
-            with self._lock:
-                if self._goal is running and self._state is StreamerState.MOVING \
-                        and running.plan_cycles < switch:
-                    self._drop_pending(ResultCode.PREEMPTED, 'replaced before it started')
-                    goal = self._new_goal(points, space, plan)
-                    self._pending = _Pending(switch, goal, scaling)
-                    return goal.goal_id
-        with self._lock:
-            plan = self._plan_from_here(points, space, scaling)
-            self._drop_pending(ResultCode.PREEMPTED, 'replaced before it started')
-            self._replace_goal(self._next_goal_id)
-            goal = self._new_goal(points, space, plan)
-            self._speed_scaling = scaling
-            self._begin_plan(goal)
-            return goal.goal_id
-
-    def _new_goal(self, points: List[Waypoint], space: MotionSpace, plan: Plan) -> _Goal:
-        goal = _Goal(self._next_goal_id, points, space, plan)
-        self._next_goal_id += 1
-        return goal
-
-    def _replace_goal(self, new_id: int) -> None:
-        """End the running goal (if any) because goal ``new_id`` takes over."""
-        old = self._goal
-        if old is None:
-            self._joints = None  # the new goal starts from rest at the measured position
-            return
-        code = old.stop_code if old.stop_code not in (None, ResultCode.CANCELED) \
-            else ResultCode.PREEMPTED
-        self._finish(code, f'goal {old.goal_id} replaced by goal {new_id}', old.stop_error,
-                     keep_state=True)
-
-    def _look_ahead(self, cycles: int):
-        """Return (goal, switch cycle, planned state, its space, joint history) or None."""
-        goal = self._goal
-        switch = goal.plan_cycles + cycles
-        try:
-            segment, state = goal.plan.state_at(switch)
-        except InvalidTargetError:
-            return None  # the running plan ends before the switch
-        joints = np.vstack([goal.plan_history, goal.plan.samples()[1]])
-        return goal, switch, state, segment.space, joints[switch:switch + 3]
-
-    def _drop_pending(self, code: ResultCode, message: str) -> None:
-        """Forget a preemption that has not started and report its goal as ended."""
-        pending, self._pending = self._pending, None
-        if pending is not None:
-            self._report(MotionResult(pending.goal.goal_id, code, message, 0.0,
-                                      tuple(map(float, self._joints))))
-
-    def _install_pending(self) -> None:
-        pending, self._pending = self._pending, None
-        self._replace_goal(pending.goal.goal_id)
-        self._speed_scaling = pending.speed_scaling
-        self._begin_plan(pending.goal)
+        config = self.planner.config
+        scaling = config.speed_scaling if speed_scaling is None else check_speed_scaling(
+            speed_scaling, minimum=config.min_speed_scaling)
+        return self._plan_and_install(points, space, scaling, rest_of=None)
 
     def stop(self) -> None:
         """Cancel the goal: decelerate to rest (jerk-limited), then end it as ``CANCELED``."""
@@ -318,10 +226,11 @@ class TrajectoryStreamer:
         paused) and :class:`InvalidTargetError` if nothing is paused.
         """
         with self._lock:
+            goal = self._goal
             if self._state is not StreamerState.PAUSED:
                 raise InvalidTargetError(f'resume() needs a paused goal, state is '
                                          f'{self._state.value}')
-            self._replan_rest()
+        self._plan_and_install(None, goal.space, goal.speed_scaling, rest_of=goal)
 
     def abort(self, reason: str = 'aborted') -> None:
         """End the goal at once, without deceleration: no further setpoint is sent.
@@ -335,23 +244,152 @@ class TrajectoryStreamer:
                 self._finish(ResultCode.ABORTED, reason)
 
     def set_speed_scaling(self, speed_scaling: float) -> None:
-        """Change the speed scaling in (0, 1]; a moving goal is replanned from its state.
+        """Change the speed scaling of the active goal; a moving goal is replanned.
 
-        Raises :class:`InvalidTargetError` for a value outside (0, 1] and
-        :class:`PlanRejectedError` if the replanned rest fails the guards (nothing changes).
+        The scaling applies to this goal only (later goals get theirs, or the default).
+        Raises :class:`InvalidTargetError` for a value outside [min_speed_scaling, 1] or
+        without an active goal, and :class:`PlanRejectedError` if the replanned rest fails
+        the guards (nothing changes).
         """
-        value = check_speed_scaling(speed_scaling)
+        value = check_speed_scaling(speed_scaling,
+                                    minimum=self.planner.config.min_speed_scaling)
         with self._lock:
-            self._drop_pending(ResultCode.CANCELED, 'canceled before it started (speed '
-                               'scaling changed)')
-            previous = self._speed_scaling
-            self._speed_scaling = value
-            if self._state is StreamerState.MOVING:
-                try:
-                    self._replan_rest()
-                except MotionError:
-                    self._speed_scaling = previous
-                    raise
+            goal = self._goal
+            if goal is None:
+                raise InvalidTargetError('set_speed_scaling() needs an active goal; a new '
+                                         "goal's speed scaling is given to start()")
+            if self._state is not StreamerState.MOVING:
+                goal.speed_scaling = value      # applies when it moves again (resume)
+                return
+        self._plan_and_install(None, goal.space, value, rest_of=goal)
+
+    # ----------------------------------------------------------------- planning
+    def _plan_and_install(self, points: Optional[List[Waypoint]], space: MotionSpace,
+                          scaling: float, rest_of: Optional[_Goal]) -> int:
+        """Plan outside the lock, install under it if the state did not change; return id.
+
+        ``rest_of`` None: a new goal through ``points``; else the rest of that (running or
+        paused) goal is replanned at ``scaling``, and it keeps its id.
+        """
+        lookahead = self.lookahead_cycles
+        for _ in range(MAX_PLAN_ATTEMPTS):
+            with self._lock:
+                if rest_of is not None and self._goal is not rest_of:
+                    raise InvalidTargetError(f'goal {rest_of.goal_id} is no longer active')
+                snapshot = self._snapshot(lookahead)
+                rest = points if rest_of is None else self._rest_waypoints(rest_of)
+            began = time.perf_counter()
+            plan = self.planner.plan(snapshot.start, rest, space, scaling,
+                                     start_space=snapshot.start_space,
+                                     history=snapshot.history).raise_if_rejected()
+            planning = time.perf_counter() - began
+            with self._lock:
+                if self._unchanged(snapshot):
+                    return self._install(snapshot, plan, rest, space, scaling, rest_of)
+            if snapshot.state is StreamerState.MOVING:
+                lookahead = max(lookahead,
+                                math.ceil(LOOKAHEAD_MARGIN * planning / self._dt) + 1)
+        raise MotionError(f'the state kept changing while planning ({MAX_PLAN_ATTEMPTS} '
+                          'attempts); nothing changed')
+
+    def _snapshot(self, lookahead: int) -> _Snapshot:
+        """Return the state to plan from (call with the lock held)."""
+        goal, state = self._goal, self._state
+        common = dict(goal=goal, state=state, motion=self._motion, pending=self._pending,
+                      plan=None if goal is None else goal.plan)
+        if lookahead and state is StreamerState.MOVING:
+            ahead = self._look_ahead(lookahead)
+            if ahead is not None:
+                switch, start, space, history = ahead
+                return _Snapshot(switch=switch, start=start, start_space=space,
+                                 history=history, **common)
+        if goal is None or self._motion is None:
+            start = MotionState.at_rest(np.asarray(self.axes.actual_positions(), dtype=float))
+            return _Snapshot(switch=None, start=start, start_space=MotionSpace.JOINT,
+                             history=None, **common)
+        return _Snapshot(switch=None, start=self._current_state(), start_space=self._space,
+                         history=np.array(self._history[-3:]), **common)
+
+    def _unchanged(self, snapshot: _Snapshot) -> bool:
+        """Return whether the plan made from ``snapshot`` still fits (lock held)."""
+        if self._goal is not snapshot.goal or self._pending is not snapshot.pending:
+            return False
+        if snapshot.switch is not None:
+            return (self._state is StreamerState.MOVING and self._goal.plan is snapshot.plan
+                    and self._goal.plan_cycles < snapshot.switch)
+        return self._state is snapshot.state and self._motion is snapshot.motion and (
+            self._goal is None or self._goal.plan is snapshot.plan)
+
+    def _install(self, snapshot: _Snapshot, plan: Plan, points: List[Waypoint],
+                 space: MotionSpace, scaling: float, rest_of: Optional[_Goal]) -> int:
+        """Switch to ``plan`` now or at the snapshot's cycle (lock held); return the goal id."""
+        goal = rest_of or self._new_goal(points, space, plan, scaling)
+        if snapshot.switch is not None:
+            self._drop_pending(ResultCode.PREEMPTED, 'replaced before it started')
+            self._pending = _Pending(snapshot.switch, goal, plan, points, scaling)
+            return goal.goal_id
+        self._drop_pending(ResultCode.PREEMPTED, 'replaced before it started')
+        self._switch_to(goal, plan, points, scaling)
+        return goal.goal_id
+
+    def _switch_to(self, goal: _Goal, plan: Plan, points: List[Waypoint],
+                   scaling: float) -> None:
+        """Make ``plan`` the one that runs: a new goal replaces the old, or a goal's rest."""
+        if goal is not self._goal:
+            self._replace_goal(goal.goal_id)
+        goal.waypoints, goal.plan, goal.speed_scaling = points, plan, scaling
+        goal.segment_index = 0
+        goal.plan_cycles = 0
+        self._begin_plan(goal)
+
+    def _rest_waypoints(self, goal: _Goal) -> List[Waypoint]:
+        """Return the waypoints a goal has not reached yet (lock held)."""
+        segment = goal.plan.segments[min(goal.segment_index, len(goal.plan.segments) - 1)]
+        return list(goal.waypoints[segment.waypoint_index:])
+
+    def _new_goal(self, points: List[Waypoint], space: MotionSpace, plan: Plan,
+                  scaling: float) -> _Goal:
+        goal = _Goal(self._next_goal_id, points, space, plan, scaling)
+        self._next_goal_id += 1
+        return goal
+
+    def _replace_goal(self, new_id: int) -> None:
+        """End the running goal (if any) because goal ``new_id`` takes over."""
+        old = self._goal
+        if old is None:
+            self._joints = None  # the new goal starts from rest at the measured position
+            return
+        code = old.stop_code if old.stop_code not in (None, ResultCode.CANCELED) \
+            else ResultCode.PREEMPTED
+        self._finish(code, f'goal {old.goal_id} replaced by goal {new_id}', old.stop_error,
+                     keep_state=True)
+
+    def _look_ahead(self, cycles: int):
+        """Return (switch cycle, planned state, its space, joint history) or None (lock held).
+
+        None when the running plan ends before the switch.
+        """
+        goal = self._goal
+        switch = goal.plan_cycles + cycles
+        try:
+            segment, state = goal.plan.state_at(switch)
+        except InvalidTargetError:
+            return None
+        history = np.array([goal.plan_history[cycle + 2] if cycle <= 0
+                            else goal.plan.joints_at(cycle)
+                            for cycle in range(switch - 2, switch + 1)])
+        return switch, state, segment.space, history
+
+    def _drop_pending(self, code: ResultCode, message: str) -> None:
+        """Forget a switch that has not happened and report its goal if it is a new one."""
+        pending, self._pending = self._pending, None
+        if pending is not None and pending.goal is not self._goal:
+            self._report(MotionResult(pending.goal.goal_id, code, message, 0.0,
+                                      tuple(map(float, self._joints))))
+
+    def _install_pending(self) -> None:
+        pending, self._pending = self._pending, None
+        self._switch_to(pending.goal, pending.plan, pending.waypoints, pending.speed_scaling)
 
     # ----------------------------------------------------------------- the cycle
     def step(self, now: float) -> Optional[Feedback]:
@@ -421,7 +459,9 @@ class TrajectoryStreamer:
                          f'stop left the workspace: {check.violation}; holding the last '
                          'setpoint')
             return None
-        self._send(check.joints)
+        if not self._send(check.joints):
+            # Refused: a stop from the last accepted setpoint began (or the goal ended).
+            return self._move(actual) if self._goal is goal else None
         self._motion = state
         goal.plan_cycles += 1
         goal.goal_time += self._dt
@@ -450,6 +490,8 @@ class TrajectoryStreamer:
         error = goal.stop_error
         where = ', '.join(f'{v:.6f}' for v in self._joints)
         why = str(error) if error is not None else 'stop requested'
+        if code is ResultCode.SETPOINT_REFUSED:
+            why = f'setpoint refused: {why}'
         self._finish(code, f'{why}; at rest at joints ({where}) m', error)
 
     def _settle(self, actual: np.ndarray) -> Feedback:
@@ -480,26 +522,28 @@ class TrajectoryStreamer:
                 f'(tolerance {tolerance[axis]:.6f} m)')
 
     # ----------------------------------------------------------------- internals
-    def _send(self, joints: np.ndarray) -> None:
+    def _send(self, joints: np.ndarray) -> bool:
+        """Send one setpoint; False if the drives refused it (SetpointRefusedError)."""
         try:
             self.axes.send_setpoints(tuple(float(v) for v in joints))
+        except SetpointRefusedError as error:
+            self.stats.setpoints_refused += 1
+            if self._state is StreamerState.MOVING or self._state is StreamerState.PAUSING:
+                self._begin_stop(ResultCode.SETPOINT_REFUSED, error, StreamerState.STOPPING,
+                                 allow_finish=False)
+            else:
+                where = ', '.join(f'{v:.6f}' for v in self._joints)
+                self._finish(ResultCode.SETPOINT_REFUSED,
+                             f'setpoint refused: {error}; the stop was refused too, holding '
+                             f'the last accepted setpoint ({where}) m', error)
+            return False
         except Exception as error:  # drive faults pass through unchanged (see errors.py)
             self._finish(ResultCode.AXIS_FAULT, f'axes refused the setpoint: {error}', error)
             raise
         self.stats.setpoints_sent += 1
         self._joints = np.array(joints, dtype=float)
         self._history = (self._history + [self._joints])[-self._history_length:]
-
-    def _plan_from_here(self, points: List[Waypoint], space: MotionSpace,
-                        scaling: float) -> Plan:
-        if self._goal is None or self._motion is None:
-            start = MotionState.at_rest(np.asarray(self.axes.actual_positions(), dtype=float))
-            plan = self.planner.plan(start, points, space, scaling)
-        else:
-            plan = self.planner.plan(self._current_state(), points, space, scaling,
-                                     start_space=self._space,
-                                     history=np.array(self._history[-3:]))
-        return plan.raise_if_rejected()
+        return True
 
     def _current_state(self) -> MotionState:
         if self._state in (StreamerState.PAUSED, StreamerState.SETTLING):
@@ -528,26 +572,17 @@ class TrajectoryStreamer:
                                                 segment.limits, segment.target_velocity,
                                                 segment.minimum_duration)
 
-    def _replan_rest(self) -> None:
-        goal = self._goal
-        segment = goal.plan.segments[min(goal.segment_index, len(goal.plan.segments) - 1)]
-        rest = list(goal.waypoints[segment.waypoint_index:])
-        plan = self._plan_from_here(rest, goal.space, self._speed_scaling)
-        goal.waypoints = rest
-        goal.plan = plan
-        goal.segment_index = 0
-        goal.plan_cycles = 0
-        self._begin_plan(goal)
-
     def _begin_stop(self, code: Optional[ResultCode], error: Optional[BaseException],
-                    state: StreamerState) -> None:
+                    state: StreamerState, allow_finish: bool = True) -> None:
         """Switch to a jerk-limited stop; it stays on the checked path where it can.
 
         During a rest-to-rest segment whose state lies on the segment's straight line (every
         phase-synchronised segment) the stop runs along that line (1-DoF Ruckig, velocity
         interface, limits projected on the line) or, if that would pass the segment's target,
-        the segment itself runs to its end. Otherwise the three sliders stop with the velocity
-        interface in joint space, which may leave the planned line by a few millimetres.
+        the segment itself runs to its end (unless not ``allow_finish``: after a refused
+        setpoint the rest of the segment leads where the drives refused to go). Otherwise the
+        three sliders stop with the velocity interface in joint space, which may leave the
+        planned line by a few millimetres.
         """
         self._drop_pending(ResultCode.CANCELED, 'the running goal stopped before the switch')
         goal = self._goal
@@ -555,7 +590,7 @@ class TrajectoryStreamer:
         goal.stop_error = error
         moving = self._state is StreamerState.MOVING
         self._state = state
-        if moving and self._begin_path_stop():
+        if moving and self._begin_path_stop(allow_finish):
             return
         current = self._current_state()
         try:
@@ -568,7 +603,7 @@ class TrajectoryStreamer:
         self._stop_mode = 'sliders'
         self._generator.set_stop(joint_state, self.planner.config.joint_limits)
 
-    def _begin_path_stop(self) -> bool:
+    def _begin_path_stop(self, allow_finish: bool) -> bool:
         goal = self._goal
         if goal.segment_index >= len(goal.plan.segments):
             return False
@@ -598,6 +633,8 @@ class TrajectoryStreamer:
         stop_distance = trajectory.at_time(trajectory.duration)[0][0]
         remaining = length - float((current.position - segment.start.position) @ unit)
         if stop_distance > remaining:
+            if not allow_finish:
+                return False
             self._stop_mode = 'finish'    # the segment itself is the shorter way to rest
         else:
             self._stop_mode = 'line'
@@ -652,66 +689,8 @@ class TrajectoryStreamer:
             joint_error=tuple(map(float, actual - desired)), desired_pose=pose,
             margins=None if check is None else check.margins,
             singularity_level='ok' if check is None else check.level,
-            speed_scaling=self._speed_scaling)
+            speed_scaling=goal.speed_scaling)
         self._feedback = feedback
         if self.on_feedback is not None:
             self.on_feedback(feedback)
         return feedback
-
-
-def run_until_idle(streamer: TrajectoryStreamer, clock: Clock,
-                   max_duration: float = 3600.0) -> Optional[MotionResult]:
-    """Step ``streamer`` at its rate on ``clock`` until no goal is active; return the result.
-
-    With a :class:`SimulatedClock` this takes no wall time. Raises :class:`MotionError` if the
-    goal is still active after ``max_duration`` [s] of clock time.
-    """
-    dt = streamer.planner.config.cycle_time
-    deadline = clock.now() + max_duration
-    due = clock.now()
-    while streamer.active_goal_id is not None and streamer.state is not StreamerState.PAUSED:
-        if clock.now() > deadline:
-            raise MotionError(f'goal still active after {max_duration} s')
-        streamer.step(clock.now())
-        due += dt
-        clock.sleep_until(due)
-    return streamer.last_result
-
-
-class StreamerRunner:
-    """Calls :meth:`TrajectoryStreamer.step` at the control rate from a thread (real clock).
-
-    ``errors`` collects exceptions raised by the axes (the goal has already ended as
-    ``AXIS_FAULT``); the loop keeps running until :meth:`shutdown`.
-    """
-
-    def __init__(self, streamer: TrajectoryStreamer, clock: Optional[Clock] = None):
-        self.streamer = streamer
-        self.clock = clock or MonotonicClock()
-        self.errors: List[BaseException] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, name='ppm-streamer', daemon=True)
-
-    def start(self) -> 'StreamerRunner':
-        """Start the thread; return self."""
-        self._thread.start()
-        return self
-
-    def shutdown(self, timeout: float = 1.0) -> None:
-        """Stop the loop and wait up to ``timeout`` [s] for the thread."""
-        self._stop.set()
-        self._thread.join(timeout)
-
-    def _loop(self) -> None:
-        dt = self.streamer.planner.config.cycle_time
-        due = self.clock.now()
-        while not self._stop.is_set():
-            try:
-                self.streamer.step(self.clock.now())
-            except Exception as error:  # noqa: B902 - the axes' own faults, kept for the caller
-                self.errors.append(error)
-            due += dt
-            now = self.clock.now()
-            if now > due + dt:
-                due = now
-            self.clock.sleep_until(due)

@@ -69,3 +69,26 @@ def assert_setpoints_pass_guards(geometry, history):
         assert identify_modes(geometry, joints, pose) == geometry.modes, row
         report = classify(singularity_margins(geometry, joints, pose), geometry.thresholds)
         assert report.level != 'reject', (row, report)
+
+
+def guard_report(geometry, space, start, target, motion_config=None):
+    """Check a rest-to-rest Ruckig move from ``start`` to ``target`` (positions of ``space``).
+
+    The planner refuses such targets before it samples anything (targets in other modes or
+    outside the workspace); this runs the sampled guards on the move itself.
+    """
+    from ppm_driver.motion.generator import JerkLimitedGenerator, MotionState
+    from ppm_driver.motion.guards import check_trajectory
+    from ppm_driver.motion.spaces import MotionSpace
+    motion_config = motion_config or config()
+    space = MotionSpace.parse(space)
+    limits = (motion_config.joint_limits if space is MotionSpace.JOINT
+              else motion_config.task_limits)
+    generator = JerkLimitedGenerator(motion_config.cycle_time)
+    generator.set_position_target(MotionState.at_rest(np.asarray(start, dtype=float)),
+                                  np.asarray(target, dtype=float), limits)
+    start_joints = (np.asarray(start, dtype=float) if space is MotionSpace.JOINT
+                    else solve_inverse(geometry, Pose(*start)).as_array())
+    report, _, _ = check_trajectory(geometry, motion_config, space, generator.calculate(),
+                                    np.tile(start_joints, (3, 1)))
+    return report

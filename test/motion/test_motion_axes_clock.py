@@ -4,7 +4,7 @@ import pytest
 
 from ppm_driver.motion.axes import AxisInterface, SimulatedAxes
 from ppm_driver.motion.clock import SimulatedClock
-from ppm_driver.motion.errors import AxisFaultError, InvalidTargetError
+from ppm_driver.motion.errors import AxisFaultError, InvalidTargetError, SetpointRefusedError
 
 
 def test_simulated_axes_follow_setpoints_with_lag():
@@ -21,7 +21,7 @@ def test_simulated_axes_follow_setpoints_with_lag():
 def test_simulated_axes_refuse_bad_setpoints_and_inject_faults():
     """Out-of-limit or NaN setpoints and injected faults raise and change nothing."""
     axes = SimulatedAxes(limits=[(-1.0, 1.0)] * 3)
-    with pytest.raises(AxisFaultError, match='axis 2'):
+    with pytest.raises(SetpointRefusedError, match='axis 2'):
         axes.send_setpoints([0.0, 1.5, 0.0])
     with pytest.raises(InvalidTargetError):
         axes.send_setpoints([0.0, float('nan'), 0.0])

@@ -28,15 +28,26 @@ def test_json_answer_for_a_feasible_sorting_move(capsys):
 
 def test_rejected_plan_is_an_answer_not_a_crash(capsys):
     """A plan the guards refuse exits 0 with ok false, the reason and the first time."""
-    code, out, _ = _run(capsys, '--geometry', 'sorting_cell', '--from-pose', 'pick',
-                        '--to-pose', '0,0.5,-0.7853981633974483', '--space', 'cartesian',
-                        '--json')
+    code, out, _ = _run(capsys, '--geometry', 'sorting_cell', '--from-pose', '0,0.3,0',
+                        '--to-pose', '0,0.877,-0.7853981633974483', '--space', 'cartesian',
+                        '--json')       # both ends usable, the straight line between is not
     assert code == 0
     answer = json.loads(out)
     assert answer['ok'] is False
-    assert 'parallel_leg3' in answer['reason'] or 'assembly mode' in answer['reason']
+    assert 'parallel_leg3' in answer['reason']
     assert 0.0 < answer['first_violation_time'] < answer['duration']
-    assert any(v['kind'] == 'assembly_mode' for v in answer['violations'])
+    assert any(v['kind'] == 'singularity' for v in answer['violations'])
+
+
+@pytest.mark.parametrize('option', ['--to-pose', '--from-pose'])
+def test_pose_of_another_assembly_mode_is_refused(capsys, option):
+    """Issue 8's repro as a target or a start: refused (exit 2) naming the mode it needs."""
+    other = '--from-pose' if option == '--to-pose' else '--to-pose'
+    code, out, err = _run(capsys, '--geometry', 'sorting_cell_as_printed', other, 'pick',
+                          option, '0,0.7,-0.785398')
+    assert code == 2 and out == ''
+    assert 'not in the configured assembly mode' in err
+    assert 'needs assembly mode (m=+1, n=-1, q=-1)' in err
 
 
 def test_millimetres_and_negative_values(capsys):
@@ -63,11 +74,18 @@ def test_millimetres_and_negative_values(capsys):
 
 def test_text_output_names_the_rejection(capsys):
     """Without --json the answer is a short text naming the first violation."""
-    code, out, _ = _run(capsys, '--geometry', 'paper_example', '--from-pose', 'pick',
-                        '--to-joints', '-0.24459,-0.1525,-0.2522789')
+    code, out, _ = _run(capsys, '--geometry', 'sorting_cell', '--from-pose', '0,0.3,0',
+                        '--to-pose', '0,0.877,-0.7853981633974483', '--space', 'cartesian')
     assert code == 0
     assert out.startswith('REJECTED') and 'first violation at t=' in out
-    assert 'working_mode' in out
+    assert 'parallel_leg3' in out
+
+
+def test_joints_of_another_working_mode_are_refused(capsys):
+    """Table 2's row 8 (u = -1) as a target: refused before planning (exit 2)."""
+    code, out, err = _run(capsys, '--geometry', 'paper_example', '--from-pose', 'pick',
+                          '--to-joints', '-0.24459,-0.1525,-0.2522789')
+    assert code == 2 and out == '' and 'not in the configured working mode' in err
 
 
 @pytest.mark.parametrize('argv, message', [
@@ -102,8 +120,8 @@ def test_missing_target_is_a_usage_error(capsys):
 def test_plot_writes_a_png(capsys, tmp_path):
     """--plot draws the plan (also a rejected one) into a PNG file."""
     target = tmp_path / 'plan.png'
-    code, out, _ = _run(capsys, '--geometry', 'sorting_cell', '--from-pose', 'pick',
-                        '--to-pose', '0,0.5,-0.7853981633974483', '--space', 'cartesian',
+    code, out, _ = _run(capsys, '--geometry', 'sorting_cell', '--from-pose', '0,0.3,0',
+                        '--to-pose', '0,0.877,-0.7853981633974483', '--space', 'cartesian',
                         '--json', '--plot', str(target))
     assert code == 0 and json.loads(out)['plot'] == str(target)
     assert target.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'

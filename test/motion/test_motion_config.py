@@ -23,6 +23,8 @@ def test_shipped_config_loads_with_defaults():
     assert len(config.joint_limits.max_velocity) == 3
     assert all(v > 0 for v in config.task_limits.max_jerk)
     assert 0.0 < config.speed_scaling <= 1.0
+    assert 0.0 < config.min_speed_scaling <= config.speed_scaling
+    assert 0.0 < config.max_plan_duration <= 3600.0
 
 
 def test_millimetre_lengths_scale_but_angles_do_not():
@@ -43,6 +45,11 @@ def test_millimetre_lengths_scale_but_angles_do_not():
     (('joint_limits', 'max_jerk'), [1.0, 1.0], 'joint_limits.max_jerk'),
     (('task_limits', 'max_acceleration'), 'fast', 'task_limits.max_acceleration'),
     (('speed_scaling',), 1.5, 'speed_scaling'),
+    (('speed_scaling',), 0.01, 'speed_scaling 0.01 is below min_speed_scaling'),
+    (('min_speed_scaling',), 0.0, 'min_speed_scaling'),
+    (('min_speed_scaling',), 'slow', 'min_speed_scaling'),
+    (('max_plan_duration',), -1.0, 'max_plan_duration'),
+    (('max_plan_duration',), 1e5, 'max_plan_duration'),
     (('tolerances', 'goal_time'), -1.0, 'tolerances.goal_time'),
     (('singularity', 'slowdown_safety'), 0.0, 'singularity.slowdown_safety'),
     (('length_unit',), 'inch', 'length_unit'),

@@ -4,15 +4,21 @@ import dataclasses
 
 import numpy as np
 import pytest
+import yaml
 
+from ppm_driver.config_paths import find_config
 from ppm_driver.kinematics import (
-    Joints, load_geometry, Pose, SingularityMargins, SingularityThresholds, solve_inverse)
-from ppm_driver.motion.errors import InvalidTargetError, PlanRejectedError, RuckigError
+    AssemblyModeError, Joints, load_geometry, Pose, singularity_margins, SingularityMargins,
+    SingularityThresholds, solve_inverse, solve_inverse_checked)
+from ppm_driver.motion.config import MotionConfig
+from ppm_driver.motion.errors import (
+    InvalidTargetError, MotionConfigError, PlanRejectedError, RuckigError)
+from ppm_driver.motion.generator import sample
 from ppm_driver.motion.guards import ViolationKind
 from ppm_driver.motion.planner import Planner, Waypoint
 from ppm_driver.motion.spaces import MotionSpace
 
-from motion_fixtures import config, joints_of, lower_loop_geometry
+from motion_fixtures import config, guard_report, joints_of, lower_loop_geometry
 
 SORTING = ['chute_left', 'pick', 'chute_right', 'pick']
 
@@ -38,7 +44,7 @@ def test_sorting_cycle_plans_and_ends_on_each_named_pose(sorting, space):
     assert len(plan.segments) == 4
     for segment, name in zip(plan.segments, SORTING):
         assert np.allclose(segment.goal_joints, joints_of(sorting, name), atol=1e-9)
-        assert segment.duration == pytest.approx(len(segment.path.times) * 0.004)
+        assert segment.duration == pytest.approx(segment.cycles * 0.004)
         assert segment.start_time == pytest.approx(
             sum(s.duration for s in plan.segments[:segment.waypoint_index]))
     # Segments chain at rest: every segment starts where the previous one ended.
@@ -114,84 +120,147 @@ def test_joint_motion_in_the_warn_band_keeps_the_platform_within_task_limits(sor
     assert plan.duration > fast.duration
 
 
+def _alignment_beta(geometry, pose, low, high):
+    """Return the tilt [rad] between low (other q branch) and high where E, F, C3 align."""
+    for _ in range(50):
+        middle = (low + high) / 2
+        try:
+            solve_inverse_checked(geometry, Pose(pose.y, pose.z, middle))
+            high = middle
+        except AssemblyModeError:
+            low = middle
+    return high
+
+
 def test_cartesian_move_through_the_efc3_alignment_is_rejected():
-    """A Cartesian tilt through theta = 0 (E, F, C3 aligned) is rejected."""
+    """A Cartesian tilt through theta = 0 (E, F, C3 aligned) is refused, and up to it too."""
     geometry = lower_loop_geometry()
     start = geometry.named_poses['pick']              # beta = -0.45, theta = 0.45 rad
-    target = Pose(start.y, start.z, -0.72)            # theta = 0.35 rad, on the far side
-    plan = Planner(geometry, config()).plan(solve_inverse(geometry, start), [target],
+    far = Pose(start.y, start.z, -0.72)               # theta = 0.35 rad, on the far side
+    with pytest.raises(InvalidTargetError, match='needs assembly mode') as caught:
+        Planner(geometry, config()).plan(solve_inverse(geometry, start), [far], 'cartesian')
+    assert caught.value.__cause__.required_mode.q == -geometry.assembly_mode.q
+    report = guard_report(geometry, 'cartesian', start.as_array(), far.as_array())
+    assert report.violations[0].kind is ViolationKind.SINGULARITY
+    assert 'parallel_theta' in report.violations[0].detail
+    # Past theta = 0 the configuration is in the other q branch of Eq. (12).
+    assert ViolationKind.ASSEMBLY_MODE in {v.kind for v in report.violations}
+    assert report.min_margins['parallel_theta'] < 0.05
+    # A target just before the alignment is in the configured modes: the guards refuse it.
+    near = Pose(start.y, start.z, _alignment_beta(geometry, start, -0.72, -0.45) + 0.02)
+    theta = singularity_margins(geometry, solve_inverse(geometry, near), near).parallel_theta
+    assert theta < geometry.thresholds.reject.parallel_theta
+    plan = Planner(geometry, config()).plan(solve_inverse(geometry, start), [near],
                                             'cartesian')
     assert not plan.ok
     first = plan.report.violations[0]
-    assert first.kind is ViolationKind.SINGULARITY
-    assert 'parallel_theta' in first.detail
-    kinds = {v.kind for v in plan.report.violations}
-    # Past theta = 0 the configuration is in the other q branch of Eq. (12).
-    assert ViolationKind.ASSEMBLY_MODE in kinds
-    assert plan.report.min_margins['parallel_theta'] < 0.05
-    with pytest.raises(PlanRejectedError) as caught:
+    assert first.kind is ViolationKind.SINGULARITY and 'parallel_theta' in first.detail
+    with pytest.raises(PlanRejectedError) as rejected:
         plan.raise_if_rejected()
-    assert caught.value.first_violation_time == pytest.approx(first.time)
+    assert rejected.value.first_violation_time == pytest.approx(first.time)
     assert 0.0 < first.time < plan.duration
-    assert 'parallel_theta' in caught.value.reason
+    assert 'parallel_theta' in rejected.value.reason
 
 
-def test_joint_move_taking_leg_b2c2_past_the_workspace_boundary_is_rejected(paper):
-    """A joint move that takes leg B2C2 beyond its reach is rejected."""
+def test_joint_target_beyond_the_workspace_is_refused_and_guarded(paper):
+    """Joints beyond leg B2C2's reach: refused as a target; a path there fails WORKSPACE."""
     start = joints_of(paper, 'pick')
     # |y1 + 2 l3 - y2| grows past l4: Eq. (10) has no real root at the end of this move.
     target = Joints(start[0], start[0] + 2 * paper.l3 + paper.l4 + 0.05, start[2])
-    plan = Planner(paper, config()).plan(start, [target], 'joint')
-    assert not plan.ok
-    workspace = [v for v in plan.report.violations if v.kind is ViolationKind.WORKSPACE]
+    with pytest.raises(InvalidTargetError, match=r'outside the workspace.*Eq. \(10\)'):
+        Planner(paper, config()).plan(start, [target], 'joint')
+    report = guard_report(paper, 'joint', start, target.as_array())
+    workspace = [v for v in report.violations if v.kind is ViolationKind.WORKSPACE]
     assert workspace and 'Eq. (10)' in workspace[0].detail
-    assert plan.report.first_violation_time <= workspace[0].time < plan.duration
+    assert report.first_violation_time <= workspace[0].time < report.duration
 
 
 def test_joint_move_into_the_other_working_mode_is_rejected(paper):
-    """A joint move into working mode u = -1 is rejected, also by the mode check alone."""
+    """Joints of working mode u = -1: refused as a target; the mode check guards the path."""
     start = joints_of(paper, 'pick')
     # Table 2 #8: the same pose in working mode u = -1 (y2 = -152.5 mm). On the way leg
     # B2C2 passes the vertical (serial singularity g22 = 0).
     target = Joints(start[0], -0.1525, start[2])
-    plan = Planner(paper, config()).plan(start, [target], 'joint')
-    assert not plan.ok
-    kinds = [v.kind for v in plan.report.violations]
+    with pytest.raises(InvalidTargetError, match='not in the configured working mode'):
+        Planner(paper, config()).plan(start, [target], 'joint')
+    report = guard_report(paper, 'joint', start, target.as_array())
+    kinds = [v.kind for v in report.violations]
     assert ViolationKind.WORKING_MODE in kinds
-    mode = next(v for v in plan.report.violations if v.kind is ViolationKind.WORKING_MODE)
+    mode = next(v for v in report.violations if v.kind is ViolationKind.WORKING_MODE)
     assert 'u=-1' in mode.detail
     # With thresholds too small to see the singularity the mode check alone still refuses.
     tiny = SingularityMargins(**{name: 1e-9 for name in
                                  SingularityMargins.__dataclass_fields__})
     blind = dataclasses.replace(paper, thresholds=SingularityThresholds(tiny, tiny))
-    plan = Planner(blind, config()).plan(start, [target], 'joint')
-    assert not plan.ok and plan.report.violations[0].kind is ViolationKind.WORKING_MODE
+    report = guard_report(blind, 'joint', start, target.as_array())
+    assert not report.ok and report.violations[0].kind is ViolationKind.WORKING_MODE
 
 
-def test_cartesian_move_that_needs_another_assembly_mode_is_rejected(sorting):
-    """A Cartesian move that needs loop II in its lower branch is rejected."""
-    # -45 deg is the paper's right chute; in this geometry it needs C3 below B3 (n = -1).
-    target = Pose(0.0, 0.5, -np.pi / 4)
-    plan = Planner(sorting, config()).plan(joints_of(sorting, 'pick'), [target], 'cartesian')
-    assert not plan.ok
-    kinds = {v.kind for v in plan.report.violations}
-    assert ViolationKind.ASSEMBLY_MODE in kinds
-    assert 'n=-1' in next(v.detail for v in plan.report.violations
+def test_cartesian_move_that_needs_another_assembly_mode_is_rejected():
+    """Issue 8's repro as a Cartesian goal: refused; its path fails the assembly-mode guard."""
+    printed = load_geometry('sorting_cell_as_printed')
+    # -45 deg is the paper's right chute; with B3 at l1 it needs C3 below B3 (n = -1).
+    target = Pose(0.0, 0.7, -0.785398)
+    for space in ('cartesian', 'joint'):
+        with pytest.raises(InvalidTargetError, match=r'needs assembly mode \(m=\+1, n=-1'):
+            Planner(printed, config()).plan(joints_of(printed, 'pick'), [target], space)
+    pick = printed.named_poses['pick'].as_array()
+    report = guard_report(printed, 'cartesian', pick, target.as_array())
+    assert 'n=-1' in next(v.detail for v in report.violations
                           if v.kind is ViolationKind.ASSEMBLY_MODE)
 
 
 def test_joint_position_limits_are_guarded(paper):
-    """A joint move past a stroke end is rejected naming the slider."""
+    """A target past a stroke end is refused before sampling, naming slider, value, limit."""
     start = joints_of(paper, 'pick')
     narrow = dataclasses.replace(paper, joint_limits=((-0.30, 0.30), (-0.8, 0.8), (-0.8, 0.8)))
     target = Joints(start[0] + 0.06, start[1] + 0.06, start[2] + 0.06)  # y1 stays inside
     plan = Planner(narrow, config()).plan(start, [target], 'joint')
     assert plan.ok, plan.report.reason
     beyond = Joints(-0.35, start[1], start[2])
-    plan = Planner(narrow, config()).plan(start, [beyond], 'joint')
-    assert not plan.ok
-    assert any(v.kind is ViolationKind.JOINT_POSITION and 'y1' in v.detail
-               for v in plan.report.violations)
+    with pytest.raises(PlanRejectedError, match=r'y1 = -0.350000 m is below its lower limit '
+                                                r'-0.300000 m \(stroke of the geometry\)'):
+        Planner(narrow, config()).plan(start, [beyond], 'joint')
+    report = guard_report(narrow, 'joint', start, beyond.as_array())
+    assert any(v.kind is ViolationKind.JOINT_POSITION and 'y1 = ' in v.detail
+               for v in report.violations)
+
+
+def test_drive_software_limits_are_intersected_with_the_strokes():
+    """Issue 8's repro: y2 = 0.809 m passes the +-1.5 m strokes, not the drives' +-0.8 m."""
+    printed = load_geometry('sorting_cell_as_printed')
+    software = ((-0.8, 0.8),) * 3
+    start, goal = joints_of(printed, 'pick'), Pose(0.1, 0.65, 0.2)
+    assert solve_inverse(printed, goal).y2 == pytest.approx(0.809, abs=1e-3)
+    assert Planner(printed, config()).plan(start, [goal]).ok
+    planner = Planner(printed, config(), position_limits=software)
+    assert planner.position_limits.upper.tolist() == [0.8, 0.8, 0.8]
+    for space in ('joint', 'cartesian'):
+        with pytest.raises(PlanRejectedError, match=r"y2 = 0.80\d+ m is above its upper limit "
+                                                    r"0.800000 m \(drives' software limit\)"):
+            planner.plan(start, [goal], space)
+    wide = Planner(printed, config(), position_limits=((-9.0, 9.0),) * 3)   # strokes bind
+    assert wide.position_limits.sources == (('stroke of the geometry',) * 2,) * 3
+    for bad in (((0.5, -0.5),) * 3, ((-0.8, 0.8),) * 2, ((2.0, 3.0),) * 3, 'wide'):
+        with pytest.raises(MotionConfigError, match='position_limits'):
+            Planner(printed, config(), position_limits=bad)
+
+
+def test_a_path_leaving_the_software_limits_is_rejected():
+    """The samples are checked too: a Cartesian path bulging past a limit is rejected."""
+    printed = load_geometry('sorting_cell_as_printed')
+    pick, goal = joints_of(printed, 'pick'), Pose(0.2, 0.8, 0.0)
+    end = solve_inverse(printed, goal).as_array()
+    # y2 = y + l3 + sqrt(l4^2 - (z - l1)^2) is concave along the line: it peaks in between.
+    peak = Planner(printed, config()).plan(pick, [goal], 'cartesian').samples()[1][:, 1].max()
+    assert peak > max(pick[1], end[1]) + 1e-3
+    limit = (max(pick[1], end[1]) + peak) / 2
+    planner = Planner(printed, config(), position_limits=((-1.0, 1.0), (-1.0, limit),
+                                                          (-1.0, 1.0)))
+    plan = planner.plan(pick, [goal], 'cartesian')
+    assert not plan.ok and plan.report.violations[0].kind is ViolationKind.JOINT_POSITION
+    assert 'y2 = ' in plan.report.reason and "above its upper limit" in plan.report.reason
+    assert planner.plan(pick, [goal], 'joint').ok           # the straight joint move stays
 
 
 def test_speed_scaling_is_time_scaling(sorting):
@@ -240,3 +309,67 @@ def test_ruckig_refusal_is_reported_by_result_name(sorting):
     with pytest.raises(RuckigError) as caught:
         Planner(sorting, config()).plan(joints_of(sorting, 'pick'), [too_fast])
     assert caught.value.result_name == 'ErrorInvalidInput'
+
+
+# ---------------------------------------------------------------- issue 8: what a goal may ask
+
+def test_speed_scaling_below_the_minimum_is_refused(sorting):
+    """min_speed_scaling of the config bounds a goal's scaling (refused before planning)."""
+    planner = Planner(sorting, config())
+    assert planner.config.min_speed_scaling == 0.05
+    with pytest.raises(InvalidTargetError, match='below min_speed_scaling 0.05'):
+        planner.plan(joints_of(sorting, 'pick'), ['chute_left'], speed_scaling=1e-4)
+    assert planner.plan(joints_of(sorting, 'pick'), ['chute_left'], speed_scaling=0.05).ok
+
+
+def test_plans_longer_than_max_plan_duration_are_refused_before_sampling(sorting, monkeypatch):
+    """A long time_from_start or a slow scaling: PlanRejectedError, nothing sampled."""
+    import ppm_driver.motion.planner as planner_module
+    sampled = []
+    original = planner_module.check_trajectory
+    monkeypatch.setattr(planner_module, 'check_trajectory',
+                        lambda *args, **kwargs: sampled.append(1) or original(*args, **kwargs))
+    short = dataclasses.replace(config(), max_plan_duration=5.0)
+    planner = Planner(sorting, short)
+    start = joints_of(sorting, 'pick')
+    points = [Waypoint('chute_left', time_from_start=7000.0)] * 5
+    with pytest.raises(PlanRejectedError, match=r'ask for 35000 s .*max_plan_duration 5 s'):
+        planner.plan(start, points)
+    with pytest.raises(PlanRejectedError, match=r'would take 11.1\d+ s \(through waypoint 0, '
+                                                r'speed scaling 0.05\), more than max_plan_'):
+        planner.plan(start, ['chute_left', 'chute_right_3'], speed_scaling=0.05)
+    assert sampled == []
+    assert planner.plan(start, [Waypoint('chute_left', time_from_start=4.0)]).ok
+    assert sampled
+    with pytest.raises(MotionConfigError, match='max_plan_duration'):
+        MotionConfig.from_mapping(dict(yaml.safe_load(find_config('motion.yaml').read_text()),
+                                       max_plan_duration=0.0))
+
+
+def test_guards_sample_in_chunks_and_give_the_same_report(sorting, monkeypatch):
+    """Chunked checking sees every sample (the same report) with bounded arrays."""
+    import ppm_driver.motion.guards as guards
+    from ppm_driver.motion.guards import check_path, sample_path
+    planner = Planner(sorting, config())
+    start = joints_of(sorting, 'pick')
+    whole = planner.plan(start, ['chute_right_3'], 'cartesian', speed_scaling=0.1)
+    segment = whole.segments[0]
+    assert segment.cycles > 3 * 300
+    lengths = []
+    original = guards.sample_path
+    monkeypatch.setattr(guards, 'CHUNK_CYCLES', 300)
+    monkeypatch.setattr(guards, 'sample_path',
+                        lambda *args, **kwargs: lengths.append(len(args[2]))
+                        or original(*args, **kwargs))
+    chunked = planner.plan(start, ['chute_right_3'], 'cartesian', speed_scaling=0.1)
+    assert lengths and max(lengths) <= 300 and sum(lengths) >= segment.cycles
+    times, positions, _, _ = sample(segment.trajectory, planner.config.cycle_time)
+    path = sample_path(sorting, MotionSpace.CARTESIAN, times, positions)
+    single = check_path(sorting, planner.config, MotionSpace.CARTESIAN, path,
+                        np.tile(start, (3, 1)))
+    for report in (chunked.segments[0].report, segment.report):
+        assert report.violations == single.violations
+        assert report.min_margins == pytest.approx(single.min_margins)
+        assert report.peak_ratios == pytest.approx(single.peak_ratios)
+        assert report.warn_time == single.warn_time and report.duration == single.duration
+    assert np.allclose(chunked.segments[0].last_joints, path.joints[-3:])

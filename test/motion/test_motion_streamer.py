@@ -5,15 +5,16 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ppm_driver.kinematics import Joints, load_geometry, Pose, solve_forward
+from ppm_driver.kinematics import Joints, load_geometry, Pose, solve_forward, solve_inverse
 from ppm_driver.motion.axes import SimulatedAxes
 from ppm_driver.motion.clock import SimulatedClock
-from ppm_driver.motion.config import Tolerances
+from ppm_driver.motion.config import SingularityPolicy, Tolerances
 from ppm_driver.motion.errors import (
     AxisFaultError, GoalToleranceError, GuardTripError, InvalidTargetError, PlanRejectedError,
-    RuckigError)
+    RuckigError, SetpointRefusedError)
 from ppm_driver.motion.guards import CycleGuard
 from ppm_driver.motion.planner import Planner
+from ppm_driver.motion.spaces import MotionSpace
 from ppm_driver.motion.streamer import (
     ResultCode, run_until_idle, StreamerRunner, StreamerState, TrajectoryStreamer)
 
@@ -177,7 +178,7 @@ def test_pause_holds_then_resume_reaches_the_goal(sorting):
     goal = rig.streamer.start(['chute_left', 'pick', 'chute_right'])
     rig.cycles(40)
     rig.streamer.pause()
-    rig.cycles(60)
+    rig.cycles(120)
     assert rig.streamer.state is StreamerState.PAUSED
     sent = rig.axes.sent
     rig.cycles(20)
@@ -207,12 +208,15 @@ def test_abort_stops_streaming_at_once(sorting):
 
 def test_rejected_preemption_changes_nothing(sorting):
     """A new goal that fails the guards raises and the running goal continues unchanged."""
-    rig = Rig(sorting)
-    goal = rig.streamer.start(['chute_left'])
+    strict = dataclasses.replace(config(), singularity=SingularityPolicy(False, 0.98))
+    rig = Rig(sorting, strict)
+    goal = rig.streamer.start(['chute_right'])           # clear of every warn threshold
     rig.cycles(20)
-    with pytest.raises(PlanRejectedError) as caught:
+    with pytest.raises(PlanRejectedError) as caught:     # through the theta warning band
+        rig.streamer.start(['chute_left'])
+    assert caught.value.first_violation_time is not None and 'warning band' in str(caught.value)
+    with pytest.raises(InvalidTargetError, match='needs assembly mode'):
         rig.streamer.start([Pose(0.0, 0.5, -np.pi / 4)], 'cartesian')
-    assert caught.value.first_violation_time is not None
     assert rig.streamer.active_goal_id == goal and rig.results == []
     result = rig.finish()
     assert result.goal_id == goal and result.succeeded
@@ -367,14 +371,17 @@ def test_speed_scaling_input_replans_the_rest_slower(sorting):
     rig.streamer.start(['chute_right', 'pick'])
     rig.cycles(25)
     rig.streamer.set_speed_scaling(0.4)
-    result = rig.finish()
-    assert result.succeeded
-    assert result.time_from_start > 1.5 * fast_result.time_from_start
     assert rig.streamer.speed_scaling == 0.4
-    _assert_continuous(rig)
     with pytest.raises(InvalidTargetError):
         rig.streamer.set_speed_scaling(0.0)
     assert rig.streamer.speed_scaling == 0.4
+    result = rig.finish()
+    assert result.succeeded
+    assert result.time_from_start > 1.5 * fast_result.time_from_start
+    _assert_continuous(rig)
+    assert rig.streamer.speed_scaling == 1.0          # the goal's, not a new default
+    with pytest.raises(InvalidTargetError, match='needs an active goal'):
+        rig.streamer.set_speed_scaling(0.5)
 
 
 def test_step_follows_the_clock(sorting):
@@ -488,3 +495,204 @@ def test_preemption_from_another_thread_while_the_runner_streams(sorting):
     assert np.allclose(rig.history[-1], joints_of(sorting, 'home'), atol=1e-12)
     _assert_continuous(rig)
     assert_setpoints_pass_guards(sorting, rig.history)
+
+
+# ---------------------------------------------------------------- issue 8: goals and locking
+
+def test_a_goal_without_scaling_always_gets_the_configured_default(sorting):
+    """A goal's own speed scaling never becomes the default of later goals (issue 8, 3)."""
+    default = dataclasses.replace(config(), speed_scaling=0.5)
+    rig = Rig(sorting, default)
+    rig.streamer.start(['chute_right'])
+    at_default = rig.finish()
+    durations = {}
+    for scaling in (0.2, 1.0):
+        rig.streamer.start(['pick'], speed_scaling=scaling)
+        assert rig.streamer.speed_scaling == scaling
+        rig.finish()
+        goal = rig.streamer.start(['chute_right'])           # None: the default, 0.5
+        assert rig.streamer.speed_scaling == 0.5
+        durations[scaling] = rig.finish().time_from_start
+        assert {f.speed_scaling for f in rig.feedback if f.goal_id == goal} == {0.5}
+        assert rig.streamer.speed_scaling == 0.5             # idle: the default
+    assert durations[0.2] == pytest.approx(at_default.time_from_start)
+    assert durations[1.0] == pytest.approx(at_default.time_from_start)
+    with pytest.raises(InvalidTargetError, match='min_speed_scaling'):
+        rig.streamer.start(['pick'], speed_scaling=0.01)
+
+
+class _GatedPlanner(Planner):
+    """A planner whose plan() waits for ``gate`` (a planning that takes as long as we like)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        import threading
+        self.gate = threading.Event()
+        self.entered = threading.Event()
+
+    def plan(self, *args, **kwargs):
+        self.entered.set()
+        assert self.gate.wait(10.0)
+        return super().plan(*args, **kwargs)
+
+
+def _in_thread(function, *args):
+    """Run ``function`` in a thread; return (thread, results list, errors list)."""
+    import threading
+    results, errors = [], []
+
+    def run():
+        try:
+            results.append(function(*args))
+        except Exception as error:  # noqa: B902 - handed to the test
+            errors.append(error)
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    return thread, results, errors
+
+
+@pytest.mark.parametrize('lookahead', [0, 10])
+def test_no_planning_holds_the_lock_of_step_stop_and_abort(sorting, lookahead):
+    """While a start() plans, step(), stop() and abort() run at once (issue 8, 2)."""
+    rig = Rig(sorting)
+    planner = _GatedPlanner(sorting, rig.config)
+    rig.streamer = TrajectoryStreamer(planner, rig.axes, on_result=rig.results.append,
+                                      lookahead_cycles=lookahead)
+    planner.gate.set()
+    first = rig.streamer.start(['chute_left'])
+    rig.cycles(10)
+    planner.gate.clear()
+    planner.entered.clear()
+    thread, started, errors = _in_thread(rig.streamer.start, ['chute_right'])
+    assert planner.entered.wait(5.0)
+    sent = rig.axes.sent
+    rig.cycles(5)                                # cycles run while the preemption plans
+    assert rig.axes.sent == sent + 5
+    stopper, _, stop_errors = _in_thread(rig.streamer.stop)
+    stopper.join(2.0)
+    assert not stopper.is_alive() and stop_errors == []
+    assert rig.streamer.state is StreamerState.STOPPING
+    aborter, _, _ = _in_thread(rig.streamer.abort, 'test')
+    aborter.join(2.0)
+    assert not aborter.is_alive() and rig.results[-1].goal_id == first
+    assert rig.results[-1].code is ResultCode.ABORTED
+    planner.gate.set()                           # the planning ends: the state changed, so
+    thread.join(10.0)                            # it plans again from rest and installs
+    assert not thread.is_alive() and errors == [] and started
+    assert rig.streamer.active_goal_id == started[0]
+    result = rig.finish()
+    assert result.goal_id == started[0] and result.succeeded
+    assert np.allclose(rig.history[-1], joints_of(sorting, 'chute_right'), atol=1e-12)
+
+
+def test_start_from_idle_plans_outside_the_lock(sorting):
+    """From idle too: a slow planning does not block stop(), abort() or step()."""
+    rig = Rig(sorting)
+    planner = _GatedPlanner(sorting, rig.config)
+    rig.streamer = TrajectoryStreamer(planner, rig.axes, on_result=rig.results.append)
+    thread, started, errors = _in_thread(rig.streamer.start, ['chute_left'])
+    assert planner.entered.wait(5.0)
+    for command in (rig.streamer.stop, rig.streamer.abort, lambda: rig.cycles(3)):
+        worker, _, _ = _in_thread(command)
+        worker.join(2.0)
+        assert not worker.is_alive()
+    assert rig.streamer.active_goal_id is None and rig.axes.sent == 0
+    planner.gate.set()
+    thread.join(10.0)
+    assert errors == [] and rig.finish().goal_id == started[0]
+
+
+def test_a_preemption_from_another_thread_without_lookahead_looks_ahead(sorting):
+    """lookahead_cycles=0 with the runner in another thread: planned again further ahead."""
+    rig = Rig(sorting)
+    rig.streamer = TrajectoryStreamer(rig.planner, rig.axes, on_result=rig.results.append)
+    planner = rig.streamer.planner
+    calls = []
+    original = planner.plan
+
+    def counting(*args, **kwargs):
+        calls.append(kwargs.get('start_space'))
+        import time
+        time.sleep(0.02)                 # slower than a few cycles of the runner
+        return original(*args, **kwargs)
+    rig.streamer.start(['chute_left', 'pick', 'chute_right'], speed_scaling=0.3)
+    planner.plan = counting
+    runner = StreamerRunner(rig.streamer, rig.clock).start()
+    try:
+        while rig.axes.sent < 30:
+            runner._thread.join(0.0005)
+        last = rig.streamer.start(['home'])
+        for _ in range(200000):
+            if rig.results and rig.results[-1].goal_id == last:
+                break
+            runner._thread.join(0.0005)
+    finally:
+        runner.shutdown()
+    assert rig.results[-1].goal_id == last and rig.results[-1].succeeded
+    assert len(calls) >= 2                  # the first plan went stale, then it looked ahead
+    _assert_continuous(rig)
+
+
+class _RefusingAxes(SimulatedAxes):
+    """Simulated axes that refuse the setpoint number ``refuse`` (a step the drives reject)."""
+
+    def __init__(self, initial, refuse: int, **options):
+        super().__init__(initial, **options)
+        self.refuse = refuse
+
+    def send_setpoints(self, positions):
+        if self.sent == self.refuse:
+            self.refuse = -1
+            raise SetpointRefusedError(f'y2: setpoint {positions[1]:.6f} m refused')
+        super().send_setpoints(positions)
+
+
+def test_a_refused_setpoint_stops_jerk_limited(sorting):
+    """A setpoint the drives refuse: a jerk-limited stop, the goal ends SETPOINT_REFUSED."""
+    rig = Rig(sorting)
+    rig.axes = _RefusingAxes(joints_of(sorting, 'pick'), refuse=40)
+    rig.streamer = TrajectoryStreamer(rig.planner, rig.axes, on_result=rig.results.append)
+    rig.streamer.start(['chute_right_2'])
+    result = rig.finish()
+    assert result.code is ResultCode.SETPOINT_REFUSED
+    assert result.message.startswith('setpoint refused: y2: setpoint')
+    assert 'at rest' in result.message
+    assert isinstance(result.error, SetpointRefusedError)
+    assert rig.streamer.stats.setpoints_refused == 1
+    assert_within_joint_limits(rig.history, rig.config)     # jerk-limited, no hard stop
+    assert_setpoints_pass_guards(sorting, rig.history)
+    _assert_at_rest(rig)
+    _assert_continuous(rig)
+    target = joints_of(sorting, 'chute_right_2')
+    assert np.max(np.abs(rig.history[-1] - target)) > 0.01  # stopped short of the goal
+
+
+def test_setpoints_refused_at_a_limit_end_the_goal_holding(sorting):
+    """Refused at a position limit: the stop runs into it too; the goal ends, nothing beyond."""
+    start, end = joints_of(sorting, 'pick'), joints_of(sorting, 'chute_left')
+    assert start[1] < 0.80 < end[1]                 # y2 travels from 0.741 to 0.828 m
+    rig = Rig(sorting, limits=[(-1.45, 1.45), (-1.45, 0.80), (-1.45, 1.45)])
+    rig.streamer.start(['chute_left'])
+    result = rig.finish()
+    assert result.code is ResultCode.SETPOINT_REFUSED
+    assert result.message.startswith('setpoint refused')
+    assert 'stop was refused too' in result.message
+    assert np.all(rig.history[:, 1] <= 0.80)
+    sent = rig.axes.sent
+    rig.cycles(5)
+    assert rig.axes.sent == sent
+
+
+def test_planner_position_limits_guard_every_cycle(sorting):
+    """The streamer's cycle guard uses the planner's limits, drives' software limits too."""
+    rig = Rig(sorting)
+    planner = Planner(sorting, rig.config, position_limits=[(-1.45, 1.45)] * 3)
+    far = solve_inverse(sorting, Pose(0.65, 0.316, np.pi / 4)).as_array()
+    assert 1.45 < far[1] < 1.5                                   # inside the stroke
+    assert CycleGuard(sorting).evaluate(MotionSpace.JOINT, far).violation is None
+    assert CycleGuard(sorting, planner.position_limits).evaluate(
+        MotionSpace.JOINT, far).violation.startswith(
+            f"joint position limit: y2 = {far[1]:.6f} m is above its upper limit 1.450000 m "
+            "(drives' software limit)")
+    streamer = TrajectoryStreamer(planner, rig.axes)
+    assert streamer._guard._limits is planner.position_limits

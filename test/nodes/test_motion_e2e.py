@@ -249,13 +249,13 @@ def test_unreachable_goal_is_rejected_and_nothing_moves(cell):
 
 
 def test_goal_through_a_singularity_is_rejected_and_nothing_moves(cell):
-    """A Cartesian tilt to -45 deg crosses a parallel singularity: rejected before motion."""
+    """A tilt to -45 deg at z = 0.5 m needs C3 below B3 (past a parallel singularity): refused."""
     before = resting_position(cell.sim_positions)
     status, result = result_of(move(cell, target_type=MoveTo.Goal.TARGET_POSE, y=0.0, z=0.5,
                                     beta=-math.pi / 4, space=MoveTo.Goal.SPACE_CARTESIAN))
     assert status == GoalStatus.STATUS_ABORTED
-    assert result.error_code == MoveTo.Result.REJECTED
-    assert 'singularity' in result.error_string and 'plan rejected at t=' in result.error_string
+    assert result.error_code == MoveTo.Result.INVALID_GOAL
+    assert 'needs assembly mode (m=+1, n=-1' in result.error_string
     time.sleep(0.3)
     assert list(fresh(cell.sim_positions).position) == pytest.approx(list(before), abs=1e-6)
 

@@ -78,7 +78,7 @@ def test_shipped_parameter_file_sets_only_known_parameters():
     path = shipped_parameter_file()
     assert path is not None and path.name == 'ppm_driver.yaml'
     names = parameter_file_names(path)
-    assert {'geometry', 'bus.interface', 'drives.node_ids', 'limits.max_velocity',
+    assert {'geometry', 'bus.interface', 'drives.node_ids', 'speed_scaling',
             'rates.stream_hz'} <= set(names)
     check_parameter_file(path, bringup.known_parameter_names(), ('named_poses.',))
 
