@@ -4,7 +4,8 @@ Measures, through the public API and on one core (numpy's elementwise kernels ar
 single-threaded; the BLAS/OpenMP thread variables are reported as found, never changed):
 
 * scalar latency of solve_inverse / solve_forward in the configured mode (pose or joints built
-  beforehand, as a control loop holds them);
+  beforehand, as a control loop holds them), and of solve_inverse_checked (IK + FK round trip,
+  what the planner runs once per target);
 * batch throughput for 1e6 poses (joint vectors): configured mode and all 8 modes;
 * the same constraint equations solved by scipy.optimize.least_squares (4 unknowns, warm
   started 5 mm / 0.01 rad away from the answer, as a controller would), in the same run.
@@ -29,7 +30,7 @@ from scipy.optimize import least_squares
 from ppm_driver import kinematics
 from ppm_driver.kinematics import (load_geometry, Pose, solve_forward, solve_forward_batch,
                                    solve_forward_batch_all, solve_inverse, solve_inverse_batch,
-                                   solve_inverse_batch_all)
+                                   solve_inverse_batch_all, solve_inverse_checked)
 
 TARGET_IK_LATENCY = 5e-6            # [s]
 TARGET_IK_BATCH = 5e6               # [poses/s], configured mode
@@ -46,7 +47,7 @@ def inverse_residuals(unknowns, geometry, pose):
     z_f = z + geometry.l7 * math.sin(beta)
     return [(y - y1) ** 2 - geometry.l3 ** 2,
             (y + geometry.l3 - y2) ** 2 + (z - geometry.l1) ** 2 - geometry.l4 ** 2,
-            (y - y3) ** 2 + (z_c3 - geometry.l1) ** 2 - geometry.l5 ** 2,
+            (y - y3) ** 2 + (z_c3 - geometry.b3_height) ** 2 - geometry.l5 ** 2,
             (2 * geometry.a - geometry.l7 * math.cos(beta)) ** 2 + (z_f - z_c3) ** 2
             - geometry.l6 ** 2]
 
@@ -123,6 +124,7 @@ def main() -> int:
     ik_wall = best_time(lambda: solve_inverse(geometry, pose), 100_000,
                         timer=time.perf_counter)
     fk_latency = best_time(lambda: solve_forward(geometry, joints), 100_000)
+    checked_latency = best_time(lambda: solve_inverse_checked(geometry, pose), 100_000)
     ik_numeric, ik_agree = numerical_rate(geometry, sample_poses(geometry, 2000), True)
     fk_numeric, fk_agree = numerical_rate(geometry, sample_poses(geometry, 2000), False)
 
@@ -148,6 +150,8 @@ def main() -> int:
           f'{verdict(ik_latency < TARGET_IK_LATENCY)} (< 5 us)')
     print(f'{"scalar FK latency (configured)":40s} {fk_latency * 1e6:11.2f} us '
           f'{fk_numeric * 1e6:11.1f} us {fk_numeric / fk_latency:8.0f}x')
+    print(f'{"solve_inverse_checked (IK + FK check)":40s} {checked_latency * 1e6:11.2f} us '
+          f'{ik_numeric * 1e6:11.1f} us {ik_numeric / checked_latency:8.0f}x')
     for label, rate in rates.items():
         numeric = 1.0 / (ik_numeric if label.startswith('IK') else fk_numeric)
         target = ''

@@ -1,4 +1,4 @@
-"""Benchmark of ppm_driver.motion: cycle compute, time optimality, trapezoids, sorting cycle.
+"""Benchmark of ppm_driver.motion: cycle compute, time optimality, trapezoids, sorting cell.
 
 Run: ``.venv/bin/python bench/bench_motion.py [--rates 250 500 1000] [--moves 200]``.
 Prints figures and ratios only (nothing is asserted): wall-clock timings depend on the machine.
@@ -10,9 +10,13 @@ Prints figures and ratios only (nothing is asserted): wall-clock timings depend 
    the same limits (target ratio <= 1.01).
 3. Against a naive per-axis trapezoidal velocity profile (not synchronised, no jerk limit):
    duration and peak sampled jerk.
-4. The sorting cycle pick -> chute_left -> pick -> chute_right -> pick with 'sorting_cell' and
-   the default limits of config/motion.yaml: cycle time and parcels per hour (2 parcels per
-   cycle), for a few assumed dwell times at each stop.
+4. The sorting cell as shipped (geometry 'sorting_cell', slider limits of config/motion.yaml,
+   the stream rate and speed scaling of config/ppm_driver.yaml): pick -> destination -> pick
+   for every destination of the geometry, the cycle time per parcel and parcels per hour,
+   side by side with a time-optimal bound for the same limits (each slider alone, rest to
+   rest, jerk-limited: no motion that keeps the per-slider limits is faster).
+5. The worst goal the config allows: the longest plan (max_plan_duration) and the slowest
+   scaling (min_speed_scaling): planning time and peak memory against a short plan.
 """
 
 import argparse
@@ -20,23 +24,26 @@ import os
 import pathlib
 import sys
 import time
+import tracemalloc
 
 import numpy as np
 import ruckig
+import yaml
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))
 
 from ppm_driver.kinematics import (  # noqa: E402
     classify, identify_modes, Joints, KinematicsError, load_geometry, Pose, singularity_margins,
     solve_inverse)
+from ppm_driver.config_paths import find_config  # noqa: E402
 from ppm_driver.motion import (  # noqa: E402
     load_motion_config, Planner, run_until_idle, SimulatedAxes, SimulatedClock,
-    TrajectoryStreamer)
+    TrajectoryStreamer, Waypoint)
 from ppm_driver.motion.trapezoid import sample_trapezoids  # noqa: E402
 
 SORTING_CYCLE = ['chute_left', 'pick', 'chute_right', 'pick']
 PICK_ANCHORS = (1200, 2500)  # picks per hour of robotic parcel pickers
-DWELLS = (0.0, 0.15, 0.3, 0.5)  # s at each of the four stops of a cycle
+DWELLS = (0.0, 0.15, 0.3)  # s at each of the two stops of a parcel (grip at pick, drop)
 
 
 def percentiles(values):
@@ -112,6 +119,103 @@ def executed_duration(planner, start, target, space='joint'):
     return result.time_from_start - dt, np.abs(jerk).max(), result.succeeded
 
 
+def shipped_parameters():
+    """Return (stream rate [Hz], default speed scaling) of config/ppm_driver.yaml."""
+    data = yaml.safe_load(find_config('ppm_driver.yaml').read_text())['/**']['ros__parameters']
+    return float(data['rates']['stream_hz']), float(data.get('speed_scaling', 1.0))
+
+
+def slider_bound(start, target, limits):
+    """Return the time-optimal rest-to-rest duration [s] of the slowest slider alone."""
+    otg = ruckig.Ruckig(1)
+    trajectory = ruckig.Trajectory(1)
+    longest = 0.0
+    for index, (first, last) in enumerate(zip(start, target)):
+        inp = ruckig.InputParameter(1)
+        inp.current_position, inp.target_position = [float(first)], [float(last)]
+        inp.max_velocity = [limits.max_velocity[index]]
+        inp.max_acceleration = [limits.max_acceleration[index]]
+        inp.max_jerk = [limits.max_jerk[index]]
+        otg.calculate(inp, trajectory)
+        longest = max(longest, trajectory.duration)
+    return longest
+
+
+def shipped_cell(geometry, base):
+    """Section 4: pick -> destination -> pick over the destination list, shipped settings."""
+    rate, scaling = shipped_parameters()
+    config = base.with_control_rate(rate)
+    planner = Planner(geometry, config)
+    limits = config.joint_limits.time_scaled(scaling)
+    pick = solve_inverse(geometry, geometry.named_poses['pick']).as_array()
+    print(f'\n4. Sorting cell as shipped: {len(geometry.destinations)} destinations, '
+          f'{rate:g} Hz, speed scaling {scaling:g}, pick -> destination -> pick')
+    totals = {'joint': [], 'cartesian': []}
+    bounds = []
+    for name in geometry.destinations:
+        target = solve_inverse(geometry, geometry.named_poses[name]).as_array()
+        bound = slider_bound(pick, target, limits) + slider_bound(target, pick, limits)
+        bounds.append(bound)
+        row = []
+        for space in totals:
+            plan = planner.plan(pick, [name, 'pick'], space)
+            totals[space].append(plan.duration if plan.ok else np.nan)
+            row.append(f'{space} {plan.duration:.3f} s{"" if plan.ok else " (REJECTED)"}')
+        print(f'  {name:14s} {", ".join(row)}; bound {bound:.3f} s; joint / bound '
+              f'{totals["joint"][-1] / bound:.3f}')
+    bound = float(np.mean(bounds))
+    print(f'  mean per parcel: joint {np.mean(totals["joint"]):.3f} s, cartesian '
+          f'{np.mean(totals["cartesian"]):.3f} s, time-optimal bound {bound:.3f} s '
+          f'(joint / bound {np.mean(totals["joint"]) / bound:.3f})')
+    for dwell in DWELLS:
+        per = {space: 3600.0 / (np.mean(values) + 2 * dwell) for space, values in totals.items()}
+        print(f'  parcels/h with {dwell:.2f} s dwell at pick and at the chute: joint '
+              f'{per["joint"]:5.0f}, cartesian {per["cartesian"]:5.0f}, bound '
+              f'{3600.0 / (bound + 2 * dwell):5.0f}')
+    print(f'  limits: sliders v={limits.max_velocity[0]:g} m/s a={limits.max_acceleration[0]:g} '
+          f'm/s^2 j={limits.max_jerk[0]:g} m/s^3 (config/motion.yaml x speed scaling); robotic '
+          f'parcel pickers reach about {PICK_ANCHORS[0]}-{PICK_ANCHORS[1]} picks/h')
+
+
+def _timed_plan(planner, start, points, space='joint', scaling=None):
+    """Return (plan, wall seconds, peak traced memory [bytes]) of one planning."""
+    tracemalloc.start()
+    began = time.perf_counter()
+    plan = planner.plan(start, points, space, scaling)
+    elapsed = time.perf_counter() - began
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return plan, elapsed, peak
+
+
+def worst_goal(geometry, base):
+    """Section 5: planning time and memory of the worst goal the config allows."""
+    rate, _ = shipped_parameters()
+    config = base.with_control_rate(rate)
+    planner = Planner(geometry, config)
+    pick = solve_inverse(geometry, geometry.named_poses['pick']).as_array()
+    longest = config.max_plan_duration
+    print(f'\n5. Worst allowed goal at {rate:g} Hz: max_plan_duration {longest:g} s, '
+          f'min_speed_scaling {config.min_speed_scaling:g}')
+    cases = [('short: pick -> chute_right_3', ['chute_right_3'], 'joint', None),
+             (f'longest: time_from_start {0.1 * longest:g} s', [
+                 Waypoint('chute_right_3', time_from_start=0.1 * longest)], 'joint', None),
+             (f'longest: time_from_start {longest:g} s', [
+                 Waypoint('chute_right_3', time_from_start=longest - 1.0)], 'joint', None),
+             ('the same in cartesian space', [
+                 Waypoint('chute_right_3', time_from_start=longest - 1.0)], 'cartesian', None),
+             (f'slowest: speed scaling {config.min_speed_scaling:g}', ['chute_right_3'],
+              'cartesian', config.min_speed_scaling)]
+    reference = None
+    for label, points, space, scaling in cases:
+        plan, elapsed, peak = _timed_plan(planner, pick, points, space, scaling)
+        reference = reference or (elapsed, peak)
+        print(f'  {label:42s} plan {plan.duration:6.2f} s ({plan.duration * rate:6.0f} cycles'
+              f'), planning {elapsed * 1e3:7.1f} ms = {elapsed * rate:5.0f} cycles, peak '
+              f'memory {peak / 1e6:5.2f} MB ({peak / reference[1]:4.1f}x the short one)')
+    print('  (planning runs outside the streamer\'s lock: setpoints and stop() go on meanwhile)')
+
+
 def main(argv=None):
     """Run the benchmark and print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -178,26 +282,8 @@ def main(argv=None):
               f'jerk / executed peak jerk: mean {np.mean(jerk_ratios):.0f}x '
               f'(a_max / dt against j_max)')
 
-    print('\n4. Sorting cycle pick -> chute_left -> pick -> chute_right -> pick')
-    start = solve_inverse(geometry, geometry.named_poses['pick']).as_array()
-    for rate in args.rates[:1]:
-        config = base.with_control_rate(rate)
-        planner = Planner(geometry, config)
-        for space in ('joint', 'cartesian'):
-            plan = planner.plan(start, SORTING_CYCLE, space)
-            moving = plan.duration
-            slow = min(s.slowdown for s in plan.segments)
-            rates = ', '.join(f'{dwell:.2f} s: {7200 / (moving + 4 * dwell):5.0f}'
-                              for dwell in DWELLS)
-            print(f'  {space:9s}: ok={plan.ok}, motion {moving:.3f} s per cycle of 2 parcels, '
-                  f'slowest segment at {slow:.2f} of full speed, smallest parallel_theta '
-                  f'{plan.report.min_margins["parallel_theta"]:.4f} rad')
-            print(f'  {"":11s}parcels/h by dwell per stop (grip, drop): {rates}')
-        segments = planner.plan(start, SORTING_CYCLE, 'joint').segments
-        print('  joint segments [s]: ' + ', '.join(
-            f'{name} {s.duration:.3f}' for name, s in zip(SORTING_CYCLE, segments)))
-        print(f'  anchors: robotic parcel pickers about {PICK_ANCHORS[0]}-{PICK_ANCHORS[1]} '
-              'picks/h; the figures above assume the limits printed at the top')
+    shipped_cell(geometry, base)
+    worst_goal(geometry, base)
     return 0
 
 

@@ -42,11 +42,13 @@ def _inside(geometry: 'Geometry', array: np.ndarray,
     """
     k = geometry._k
     bound = k.coordinate_bound
+    smallest = min(bound, k.beta_bound) if poses else bound
+    if len(array) == 0 or (array.max() <= smallest and array.min() >= -smallest):
+        return array, None                  # flat reductions: the fast, common case
     limit = np.array((bound, bound, k.beta_bound if poses else bound))
-    if len(array) == 0 or (np.all(array.max(axis=0) <= limit)
-                           and np.all(array.min(axis=0) >= -limit)):
-        return array, None
     inside = np.all(np.abs(array) <= limit, axis=1)
+    if inside.all():
+        return array, None
     return np.where(inside[:, None], array, 0.0), inside
 
 
