@@ -56,9 +56,12 @@ EARLY_CYCLE_FRACTION = 0.5     # step() ignores calls earlier than this fraction
 #: A command whose snapshot went stale while it planned in a moving state plans again, looking
 #: ahead by this many times the planning time it measured (in cycles, at least one more).
 LOOKAHEAD_MARGIN = 2.0
-#: Plannings a command tries while the state keeps changing under it (a stop in progress is
-#: waited out: it ends by itself).
+#: Plannings a command tries while the state keeps changing under it.
 MAX_PLAN_ATTEMPTS = 8
+#: [s] longest wait for a stop in progress to end before a command plans again: a command
+#: whose snapshot of a stopping state went stale plans from where the stop ends.
+STOP_WAIT = 10.0
+STOPS = (StreamerState.STOPPING, StreamerState.PAUSING)
 
 
 @dataclasses.dataclass
@@ -289,8 +292,19 @@ class TrajectoryStreamer:
             if snapshot.state is StreamerState.MOVING:
                 lookahead = max(lookahead,
                                 math.ceil(LOOKAHEAD_MARGIN * planning / self._dt) + 1)
+            elif snapshot.state in STOPS:
+                self._wait_while_stopping()      # then plan from where the stop ended
         raise MotionError(f'the state kept changing while planning ({MAX_PLAN_ATTEMPTS} '
                           'attempts); nothing changed')
+
+    def _wait_while_stopping(self) -> None:
+        """Wait (without the lock) until a stop in progress has ended, STOP_WAIT at most."""
+        deadline = time.monotonic() + STOP_WAIT
+        while time.monotonic() < deadline:
+            with self._lock:
+                if self._state not in STOPS:
+                    return
+            time.sleep(self._dt)
 
     def _snapshot(self, lookahead: int) -> _Snapshot:
         """Return the state to plan from (call with the lock held)."""

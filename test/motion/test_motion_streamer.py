@@ -696,3 +696,27 @@ def test_planner_position_limits_guard_every_cycle(sorting):
             "(drives' software limit)")
     streamer = TrajectoryStreamer(planner, rig.axes)
     assert streamer._guard._limits is planner.position_limits
+
+
+def test_a_goal_sent_while_a_stop_runs_in_another_thread_starts_after_it(sorting):
+    """start() during a stop (runner thread): the stale plan waits for the stop, then goes."""
+    rig = Rig(sorting)
+    rig.streamer = TrajectoryStreamer(rig.planner, rig.axes, on_result=rig.results.append)
+    first = rig.streamer.start(['chute_right_2'])
+    runner = StreamerRunner(rig.streamer, rig.clock).start()
+    try:
+        while rig.axes.sent < 60:
+            runner._thread.join(0.0005)
+        rig.streamer.stop()
+        second = rig.streamer.start(['home'])
+        for _ in range(200000):
+            if rig.results and rig.results[-1].goal_id == second:
+                break
+            runner._thread.join(0.0005)
+    finally:
+        runner.shutdown()
+    codes = {result.goal_id: result.code for result in rig.results}
+    assert codes[first] in {ResultCode.CANCELED, ResultCode.PREEMPTED}
+    assert codes[second] is ResultCode.SUCCEEDED
+    assert np.allclose(rig.history[-1], joints_of(sorting, 'home'), atol=1e-12)
+    _assert_continuous(rig)

@@ -74,7 +74,7 @@ def _broken(path: str, value: Any) -> Dict[str, Any]:
     ('axes.1.node_id', 1, 'node_id'),
     ('axes.0.name', 'y2', 'names'),
     ('axes.0.direction', 0, 'axes[0].direction'),
-    ('axes.2.upper_limit', -0.9, 'axes[2].lower_limit'),
+    ('axes.2.upper_limit', -1.5, 'axes[2].lower_limit'),
     ('axes.2.speed', 1.0, 'axes[2].speed'),
     ('axes.0.counts_per_metre', 1e10, 'axes[0].counts_per_metre'),
     ('length_unit', 'inch', 'length_unit'),
