@@ -19,8 +19,10 @@ from ppm_driver.motion.errors import (
     AxisFaultError, GoalToleranceError, GuardTripError, InvalidTargetError, MotionConfigError,
     MotionError, PlanRejectedError, RuckigError, SetpointRefusedError)
 from ppm_driver.motion.generator import JerkLimitedGenerator, MotionState
-from ppm_driver.motion.guards import GuardReport, PositionLimits, Violation, ViolationKind
-from ppm_driver.motion.planner import Plan, Planner, Segment, Waypoint
+from ppm_driver.motion.guards import GuardReport, Violation, ViolationKind
+from ppm_driver.motion.position_limits import PositionLimits
+from ppm_driver.motion.plan import Plan, Segment, Waypoint
+from ppm_driver.motion.planner import Planner
 from ppm_driver.motion.spaces import MotionSpace
 from ppm_driver.motion.results import (
     Feedback, MotionResult, ResultCode, StreamerState, StreamerStats)

@@ -17,7 +17,9 @@ each sample is checked for, in this order of kinds:
 * ``DISCONTINUITY``: the forward kinematics of joint motion jumps (platform faster than
   ``max_platform_speed_factor`` times its velocity limit between two samples).
 
-Samples between the warn and the reject thresholds are not violations; the planner slows the
+The same rules are applied to each setpoint while moving by
+:class:`~ppm_driver.motion.cycle_guard.CycleGuard`. Samples between the warn and the reject
+thresholds are not violations; the planner slows the
 segment down there (or rejects it with ``SINGULARITY_WARN`` if configured so).
 
 :func:`check_trajectory` samples and checks a Ruckig trajectory ``CHUNK_CYCLES`` cycles at a
@@ -33,24 +35,20 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from ppm_driver.kinematics import (
-    classify, Geometry, identify_modes, Joints, KinematicsError, MODE_ROUND_TRIP_TOLERANCE, Pose,
-    singularity_margins, singularity_margins_batch, SingularityMargins, solve_forward,
-    solve_forward_batch, solve_inverse, solve_inverse_batch)
+    Geometry, identify_modes, Joints, KinematicsError, MODE_ROUND_TRIP_TOLERANCE, Pose,
+    singularity_margins_batch, SingularityMargins, solve_forward, solve_forward_batch,
+    solve_inverse, solve_inverse_batch)
 from ppm_driver.motion.config import MotionConfig
-from ppm_driver.motion.errors import MotionConfigError
 from ppm_driver.motion.generator import cycle_count, sample_positions
+from ppm_driver.motion.position_limits import PositionLimits
 from ppm_driver.motion.spaces import MotionSpace
 
 #: [m] a kinematics round trip must come back this close (the displacement of F for a pose,
 #: slider positions for joints): solve_inverse_checked's tolerance, one encoder count.
 ROUND_TRIP_TOLERANCE = MODE_ROUND_TRIP_TOLERANCE
 LIMIT_TOLERANCE = 1e-6        # relative slack on drive limits (sampling and rounding)
-POSITION_TOLERANCE = 1e-9     # m of slack on the joint position limits
 CHUNK_CYCLES = 2048           # samples checked at a time by check_trajectory
 MARGIN_FIELDS = tuple(field.name for field in dataclasses.fields(SingularityMargins))
-JOINT_NAMES = ('y1', 'y2', 'y3')
-STROKE = 'stroke of the geometry'
-SOFTWARE_LIMIT = "drives' software limit"
 
 
 class ViolationKind(enum.Enum):
@@ -71,72 +69,6 @@ class ViolationKind(enum.Enum):
 #: Violations that slowing down (time scaling) can remove.
 RATE_KINDS = frozenset({ViolationKind.JOINT_VELOCITY, ViolationKind.JOINT_ACCELERATION,
                         ViolationKind.JOINT_JERK})
-
-
-@dataclasses.dataclass(frozen=True)
-class PositionLimits:
-    """Per-slider position limits [m] and where each bound comes from.
-
-    ``lower``/``upper`` are arrays (3,); ``sources`` names each bound (lower, upper) per
-    slider: ``STROKE`` (the geometry's joint_limits) or ``SOFTWARE_LIMIT`` (the drives').
-    """
-
-    lower: np.ndarray
-    upper: np.ndarray
-    sources: Tuple[Tuple[str, str], ...]
-
-    @classmethod
-    def of(cls, geometry: Geometry, software_limits: Optional[Sequence[Sequence[float]]] = None,
-           ) -> 'PositionLimits':
-        """Intersect the geometry's strokes with optional (lower, upper) software limits [m].
-
-        Raises :class:`MotionConfigError` for malformed software limits or an empty
-        intersection.
-        """
-        strokes = [tuple(map(float, pair)) for pair in geometry.joint_limits]
-        if software_limits is None:
-            return cls(np.array([lo for lo, _ in strokes]), np.array([hi for _, hi in strokes]),
-                       ((STROKE, STROKE),) * 3)
-        try:
-            pairs = [tuple(float(value) for value in pair) for pair in software_limits]
-        except (TypeError, ValueError):
-            pairs = []
-        if len(pairs) != 3 or any(len(pair) != 2 for pair in pairs):
-            raise MotionConfigError(f'position_limits must be 3 (lower, upper) pairs [m], got '
-                                    f'{software_limits!r}')
-        lower, upper, sources = [], [], []
-        for name, (stroke_low, stroke_high), (low, high) in zip(JOINT_NAMES, strokes, pairs):
-            if not (math.isfinite(low) and math.isfinite(high) and low < high):
-                raise MotionConfigError(f'position_limits[{name}] must be finite with lower < '
-                                        f'upper, got ({low}, {high})')
-            lower.append(max(low, stroke_low))
-            upper.append(min(high, stroke_high))
-            sources.append((SOFTWARE_LIMIT if low > stroke_low else STROKE,
-                            SOFTWARE_LIMIT if high < stroke_high else STROKE))
-            if not lower[-1] < upper[-1]:
-                raise MotionConfigError(
-                    f'position_limits[{name}] ({low}, {high}) m do not overlap the stroke '
-                    f'({stroke_low}, {stroke_high}) m of geometry {geometry.name!r}')
-        return cls(np.array(lower), np.array(upper), tuple(sources))
-
-    def outside(self, joints: np.ndarray) -> np.ndarray:
-        """Return the mask (N, 3) of slider positions outside the limits (NaN: not outside)."""
-        with np.errstate(invalid='ignore'):
-            return (joints < self.lower - POSITION_TOLERANCE) \
-                | (joints > self.upper + POSITION_TOLERANCE)
-
-    def describe(self, joints: np.ndarray) -> str:
-        """Name every slider of ``joints`` (3,) outside, its value and the limit it passes."""
-        parts = []
-        for index, name in enumerate(JOINT_NAMES):
-            value = joints[index]
-            if value < self.lower[index] - POSITION_TOLERANCE:
-                parts.append(f'{name} = {value:.6f} m is below its lower limit '
-                             f'{self.lower[index]:.6f} m ({self.sources[index][0]})')
-            elif value > self.upper[index] + POSITION_TOLERANCE:
-                parts.append(f'{name} = {value:.6f} m is above its upper limit '
-                             f'{self.upper[index]:.6f} m ({self.sources[index][1]})')
-        return ', '.join(parts)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -414,75 +346,13 @@ def joint_differences(history: np.ndarray, joints: np.ndarray,
     return velocity[-count:], acceleration[-count:], jerk[-count:]
 
 
-@dataclasses.dataclass(frozen=True)
-class CycleCheck:
-    """Per-cycle guard outcome: both spaces of the setpoint, its margins and any violation.
-
-    ``joints`` is None only if a Cartesian setpoint has no inverse solution (nothing to send).
-    ``level`` is classify()'s 'ok', 'warn' or 'reject'.
-    """
-
-    joints: Optional[np.ndarray]
-    pose: Optional[np.ndarray]
-    margins: Optional[SingularityMargins]
-    level: str
-    violation: Optional[str]
-
-
-class CycleGuard:
-    """Per-cycle re-check of one setpoint while moving (the rules of :func:`check_path`).
-
-    Rate limits are not re-checked: they hold by construction of the checked plan.
-    """
-
-    def __init__(self, geometry: Geometry, limits: Optional[PositionLimits] = None):
-        self._geometry = geometry
-        self._limits = limits or PositionLimits.of(geometry)
-
-    def evaluate(self, space: MotionSpace, position: np.ndarray) -> CycleCheck:
-        """Complete ``position`` of ``space`` with the other space and check it."""
-        geometry = self._geometry
-        joints = pose = None
-        try:
-            if space is MotionSpace.JOINT:
-                joints = np.asarray(position, dtype=float)
-                pose = solve_forward(geometry, Joints(*map(float, joints))).as_array()
-                back = solve_inverse(geometry, Pose(*map(float, pose))).as_array()
-                mode_error = float(np.max(np.abs(back - joints)))
-                mode_kind = ViolationKind.WORKING_MODE
-            else:
-                pose = np.asarray(position, dtype=float)
-                joints = solve_inverse(geometry, Pose(*map(float, pose))).as_array()
-                back = solve_forward(geometry, Joints(*map(float, joints))).as_array()
-                mode_error = float(np.max(np.abs(_wrapped(back - pose)) * _pose_weights(
-                    geometry)))
-                mode_kind = ViolationKind.ASSEMBLY_MODE
-        except KinematicsError as error:
-            return CycleCheck(joints, None if space is MotionSpace.JOINT else pose, None,
-                              'reject', f'{ViolationKind.WORKSPACE.value}: {error}')
-        if np.any(self._limits.outside(joints)):
-            return CycleCheck(joints, pose, None, 'reject',
-                              f'{ViolationKind.JOINT_POSITION.value}: '
-                              f'{self._limits.describe(joints)}')
-        margins = singularity_margins(geometry, Joints(*map(float, joints)),
-                                      Pose(*map(float, pose)))
-        report = classify(margins, geometry.thresholds)
-        if report.level == 'reject':
-            names = ', '.join(report.violations) or report.nearest
-            return CycleCheck(joints, pose, margins, report.level,
-                              f'{ViolationKind.SINGULARITY.value}: {names} below reject')
-        if not mode_error <= ROUND_TRIP_TOLERANCE:
-            return CycleCheck(joints, pose, margins, 'reject',
-                              f'{mode_kind.value} (round trip off by {mode_error:.3g})')
-        return CycleCheck(joints, pose, margins, report.level, None)
-
-
-def _pose_weights(geometry: Geometry) -> np.ndarray:
+def pose_weights(geometry: Geometry) -> np.ndarray:
     """Weights turning a pose difference (dy, dz, dbeta) into displacements of F [m]."""
     return np.array((1.0, 1.0, geometry.l7))
 
 
-def _wrapped(difference: np.ndarray) -> np.ndarray:
+def wrapped(difference: np.ndarray) -> np.ndarray:
+    """Return pose differences (..., 3) with the tilt difference wrapped into [-pi, pi)."""
     result = np.array(difference, dtype=float)
     result[..., 2] = np.remainder(result[..., 2] + np.pi, 2 * np.pi) - np.pi
     return result
@@ -498,8 +368,8 @@ def _check_modes(geometry: Geometry, space: MotionSpace, path: SampledPath, firs
         kind = ViolationKind.WORKING_MODE
     else:
         back, ok = solve_forward_batch(geometry, path.joints[index])
-        error = np.max(np.abs(_wrapped(np.asarray(back, dtype=float) - path.poses[index]))
-                       * _pose_weights(geometry), axis=1)
+        error = np.max(np.abs(wrapped(np.asarray(back, dtype=float) - path.poses[index]))
+                       * pose_weights(geometry), axis=1)
         kind = ViolationKind.ASSEMBLY_MODE
     with np.errstate(invalid='ignore'):
         bad_local = ~np.asarray(ok, dtype=bool) | ~(error <= ROUND_TRIP_TOLERANCE)

@@ -12,7 +12,7 @@ installs the plan atomically if the state is still the one it planned from; if n
 ran meanwhile, in another thread) it plans again, looking ahead by the planning time.
 
 One cycle while moving: Ruckig ``update`` -> the other space (IK of the working mode or FK of
-the assembly mode) -> :class:`~ppm_driver.motion.guards.CycleGuard` and the path tolerance ->
+the assembly mode) -> :class:`~ppm_driver.motion.cycle_guard.CycleGuard` and the path tolerance ->
 ``send_setpoints``. A guard trip, a negative Ruckig result, ``stop()`` or ``pause()`` switch to a
 jerk-limited stop from the current position, velocity and acceleration (Ruckig's velocity
 interface, target velocity 0): along the running segment's straight line where the state lies
@@ -40,7 +40,7 @@ from ppm_driver.motion.errors import (
     GoalToleranceError, GuardTripError, InvalidTargetError, MotionError, RuckigError,
     SetpointRefusedError)
 from ppm_driver.motion.generator import JerkLimitedGenerator, MotionState
-from ppm_driver.motion.guards import CycleGuard
+from ppm_driver.motion.cycle_guard import CycleGuard
 from ppm_driver.motion.planner import Plan, Planner, Waypoint
 from ppm_driver.motion.results import (
     Feedback, MotionResult, ResultCode, StreamerState, StreamerStats)

@@ -12,7 +12,7 @@ from ppm_driver.motion.config import SingularityPolicy, Tolerances
 from ppm_driver.motion.errors import (
     AxisFaultError, GoalToleranceError, GuardTripError, InvalidTargetError, PlanRejectedError,
     RuckigError, SetpointRefusedError)
-from ppm_driver.motion.guards import CycleGuard
+from ppm_driver.motion.cycle_guard import CycleGuard
 from ppm_driver.motion.planner import Planner
 from ppm_driver.motion.spaces import MotionSpace
 from ppm_driver.motion.streamer import (
