@@ -9,7 +9,8 @@ from ppm_driver.kinematics.batch import (solve_forward_batch, solve_forward_batc
                                          solve_inverse_batch, solve_inverse_batch_all)
 from ppm_driver.kinematics.errors import (AssemblyModeError, GeometryError, InvalidInputError,
                                           KinematicsError, SingularityError, UnreachableError)
-from ppm_driver.kinematics.geometry import Geometry, load_geometry
+from ppm_driver.kinematics.geometry import Geometry
+from ppm_driver.kinematics.geometry_file import load_geometry
 from ppm_driver.kinematics.jacobians import (conditioning, jacobians, joint_velocities,
                                              platform_twist)
 from ppm_driver.kinematics.singularities import (classify, DEFAULT_THRESHOLDS,

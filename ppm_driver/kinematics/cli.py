@@ -28,7 +28,8 @@ import sys
 from typing import Dict, List, Optional, Sequence
 
 from ppm_driver.kinematics.errors import KinematicsError, UnreachableError
-from ppm_driver.kinematics.geometry import Geometry, load_geometry
+from ppm_driver.kinematics.geometry import Geometry
+from ppm_driver.kinematics.geometry_file import load_geometry
 from ppm_driver.kinematics.solvers import (solve_forward, solve_forward_all, solve_inverse_all,
                                            solve_inverse_checked)
 from ppm_driver.kinematics.types import Joints, Pose
