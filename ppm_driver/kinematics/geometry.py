@@ -211,6 +211,11 @@ class Geometry:
                     f'(nearest {report.nearest}, ratio {report.ratio:.3g})', key=key)
 
     @property
+    def coordinate_bound(self) -> float:
+        """Return the largest |coordinate| [m] the solvers accept (COORDINATE_BOUND_FACTOR)."""
+        return self._k.coordinate_bound
+
+    @property
     def modes(self) -> Tuple[AssemblyMode, WorkingMode]:
         """Return the configured (assembly_mode, working_mode)."""
         return self.assembly_mode, self.working_mode

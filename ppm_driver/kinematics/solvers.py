@@ -150,8 +150,8 @@ def _far_outside(geometry: 'Geometry', value, names: Tuple[str, ...]) -> str:
     k = geometry._k
     angle = ' and |beta| at most one turn (2 pi rad)' if isinstance(value, Pose) else ''
     return (f'{value} is far outside the workspace of geometry {geometry.name!r}: '
-            f'|{"|, |".join(names)}| must be at most {k.coordinate_bound:g} m (10 times the '
-            f'size of the mechanism){angle}')
+            f'|{"|, |".join(names)}| must be at most {k.coordinate_bound:g} m '
+            f'(Geometry.coordinate_bound, far beyond any configuration){angle}')
 
 
 def solve_inverse_all(geometry: 'Geometry', pose: Pose) -> List[InverseSolution]:

@@ -123,8 +123,8 @@ def test_the_required_mode_is_one_of_the_real_branches(printed) -> None:
 
 def test_coordinate_bound_scales_with_the_geometry(paper, cell) -> None:
     """10 x (largest stroke end + a + l1 + ... + l7): 30.2 m for paper_example, 50.1 m cell."""
-    assert paper._k.coordinate_bound == pytest.approx(10 * (0.8 + 2.22))
-    assert cell._k.coordinate_bound == pytest.approx(
+    assert paper.coordinate_bound == pytest.approx(10 * (0.8 + 2.22))
+    assert cell.coordinate_bound == pytest.approx(
         10 * (1.5 + 0.3 + 0.266 + 0.335 + 0.16 + 0.67 + 0.67 + 0.256 + cell.l7))
 
 
@@ -156,7 +156,7 @@ def test_joints_far_outside_are_refused(cell) -> None:
     assert valid.tolist() == [True, False] and np.isnan(poses[1]).all()
     _, valid_all = solve_forward_batch_all(cell, rows)
     assert valid_all[0].any() and not valid_all[1].any()
-    bound = cell._k.coordinate_bound
+    bound = cell.coordinate_bound
     with pytest.raises(UnreachableError):                  # at the bound: solved (no root)
         solve_forward(cell, Joints(bound, bound, bound - 1.0))
     assert solve_inverse(cell, Pose(bound - 1.0, 0.6, 0.0)).y1 == pytest.approx(
