@@ -5,7 +5,8 @@ each sample is checked for, in this order of kinds:
 
 * ``WORKSPACE``: the configured working mode's inverse kinematics (Cartesian motion) or the
   configured assembly mode's forward kinematics (joint motion) has no real solution;
-* ``JOINT_POSITION``: a slider outside the geometry's ``joint_limits``;
+* ``JOINT_POSITION``: a slider outside its position limits (:class:`PositionLimits`: the
+  geometry's ``joint_limits`` intersected with the drives' software limits, if known);
 * ``JOINT_VELOCITY`` / ``JOINT_ACCELERATION`` / ``JOINT_JERK``: first, second and third
   differences of consecutive setpoints over the cycle time beyond the drive limits;
 * ``SINGULARITY``: a singularity margin below its reject threshold (serial legs, parallel
@@ -16,8 +17,14 @@ each sample is checked for, in this order of kinds:
 * ``DISCONTINUITY``: the forward kinematics of joint motion jumps (platform faster than
   ``max_platform_speed_factor`` times its velocity limit between two samples).
 
-Samples between the warn and the reject thresholds are not violations; the planner slows the
+The same rules are applied to each setpoint while moving by
+:class:`~ppm_driver.motion.cycle_guard.CycleGuard`. Samples between the warn and the reject
+thresholds are not violations; the planner slows the
 segment down there (or rejects it with ``SINGULARITY_WARN`` if configured so).
+
+:func:`check_trajectory` samples and checks a Ruckig trajectory ``CHUNK_CYCLES`` cycles at a
+time, carrying what the checks need across the chunks, so the memory of planning stays bounded
+whatever the duration.
 """
 
 import dataclasses
@@ -28,15 +35,19 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from ppm_driver.kinematics import (
-    classify, Geometry, identify_modes, Joints, KinematicsError, Pose, singularity_margins,
+    Geometry, identify_modes, Joints, KinematicsError, MODE_ROUND_TRIP_TOLERANCE, Pose,
     singularity_margins_batch, SingularityMargins, solve_forward, solve_forward_batch,
     solve_inverse, solve_inverse_batch)
 from ppm_driver.motion.config import MotionConfig
+from ppm_driver.motion.generator import cycle_count, sample_positions
+from ppm_driver.motion.position_limits import PositionLimits
 from ppm_driver.motion.spaces import MotionSpace
 
-ROUND_TRIP_TOLERANCE = 1e-6   # m or rad: a kinematics round trip must come back this close
+#: [m] a kinematics round trip must come back this close (the displacement of F for a pose,
+#: slider positions for joints): solve_inverse_checked's tolerance, one encoder count.
+ROUND_TRIP_TOLERANCE = MODE_ROUND_TRIP_TOLERANCE
 LIMIT_TOLERANCE = 1e-6        # relative slack on drive limits (sampling and rounding)
-POSITION_TOLERANCE = 1e-9     # m of slack on the joint position limits
+CHUNK_CYCLES = 2048           # samples checked at a time by check_trajectory
 MARGIN_FIELDS = tuple(field.name for field in dataclasses.fields(SingularityMargins))
 
 
@@ -137,6 +148,23 @@ class GuardReport:
         return GuardReport(tuple(sorted(first.values(), key=lambda v: v.time)), margins, ratios,
                            min(warn) if warn else None, sum(r.duration for r in reports))
 
+    @staticmethod
+    def concatenate(chunks: Sequence['GuardReport']) -> 'GuardReport':
+        """Combine the reports of consecutive chunks of one segment (segment times).
+
+        As for one report, the peak ratios cover the samples before the first violation that
+        slowing down cannot remove: chunks after the one holding it do not count.
+        """
+        counted = []
+        for chunk in chunks:
+            counted.append(chunk)
+            if any(v.kind not in RATE_KINDS for v in chunk.violations):
+                break
+        merged = GuardReport.merge(list(chunks))
+        ratios = GuardReport.merge(counted).peak_ratios
+        return dataclasses.replace(merged, peak_ratios=ratios,
+                                   duration=chunks[-1].duration if chunks else 0.0)
+
 
 @dataclasses.dataclass
 class SampledPath:
@@ -165,8 +193,12 @@ def threshold_values(level: Any) -> Dict[str, float]:
 
 
 def sample_path(geometry: Geometry, space: MotionSpace, times: np.ndarray,
-                positions: np.ndarray) -> SampledPath:
-    """Complete samples of ``space`` with the other space and the singularity margins."""
+                positions: np.ndarray, beta_before: Optional[float] = None) -> SampledPath:
+    """Complete samples of ``space`` with the other space and the singularity margins.
+
+    ``beta_before`` [rad], the tilt of the sample before these (previous chunk), keeps the
+    unwrapped beta continuous across chunks.
+    """
     positions = np.asarray(positions, dtype=float)
     if space is MotionSpace.JOINT:
         joints = positions
@@ -180,7 +212,10 @@ def sample_path(geometry: Geometry, space: MotionSpace, times: np.ndarray,
         & np.all(np.isfinite(poses), axis=1)
     derived = poses if space is MotionSpace.JOINT else joints
     derived[~valid] = np.nan
-    poses[:, 2] = _unwrap(poses[:, 2])
+    if beta_before is None or not np.isfinite(beta_before):
+        poses[:, 2] = _unwrap(poses[:, 2])
+    else:
+        poses[:, 2] = _unwrap(np.concatenate([[beta_before], poses[:, 2]]))[1:]
     margins = {name: np.full(len(times), np.nan) for name in MARGIN_FIELDS}
     if np.any(valid):
         computed = singularity_margins_batch(geometry, joints[valid], poses[valid])
@@ -191,11 +226,13 @@ def sample_path(geometry: Geometry, space: MotionSpace, times: np.ndarray,
 
 def check_path(geometry: Geometry, config: MotionConfig, space: MotionSpace,
                path: SampledPath, history: np.ndarray, allow_warn_band: bool = True,
-               ) -> GuardReport:
+               limits: Optional[PositionLimits] = None,
+               pose_before: Optional[np.ndarray] = None) -> GuardReport:
     """Check every sample of ``path``; ``history`` holds >= 3 previous joint setpoints [m].
 
     Finite differences start from ``history`` so that the junction with what was already
-    sent is checked too.
+    sent is checked too; ``pose_before`` (the pose of the sample before, from a previous
+    chunk) does the same for the platform velocity. ``limits`` default to the strokes.
     """
     dt = config.cycle_time
     found: List[Violation] = []
@@ -207,21 +244,17 @@ def check_path(geometry: Geometry, config: MotionConfig, space: MotionSpace,
 
     first(ViolationKind.WORKSPACE, ~path.valid,
           lambda i: _workspace_detail(geometry, space, path, i))
-    lower = np.array([limit[0] for limit in geometry.joint_limits])
-    upper = np.array([limit[1] for limit in geometry.joint_limits])
-    with np.errstate(invalid='ignore'):
-        outside = (path.joints < lower - POSITION_TOLERANCE) \
-            | (path.joints > upper + POSITION_TOLERANCE)
-    first(ViolationKind.JOINT_POSITION, np.any(outside, axis=1),
-          lambda i: _limit_detail(path.joints[i], lower, upper))
+    limits = limits or PositionLimits.of(geometry)
+    first(ViolationKind.JOINT_POSITION, np.any(limits.outside(path.joints), axis=1),
+          lambda i: limits.describe(path.joints[i]))
 
     derivatives = joint_differences(history, path.joints, dt)
-    limits = config.joint_limits
+    rates = config.joint_limits
     ratio_arrays: Dict[str, np.ndarray] = {}
     for order, (name, limit, kind) in enumerate((
-            ('joint_velocity', limits.max_velocity, ViolationKind.JOINT_VELOCITY),
-            ('joint_acceleration', limits.max_acceleration, ViolationKind.JOINT_ACCELERATION),
-            ('joint_jerk', limits.max_jerk, ViolationKind.JOINT_JERK))):
+            ('joint_velocity', rates.max_velocity, ViolationKind.JOINT_VELOCITY),
+            ('joint_acceleration', rates.max_acceleration, ViolationKind.JOINT_ACCELERATION),
+            ('joint_jerk', rates.max_jerk, ViolationKind.JOINT_JERK))):
         ratio = np.abs(derivatives[order]) / np.asarray(limit)
         ratio_arrays[name] = ratio
         with np.errstate(invalid='ignore'):
@@ -246,7 +279,8 @@ def check_path(geometry: Geometry, config: MotionConfig, space: MotionSpace,
               lambda i: _margin_detail(path, i, warn, 'warn'))
 
     _check_modes(geometry, space, path, first)
-    platform = np.diff(np.vstack([_pose_before(path), path.poses]), axis=0) / dt
+    before = path.poses[:1] if pose_before is None else np.reshape(pose_before, (1, 3))
+    platform = np.diff(np.vstack([before, path.poses]), axis=0) / dt
     platform_ratio = np.abs(platform) / np.asarray(config.task_limits.max_velocity)
     ratio_arrays['platform_velocity'] = platform_ratio
     ratio_arrays['platform_velocity_warn_band'] = np.where(in_warn[:, None], platform_ratio,
@@ -269,6 +303,34 @@ def check_path(geometry: Geometry, config: MotionConfig, space: MotionSpace,
                        warn_time, duration)
 
 
+def check_trajectory(geometry: Geometry, config: MotionConfig, space: MotionSpace,
+                     trajectory, history: np.ndarray, allow_warn_band: bool = True,
+                     limits: Optional[PositionLimits] = None
+                     ) -> Tuple[GuardReport, np.ndarray, int]:
+    """Sample a Ruckig trajectory once per cycle and check it, CHUNK_CYCLES samples at a time.
+
+    Returns ``(report, last, count)``: the report over all samples (as :func:`check_path` of
+    the whole path would give it), the last three joint setpoints [m] (the history of what
+    follows; earlier rows from ``history`` for a short trajectory) and the number of samples.
+    Memory is bounded by the chunk size, whatever the duration.
+    """
+    dt = config.cycle_time
+    count = cycle_count(trajectory, dt)
+    history = np.asarray(history, dtype=float)[-3:]
+    reports: List[GuardReport] = []
+    pose_before = None
+    for first_cycle in range(1, count + 1, CHUNK_CYCLES):
+        last_cycle = min(count, first_cycle + CHUNK_CYCLES - 1)
+        times, positions = sample_positions(trajectory, dt, first_cycle, last_cycle)
+        path = sample_path(geometry, space, times, positions,
+                           None if pose_before is None else pose_before[2])
+        reports.append(check_path(geometry, config, space, path, history, allow_warn_band,
+                                  limits, pose_before))
+        history = np.vstack([history, path.joints])[-3:]
+        pose_before = path.poses[-1]
+    return GuardReport.concatenate(reports), history, count
+
+
 def joint_differences(history: np.ndarray, joints: np.ndarray,
                       dt: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Return velocity, acceleration and jerk of each sample from backward differences.
@@ -284,71 +346,13 @@ def joint_differences(history: np.ndarray, joints: np.ndarray,
     return velocity[-count:], acceleration[-count:], jerk[-count:]
 
 
-@dataclasses.dataclass(frozen=True)
-class CycleCheck:
-    """Per-cycle guard outcome: both spaces of the setpoint, its margins and any violation.
-
-    ``joints`` is None only if a Cartesian setpoint has no inverse solution (nothing to send).
-    ``level`` is classify()'s 'ok', 'warn' or 'reject'.
-    """
-
-    joints: Optional[np.ndarray]
-    pose: Optional[np.ndarray]
-    margins: Optional[SingularityMargins]
-    level: str
-    violation: Optional[str]
+def pose_weights(geometry: Geometry) -> np.ndarray:
+    """Weights turning a pose difference (dy, dz, dbeta) into displacements of F [m]."""
+    return np.array((1.0, 1.0, geometry.l7))
 
 
-class CycleGuard:
-    """Per-cycle re-check of one setpoint while moving (the rules of :func:`check_path`).
-
-    Rate limits are not re-checked: they hold by construction of the checked plan.
-    """
-
-    def __init__(self, geometry: Geometry):
-        self._geometry = geometry
-        self._lower = np.array([limit[0] for limit in geometry.joint_limits])
-        self._upper = np.array([limit[1] for limit in geometry.joint_limits])
-
-    def evaluate(self, space: MotionSpace, position: np.ndarray) -> CycleCheck:
-        """Complete ``position`` of ``space`` with the other space and check it."""
-        geometry = self._geometry
-        joints = pose = None
-        try:
-            if space is MotionSpace.JOINT:
-                joints = np.asarray(position, dtype=float)
-                pose = solve_forward(geometry, Joints(*map(float, joints))).as_array()
-                back = solve_inverse(geometry, Pose(*map(float, pose))).as_array()
-                mode_error = float(np.max(np.abs(back - joints)))
-                mode_kind = ViolationKind.WORKING_MODE
-            else:
-                pose = np.asarray(position, dtype=float)
-                joints = solve_inverse(geometry, Pose(*map(float, pose))).as_array()
-                back = solve_forward(geometry, Joints(*map(float, joints))).as_array()
-                mode_error = float(np.max(np.abs(_wrapped(back - pose))))
-                mode_kind = ViolationKind.ASSEMBLY_MODE
-        except KinematicsError as error:
-            return CycleCheck(joints, None if space is MotionSpace.JOINT else pose, None,
-                              'reject', f'{ViolationKind.WORKSPACE.value}: {error}')
-        if np.any(joints < self._lower - POSITION_TOLERANCE) \
-                or np.any(joints > self._upper + POSITION_TOLERANCE):
-            return CycleCheck(joints, pose, None, 'reject',
-                              f'{ViolationKind.JOINT_POSITION.value}: '
-                              f'{_limit_detail(joints, self._lower, self._upper)}')
-        margins = singularity_margins(geometry, Joints(*map(float, joints)),
-                                      Pose(*map(float, pose)))
-        report = classify(margins, geometry.thresholds)
-        if report.level == 'reject':
-            names = ', '.join(report.violations) or report.nearest
-            return CycleCheck(joints, pose, margins, report.level,
-                              f'{ViolationKind.SINGULARITY.value}: {names} below reject')
-        if not mode_error <= ROUND_TRIP_TOLERANCE:
-            return CycleCheck(joints, pose, margins, 'reject',
-                              f'{mode_kind.value} (round trip off by {mode_error:.3g})')
-        return CycleCheck(joints, pose, margins, report.level, None)
-
-
-def _wrapped(difference: np.ndarray) -> np.ndarray:
+def wrapped(difference: np.ndarray) -> np.ndarray:
+    """Return pose differences (..., 3) with the tilt difference wrapped into [-pi, pi)."""
     result = np.array(difference, dtype=float)
     result[..., 2] = np.remainder(result[..., 2] + np.pi, 2 * np.pi) - np.pi
     return result
@@ -364,8 +368,8 @@ def _check_modes(geometry: Geometry, space: MotionSpace, path: SampledPath, firs
         kind = ViolationKind.WORKING_MODE
     else:
         back, ok = solve_forward_batch(geometry, path.joints[index])
-        error = np.max(np.abs(_wrapped(np.asarray(back, dtype=float) - path.poses[index])),
-                       axis=1)
+        error = np.max(np.abs(wrapped(np.asarray(back, dtype=float) - path.poses[index]))
+                       * pose_weights(geometry), axis=1)
         kind = ViolationKind.ASSEMBLY_MODE
     with np.errstate(invalid='ignore'):
         bad_local = ~np.asarray(ok, dtype=bool) | ~(error <= ROUND_TRIP_TOLERANCE)
@@ -400,13 +404,6 @@ def _workspace_detail(geometry: Geometry, space: MotionSpace, path: SampledPath,
     return f'no real solution at {where}'
 
 
-def _limit_detail(joints: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> str:
-    parts = [f'y{i + 1}={joints[i]:.6f} m outside [{lower[i]:.6f}, {upper[i]:.6f}]'
-             for i in range(3) if not lower[i] - POSITION_TOLERANCE <= joints[i]
-             <= upper[i] + POSITION_TOLERANCE]
-    return ', '.join(parts)
-
-
 def _ratio_detail(name: str, ratio: np.ndarray) -> str:
     axis = int(np.nanargmax(ratio))
     return f'y{axis + 1} at {ratio[axis]:.3f} x its {name.replace("joint_", "")} limit'
@@ -417,10 +414,6 @@ def _margin_detail(path: SampledPath, index: int, thresholds: Dict[str, float],
     parts = [f'{name} {path.margins[name][index]:.6g} < {level} {limit:.6g}'
              for name, limit in thresholds.items() if path.margins[name][index] < limit]
     return ', '.join(parts)
-
-
-def _pose_before(path: SampledPath) -> np.ndarray:
-    return path.poses[:1] if len(path.poses) else np.zeros((0, 3))
 
 
 def _unwrap(beta: np.ndarray) -> np.ndarray:

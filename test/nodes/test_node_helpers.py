@@ -78,7 +78,8 @@ def test_shipped_parameter_file_sets_only_known_parameters():
     path = shipped_parameter_file()
     assert path is not None and path.name == 'ppm_driver.yaml'
     names = parameter_file_names(path)
-    assert {'geometry', 'drives.node_ids', 'rates.stream_hz'} <= set(names)
+    assert {'geometry', 'drives.node_ids', 'speed_scaling', 'rates.stream_hz'} <= set(names)
+    assert not any(name.startswith('limits.') for name in names)
     check_parameter_file(path, known_parameter_names(), ('named_poses.',))
 
 
