@@ -30,7 +30,7 @@ axes:
     direction: 1                  # +1: counts grow towards +y
     lower_limit: -1.45            # m, software limits (also written to 0x607D), 50 mm inside
     upper_limit: 1.45             # the +-1.5 m strokes of the sorting_cell geometry
-    homing_offset: 0.0            # m, axis position at the homing switch (0x607C)
+    homing_offset: -0.160       # m, axis position once homed (0x607C): the joints of sorting_cell's home pose
     homing_method: 17             # CiA 402: negative limit switch
     homing_speed: 0.01            # m/s
     homing_acceleration: 0.1      # m/s^2
@@ -45,7 +45,7 @@ axes:
     direction: 1
     lower_limit: -1.45
     upper_limit: 1.45
-    homing_offset: 0.0
+    homing_offset: 0.670435
     homing_method: 17
     homing_speed: 0.01
     homing_acceleration: 0.1
@@ -60,7 +60,7 @@ axes:
     direction: 1
     lower_limit: -1.45
     upper_limit: 1.45
-    homing_offset: 0.0
+    homing_offset: -0.231862
     homing_method: 17
     homing_speed: 0.01
     homing_acceleration: 0.1

@@ -312,6 +312,7 @@ def load_geometry(name_or_path: str) -> 'Geometry':
     try:
         with open(path, encoding='utf-8') as stream:
             data = yaml.safe_load(stream)
-    except (OSError, yaml.YAMLError) as error:
-        raise GeometryError(f'cannot read YAML: {error}', source=str(path)) from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
+        raise GeometryError(f'cannot read YAML: {" ".join(str(error).split())}',
+                            source=str(path)) from None
     return geometry_from_mapping(Geometry, data, source=str(path))

@@ -180,9 +180,10 @@ def load_motion_config(name_or_path: str = 'motion') -> MotionConfig:
     except FileNotFoundError as error:
         raise MotionConfigError(str(error)) from None
     try:
-        data = yaml.safe_load(pathlib.Path(path).read_text())
-    except (OSError, yaml.YAMLError) as error:
-        raise MotionConfigError(f'{path}: cannot read motion config: {error}') from None
+        data = yaml.safe_load(pathlib.Path(path).read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
+        raise MotionConfigError(f'{path}: cannot read motion config: '
+                                f'{" ".join(str(error).split())}') from None
     return MotionConfig.from_mapping(data, source=str(path))
 
 

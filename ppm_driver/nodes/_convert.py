@@ -54,6 +54,14 @@ def margins_msg(margins: 'kinematics.SingularityMargins',
     return message
 
 
+def undefined_margins() -> MarginsMsg:
+    """Return a margins message for a configuration that does not exist: NaN, no level."""
+    message = MarginsMsg(nearest='', level='undefined')
+    for name in MARGIN_FIELDS:
+        setattr(message, name, NAN)
+    return message
+
+
 def joints_list(joints: Optional['kinematics.Joints']) -> list:
     """Return [y1, y2, y3] in metres; NaN for None."""
     if joints is None:

@@ -24,7 +24,8 @@ from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from ppm_driver.nodes.errors import DrivesUnavailableError
-from ppm_driver.servo import BusError
+from ppm_driver.motion import SetpointRefusedError
+from ppm_driver.servo import BusError, LimitError
 
 #: Topic of the drives' snapshot published by servo_interface (relative to the namespace).
 DRIVE_STATES_TOPIC = 'servo/drive_states'
@@ -126,14 +127,21 @@ class DriveHub:
         return self.system.actual_positions()
 
     def send_setpoints(self, positions: Sequence[float]) -> None:
-        """Send three position setpoints [m]; raises the servo layer's errors unchanged.
+        """Send three position setpoints [m].
 
-        Raises DrivesUnavailableError while servo_interface is not active (no torque).
+        Raises DrivesUnavailableError while servo_interface is not active (no torque),
+        motion.SetpointRefusedError when the drives' limits refuse one (the streamer then stops
+        jerk-limited) and the servo layer's other errors unchanged.
         """
         system = self.system
         if not self._motion_allowed:
-            raise DrivesUnavailableError('drives not enabled: servo_interface is not active')
-        system.send_setpoints(positions)
+            faults = system.status().faults
+            raise DrivesUnavailableError(f'drive fault: {faults[0]}' if faults else
+                                         'drives not enabled: servo_interface is not active')
+        try:
+            system.send_setpoints(positions)
+        except LimitError as error:
+            raise SetpointRefusedError(str(error)) from error
 
     def actual_velocities(self) -> Vector3:
         """Return the actual slider velocities [m/s]."""

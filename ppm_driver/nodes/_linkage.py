@@ -5,7 +5,7 @@ points the way FINDINGS.md and the kinematics layer describe the mechanism, for 
 (nothing is computed from them), using the layer's own ``loop_two_point`` for the height of C3.
 
 Frame: x across the rails (chain A and B at x = +a, loop II at x = -a), y along the rails,
-z up; the rails at z = 0, the slider blocks A_i B_i of height l1.
+z up; the rails at z = 0, the slider blocks A1B1, A2B2 of height l1 and A3B3 of b3_height.
 """
 
 import math
@@ -42,7 +42,7 @@ def linkage_points(geometry: 'kinematics.Geometry', joints: 'kinematics.Joints',
         'A1': np.array([g.a, y1, 0.0]), 'A2': np.array([g.a, y2, 0.0]),
         'A3': np.array([-g.a, y3, 0.0]),
         'B1': np.array([g.a, y1, g.l1]), 'B2': np.array([g.a, y2, g.l1]),
-        'B3': np.array([-g.a, y3, g.l1]),
+        'B3': np.array([-g.a, y3, g.b3_height]),
         'C1': np.array([g.a + knee_out, y1, g.l1 + half]),
         'D': np.array([g.a, y1, z]), 'E': np.array([g.a, y, z]),
         'C2': np.array([g.a, y1 + 2.0 * g.l3, z]),

@@ -42,6 +42,9 @@ SIM_SUPERVISION = {
     'drive_consumer_timeout': 1.5,   # s, drives stop without the driver's heartbeat
 }
 
+#: The fakes' mechanical end stops lie this far beyond the widest software limit [m].
+END_STOP_MARGIN_M = 0.05
+
 SIM_PARAMETERS = (
     ParamSpec('sim.enabled', False,
               'Simulation: host fake CiA 402 drives on a virtual bus in this process, with the '
@@ -90,11 +93,15 @@ class SimulatedDrives:
     def start(self, config: 'servo.ServoConfig', period: float) -> None:
         """Start the fake drives on ``config``'s bus; offer the simulation's interfaces."""
         self._config = config
+        reach = max(abs(limit) for axis in config.axes
+                    for limit in (axis.lower_limit, axis.upper_limit)) + END_STOP_MARGIN_M
+        end_stop = max(round(reach * axis.counts_per_metre) for axis in config.axes)
         self.drives = servo.FakeDriveSet(
             config.channel, [axis.node_id for axis in config.axes],
             interface=config.interface, eds=str(config.eds_path()),
             initial_positions={axis.node_id: axis.scaling.position_to_counts(float(value))
-                               for axis, value in zip(config.axes, self.initial_joints)})
+                               for axis, value in zip(config.axes, self.initial_joints)},
+            stroke=(-end_stop, end_stop))
         group = MutuallyExclusiveCallbackGroup()
         self._node.create_service(InjectFault, 'sim/inject_fault', self._inject_fault,
                                   callback_group=group)

@@ -49,8 +49,8 @@ OTHER_THREADS = 3
 SWITCH_INTERVAL = 0.0005
 #: Default speed scaling with --sim: the fake drives share this process's interpreter with the
 #: CAN traffic of three CiA 402 drives at the SYNC rate; on a loaded machine they fall behind
-#: full-speed setpoints (following error), at half speed they keep up.
-SIM_SPEED_SCALING = 0.5
+#: full-speed setpoints (following error); at a quarter of the cell's 2 m/s they keep up.
+SIM_SPEED_SCALING = 0.25
 #: Named pose the demo picks parcels at.
 PICK_POSE = 'pick'
 
@@ -170,14 +170,15 @@ def build_launch(options: argparse.Namespace) -> Launch:
             hub, namespace=namespace, parameter_overrides=overrides['state_publisher'])
         created.append(state)
         streamer = trajectory_streamer_node.TrajectoryStreamerNode(
-            hub, namespace=namespace, parameter_overrides=overrides['trajectory_streamer'])
+            hub, position_limits=[(axis.lower_limit, axis.upper_limit)
+                                  for axis in servo.config.axes],
+            namespace=namespace, parameter_overrides=overrides['trajectory_streamer'])
         created.append(streamer)
         check_consistency(streamer, servo)
         check_overrides(created, known_parameter_names(streamer.geometry))
         demo = None
         if options.demo_cycle:
-            destinations = getattr(streamer.geometry, 'destinations', ()) or (
-                'chute_left', 'chute_right')
+            destinations = streamer.geometry.destinations or ('chute_left', 'chute_right')
             demo = SortingCycle(streamer, sorting_cycle(PICK_POSE, destinations),
                                 namespace=namespace)
             created.append(demo)

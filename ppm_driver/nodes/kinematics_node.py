@@ -1,8 +1,12 @@
 """Node ``kinematics``: services ``solve_ik`` and ``solve_fk`` over ppm_driver.kinematics.
 
-A request that has no answer (non-finite input, unreachable in the configured mode, too close to
-a singularity) is answered with ``success: false`` and a message naming the reason; the joints or
-pose and the margins are still filled in where they exist, so a client can see how close it was.
+A request that has no answer (non-finite input, far outside the mechanism, unreachable in the
+configured modes, too close to a singularity) is answered with ``success: false`` and a message
+naming the reason. An IK answer is a pose the configured assembly mode maps back onto itself
+(``solve_inverse_checked``): a pose whose joints would put the platform into another assembly
+branch is refused, naming the mode it would need. The joints or pose and the margins are
+filled in where they exist (a singular configuration: how close it is); where they do not,
+joints and pose are NaN and the margins NaN with level ``undefined``.
 """
 
 from typing import List, Optional
@@ -60,12 +64,13 @@ class KinematicsNode(Node):
         """Answer an IK request in the configured working mode (all 8 on request)."""
         response.working_mode = _convert.working_mode_msg(self.geometry.working_mode)
         response.joints = _convert.joints_list(None)
+        response.margins = _convert.undefined_margins()
         try:
             pose = kinematics.Pose(request.y, request.z, request.beta)
             if request.all_modes:
                 response.solutions = _convert.working_mode_solutions(
                     kinematics.solve_inverse_all(self.geometry, pose))
-            joints = kinematics.solve_inverse(self.geometry, pose)
+            joints = kinematics.solve_inverse_checked(self.geometry, pose)
             response.joints = _convert.joints_list(joints)
             margins = kinematics.singularity_margins(self.geometry, joints, pose)
             report = kinematics.classify(margins, self.geometry.thresholds)
@@ -83,6 +88,7 @@ class KinematicsNode(Node):
         """Answer an FK request in the configured assembly mode (all 8 on request)."""
         response.assembly_mode = _convert.assembly_mode_msg(self.geometry.assembly_mode)
         response.y = response.z = response.beta = _convert.NAN
+        response.margins = _convert.undefined_margins()
         try:
             joints = kinematics.Joints(request.y1, request.y2, request.y3)
             if request.all_modes:

@@ -60,6 +60,7 @@ RESULT_CODES = {
     ResultCode.PATH_TOLERANCE_VIOLATED: MoveTo.Result.TRIPPED,
     ResultCode.GOAL_TOLERANCE_VIOLATED: MoveTo.Result.TRIPPED,
     ResultCode.RUCKIG_ERROR: MoveTo.Result.TRIPPED,
+    ResultCode.SETPOINT_REFUSED: MoveTo.Result.SETPOINT_REFUSED,
 }
 
 BASE_PARAMETERS = (
@@ -75,9 +76,6 @@ BASE_PARAMETERS = (
               'Time [s] ahead of the running plan at which a preempting goal takes over; it is '
               'planned meanwhile, so setpoints keep flowing (0: plan holding the cycle, which '
               'stalls the setpoints for the planning time).', value_range=(0.0, 1.0)),
-    ParamSpec('goals.min_velocity_scaling', 0.05,
-              'Smallest velocity_scaling [1] a move_to goal may ask for (a slower goal plans '
-              'long and is refused in the goal callback).', value_range=(1e-3, 1.0)),
 )
 
 
@@ -108,7 +106,14 @@ def motion_parameters(config: 'motion.MotionConfig') -> Tuple[ParamSpec, ...]:
                   value_range=(0.0, 60.0)),
         ParamSpec('speed_scaling', float(config.speed_scaling),
                   'Default velocity scaling in (0, 1] of goals that give 0 (time scaling: '
-                  'v*s, a*s^2, j*s^3).', value_range=(1e-3, 1.0)),
+                  'v*s, a*s^2, j*s^3); at least goals.min_velocity_scaling.',
+                  value_range=(1e-3, 1.0)),
+        ParamSpec('goals.min_velocity_scaling', float(config.min_speed_scaling),
+                  'Smallest velocity_scaling [1] a move_to goal may ask for (a slower goal '
+                  'plans long): refused in the goal callback.', value_range=(1e-3, 1.0)),
+        ParamSpec('goals.max_duration', float(config.max_plan_duration),
+                  'Longest plan [s] a goal or joint_trajectory may need; a longer one is '
+                  'refused before it is sampled.', value_range=(1.0, 3600.0)),
     )
 
 
@@ -126,12 +131,16 @@ class TrajectoryStreamerNode(Node):
 
     :param drives: DriveHub shared in-process (bringup); None: TopicDrives over
         ``servo/drive_states`` and ``servo/setpoints`` to a servo_interface in another process.
+    :param position_limits: the drives' software limits, (lower, upper) [m] per slider; plans
+        keep inside them and the geometry's strokes (None: the strokes only).
     """
 
     #: Python loggers of the libraries this node runs, and their child logger names.
     LIBRARY_LOGGERS = {'ppm_driver.motion': 'motion'}
 
-    def __init__(self, drives: Optional[DriveHub] = None, **kwargs) -> None:
+    def __init__(self, drives: Optional[DriveHub] = None,
+                 position_limits: Optional[Tuple[Tuple[float, float], ...]] = None,
+                 **kwargs) -> None:
         super().__init__(NODE_NAME, **NODE_OPTIONS, **kwargs)
         values = declare_parameters(self, BASE_PARAMETERS)
         config = motion.load_motion_config(values['motion_config'])
@@ -140,9 +149,14 @@ class TrajectoryStreamerNode(Node):
         values.update(declare_parameters(self, named_pose_parameters(geometry)))
         self.geometry = _with_named_poses(geometry, values)
         self.min_speed_scaling = values['goals.min_velocity_scaling']
+        if values['speed_scaling'] < self.min_speed_scaling:
+            raise ParameterError(
+                f"parameter 'speed_scaling': {values['speed_scaling']} is below "
+                f"goals.min_velocity_scaling {self.min_speed_scaling}")
         self.config = dataclasses.replace(
             config.with_control_rate(values['rates.stream_hz']),
-            speed_scaling=values['speed_scaling'],
+            speed_scaling=values['speed_scaling'], min_speed_scaling=self.min_speed_scaling,
+            max_plan_duration=values['goals.max_duration'],
             tolerances=motion.Tolerances(values['tolerances.path'], values['tolerances.goal'],
                                          values['tolerances.goal_time']),
             joint_limits=motion.Limits(values['limits.max_velocity'],
@@ -160,7 +174,8 @@ class TrajectoryStreamerNode(Node):
         self._command_lock = threading.Lock()
         self._delayed_start: Optional[threading.Timer] = None
         lookahead_cycles = math.ceil(values['preemption_lookahead'] * values['rates.stream_hz'])
-        self.streamer = TrajectoryStreamer(Planner(self.geometry, self.config), self.drives,
+        planner = Planner(self.geometry, self.config, position_limits=position_limits)
+        self.streamer = TrajectoryStreamer(planner, self.drives,
                                            on_result=self._on_result,
                                            lookahead_cycles=lookahead_cycles)
         self.drives.add_fault_listener(self._on_fault)

@@ -160,9 +160,9 @@ def load_servo_config(name_or_path: str) -> ServoConfig:
                 f'(searched {searched})')
         path = found
     try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ServoConfigError(f'{path}: cannot read: {exc}') from exc
+        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ServoConfigError(f'{path}: cannot read: {" ".join(str(exc).split())}') from None
     return _parse_servo(data, str(path))
 
 

@@ -11,4 +11,4 @@ float64 stroke          # [m] smallest distance of a slider from its stroke end
 float64 parallel_leg3   # [m] |zc3 - l1|: C3 level with B3, leg B3C3 horizontal (det A = 0; missed by the paper's Section 5)
 
 string nearest  # field name of the nearest singularity (smallest margin / reject threshold)
-string level    # 'ok', 'warn' (a margin below its warn threshold) or 'reject' (below its reject threshold)
+string level    # 'ok', 'warn' (a margin below its warn threshold), 'reject' (below its reject threshold) or 'undefined' (no configuration: every margin NaN)

@@ -120,8 +120,8 @@ def test_bad_ik_requests_answer_with_a_reason(supervisor, request_values, reason
 
 
 def test_singular_request_is_refused_naming_the_singularity(supervisor, paper):
-    """A pose with E level with B2 (z = l1) is answered success false naming parallel_leg2."""
-    response = solve_ik(supervisor, 0.0, paper.l1 + 0.001, 0.15)
+    """A pose with E level with B2 (z = l1, in the configured modes at beta = 0.5): refused."""
+    response = solve_ik(supervisor, 0.0, paper.l1 + 0.001, 0.5)
     assert not response.success
     assert 'parallel_leg2' in response.message or 'knee' in response.message
     assert response.margins.level == 'reject'
@@ -152,3 +152,25 @@ def test_bad_parameter_is_refused_at_start(start_node_process):
                                  'geometry:=no_such_geometry')
     assert process.process.wait(60) == 1
     assert 'no_such_geometry' in process.log()
+
+
+def test_a_pose_of_another_assembly_branch_is_refused_naming_it(supervisor, paper):
+    """The IK joints of (0, 0, 0) put the platform elsewhere: success false, the mode named.
+
+    The paper_example's working mode gives joints for this pose, but its assembly mode maps
+    them to z = 0.2 m, beta = 0.6975 rad: the pose needs assembly mode (m=-1, n=-1, q=-1).
+    """
+    response = solve_ik(supervisor, 0.0, 0.0, 0.0)
+    assert not response.success
+    assert 'assembly mode (m=-1, n=-1, q=-1)' in response.message
+    assert all(math.isnan(value) for value in response.joints)
+    assert response.margins.level == 'undefined' and math.isnan(response.margins.stroke)
+
+
+def test_an_answered_pose_round_trips_through_solve_fk(supervisor):
+    """What solve_ik answers, solve_fk maps back onto the requested pose."""
+    response = solve_ik(supervisor, *TABLE2_POSE)
+    assert response.success
+    pose = solve_fk(supervisor, *response.joints)
+    assert pose.success
+    assert (pose.y, pose.z, pose.beta) == pytest.approx(TABLE2_POSE, abs=1e-9)

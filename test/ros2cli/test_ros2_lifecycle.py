@@ -1,4 +1,4 @@
-"""servo_interface's lifecycle through ``ros2``: invalid requests refused, torque follows the state.
+"""servo_interface's lifecycle via ``ros2``: invalid requests refused, torque follows the state.
 
 The node runs on its own, the way docs/nodes.md shows it: ``ros2 run ppm_driver
 servo_interface`` with ``sim.enabled`` and nothing else. Every transition that the current
