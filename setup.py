@@ -29,7 +29,7 @@ setup(
             'ppm-kinematics = ppm_driver.kinematics.cli:main',
             'ppm-plan = ppm_driver.motion.cli:main',
             'ppm-servo = ppm_driver.servo.cli:main',
-            'ppm-fake-drive = ppm_driver.servo.fake_cli:main',
+            'ppm-fake-drive = ppm_driver.fake_drives.cli:main',
             # ROS 2 nodes: `ros2 run ppm_driver <name>`.
             'kinematics = ppm_driver.nodes.kinematics_node:main',
             'state_publisher = ppm_driver.nodes.state_publisher_node:main',

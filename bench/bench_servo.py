@@ -34,8 +34,10 @@ if str(REPO) not in sys.path:
 
 import can  # noqa: E402
 
-from ppm_driver.servo import (DriveSystem, FakeDriveSet, FaultKind, ServoConfig,  # noqa: E402
-                              ServoError, load_servo_config)
+from ppm_driver.fake_drives import (DEFAULT_PROFILE, FakeDriveSet, FaultKind,  # noqa: E402
+                                    PROFILES)
+from ppm_driver.servo import (DriveSystem, ServoConfig, ServoError,  # noqa: E402
+                              load_servo_config)
 from ppm_driver.servo.bus import frame_bits  # noqa: E402
 
 NODE_IDS = (1, 2, 3)
@@ -47,6 +49,8 @@ FIFO_PRIORITY = 50
 AMPLITUDE_M = 0.01
 FREQUENCY_HZ = 0.5
 _CHANNEL_COUNTER = iter(range(1_000_000))
+#: Profile of the fake drives (``--profile``).
+_PROFILE = {'name': DEFAULT_PROFILE}
 
 
 class Recorder:
@@ -100,7 +104,7 @@ def sim_config(cycle_time: float, priority: int, velocity_pdo: bool = True,
 def run_cycle(config: ServoConfig, seconds: float) -> Dict[str, float]:
     """Enable three fakes, stream setpoints, record ``seconds``; return rate/jitter/load."""
     recorder = Recorder(config.channel)
-    fakes = FakeDriveSet(config.channel, NODE_IDS)
+    fakes = FakeDriveSet(config.channel, NODE_IDS, profile=_PROFILE['name'])
     system = DriveSystem(config)
     stop = threading.Event()
     try:
@@ -146,6 +150,7 @@ def run_cycle(config: ServoConfig, seconds: float) -> Dict[str, float]:
         'jitter_p99_s': percentile(jitter, 0.99) if jitter else float('nan'),
         'jitter_max_s': max(jitter) if jitter else float('nan'),
         'interval_mean_s': statistics.fmean(intervals) if intervals else float('nan'),
+        'interval_min_s': min(intervals) if intervals else float('nan'),
         'overruns': overruns,
         'frames_per_cycle': len(frames) / cycles,
         'bits_per_cycle': bits / cycles,
@@ -158,7 +163,7 @@ def run_cycle(config: ServoConfig, seconds: float) -> Dict[str, float]:
 def heartbeat_detection(seconds_budget: float = 5.0) -> Optional[float]:
     """Return the time [s] from a drive going silent to the heartbeat/PDO fault."""
     config = sim_config(0.002, 0)
-    fakes = FakeDriveSet(config.channel, NODE_IDS)
+    fakes = FakeDriveSet(config.channel, NODE_IDS, profile=_PROFILE['name'])
     detected: List[float] = []
     try:
         with DriveSystem(config) as system:
@@ -170,7 +175,7 @@ def heartbeat_detection(seconds_budget: float = 5.0) -> Optional[float]:
             deadline = silent_at + seconds_budget
             while not detected and time.monotonic() < deadline:
                 time.sleep(0.001)
-            # The listener runs in the supervisor; the fault itself is latched earlier.
+            # The listener runs on the event thread; the fault itself is latched earlier.
             heartbeat_faults = [f for f in system.faults() if 'heartbeat' in str(f)]
             return (detected[0] - silent_at) if detected and heartbeat_faults else None
     finally:
@@ -195,7 +200,8 @@ def report_cycle(label: str, result: Dict[str, float], nominal_hz: float) -> Non
     print(f'  SYNC interval jitter p50 {result["jitter_p50_s"] * 1e3:.3f} ms, p99 '
           f'{result["jitter_p99_s"] * 1e3:.3f} ms (ratio to 0.5 ms: '
           f'{result["jitter_p99_s"] / TARGET_P99_JITTER_S:.2f}), max '
-          f'{result["jitter_max_s"] * 1e3:.3f} ms')
+          f'{result["jitter_max_s"] * 1e3:.3f} ms; shortest interval '
+          f'{result["interval_min_s"] * 1e3:.3f} ms (never below half a period)')
     if result['faults']:
         print(f'  faults during the run: {result["faults"]} (first: {result["first_fault"]})')
 
@@ -215,8 +221,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     """Run the benchmark and print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=5.0, help='recording time per run')
+    parser.add_argument('--profile', choices=sorted(PROFILES), default=DEFAULT_PROFILE,
+                        help='profile of the fake drives')
     args = parser.parse_args(argv)
-    print(f'servo benchmark: 3 fake drives + DriveSystem on the virtual bus, '
+    _PROFILE['name'] = args.profile
+    print(f'servo benchmark: 3 fake drives ({args.profile}) + DriveSystem on the virtual bus, '
           f'{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}')
     fifo = can_use_fifo()
     default_gil = run_cycle(sim_config(0.002, 0, switch_interval=DEFAULT_SWITCH_INTERVAL_S),

@@ -7,7 +7,7 @@ shutdown release the bus. std_srvs/Trigger services ``enable``, ``disable``, ``h
 answer ``success: false`` with the servo layer's message when it refuses (e.g. ``enable`` while
 a fault is latched).
 
-With ``sim: true`` the node also hosts the fake drives (servo.FakeDriveSet) on the same bus,
+With ``sim: true`` the node also hosts the fake drives (fake_drives.FakeDriveSet) on the same bus,
 starting at the joints of the named pose ``sim.initial_pose``, and offers ``sim/inject_fault``
 (ppm_interfaces/InjectFault) and ``sim/drive_positions`` (sensor_msgs/JointState, the fake
 drives' own positions [m], read from their model rather than over CAN).
@@ -29,7 +29,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from ppm_driver import kinematics, servo
+from ppm_driver import fake_drives, kinematics, servo
 from ppm_driver.nodes._drives import (DRIVE_STATES_TOPIC, DriveHub, SETPOINTS_TOPIC,
                                       drive_states_from_status)
 from ppm_driver.nodes._params import (GEOMETRY, NODE_OPTIONS, ParamSpec, STATE_RATE,
@@ -76,7 +76,7 @@ PARAMETERS = (
               'Configure and activate (enable) the drives at start instead of waiting for a '
               'lifecycle manager.'),
     ParamSpec('sim.enabled', False,
-              'Simulation: host the fake CiA 402 drives (servo.FakeDriveSet) on the bus.'),
+              'Simulation: host the fake CiA 402 drives (fake_drives.FakeDriveSet) on the bus.'),
     GEOMETRY,
     ParamSpec('sim.initial_pose', 'home',
               'Simulation: named pose of the geometry at whose joints the fake drives start.'),
@@ -116,7 +116,7 @@ class ServoInterfaceNode(LifecycleNode):
         self.autostart = values['autostart']
         self.hub = hub if hub is not None else DriveHub()
         self.system: Optional[servo.DriveSystem] = None
-        self.fake_drives: Optional[servo.FakeDriveSet] = None
+        self.fake_drives: Optional[fake_drives.FakeDriveSet] = None
         commands = MutuallyExclusiveCallbackGroup()
         publishing = MutuallyExclusiveCallbackGroup()
         for name, action in (('enable', self._enable), ('disable', self._disable),
@@ -149,7 +149,7 @@ class ServoInterfaceNode(LifecycleNode):
             raise ParameterError(f"parameter 'sim.initial_pose': {name!r} is not a named pose "
                                  f"of {geometry.name!r} ({', '.join(geometry.named_poses)})")
         joints = kinematics.solve_inverse(geometry, geometry.named_poses[name]).as_array()
-        self.fake_drives = servo.FakeDriveSet(
+        self.fake_drives = fake_drives.FakeDriveSet(
             self.config.channel, [axis.node_id for axis in self.config.axes],
             interface=self.config.interface, eds=str(self.config.eds_path()),
             initial_positions={axis.node_id: axis.scaling.position_to_counts(float(value))
@@ -158,9 +158,9 @@ class ServoInterfaceNode(LifecycleNode):
     def _inject_fault(self, request: InjectFault.Request,
                       response: InjectFault.Response) -> InjectFault.Response:
         try:
-            kind = servo.FaultKind(request.kind.strip().lower())
+            kind = fake_drives.FaultKind(request.kind.strip().lower())
         except ValueError:
-            known = ', '.join(k.value for k in servo.FaultKind)
+            known = ', '.join(k.value for k in fake_drives.FaultKind)
             response.message = f'unknown fault kind {request.kind!r}; one of {known}'
             return response
         drive = self.fake_drives.drives.get(request.node_id)

@@ -62,16 +62,12 @@ def describe_error_frame(msg: can.Message) -> str:
 
 
 def is_severe_error_frame(msg: can.Message) -> bool:
-    """Return whether an error frame means the bus is unusable (bus-off or error passive).
+    """Return whether an error frame means the bus is unusable: the controller is bus-off.
 
-    Single protocol errors are corrected by CAN's retransmission; they are counted only.
+    Single protocol errors are corrected by CAN's retransmission, and an error-passive
+    controller still sends and receives: both are counted and logged only.
     """
-    classes = msg.arbitration_id & 0x1FFFFFFF
-    if classes & CAN_ERR_BUSOFF:
-        return True
-    if classes & CAN_ERR_CRTL and len(msg.data) > 1:
-        return bool(msg.data[1] & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE))
-    return False
+    return bool(msg.arbitration_id & CAN_ERR_BUSOFF)
 
 
 def bus_off_error_frame() -> can.Message:

@@ -1,7 +1,7 @@
 """The CiA 402 drive profile: states, controlword commands, modes and the transition table.
 
-Shared by the master (:mod:`ppm_driver.servo.drive`) and the fake drive
-(:mod:`ppm_driver.servo.fake_drive`), so both read the standard the same way.  Object indices
+Shared by the master (:mod:`ppm_driver.servo`) and the simulated drives
+(:mod:`ppm_driver.fake_drives`), so both read the standard the same way.  Object indices
 and bit numbers are those of CiA 402 (IEC 61800-7-201); the transition numbers are those of
 its state-machine figure.
 """
@@ -31,6 +31,7 @@ OD_HOME_OFFSET = 0x607C
 OD_SOFTWARE_POSITION_LIMIT = 0x607D
 OD_MAX_PROFILE_VELOCITY = 0x607F
 OD_QUICK_STOP_DECELERATION = 0x6085
+OD_SI_UNIT_VELOCITY = 0x60A9
 OD_HOMING_METHOD = 0x6098
 OD_HOMING_SPEEDS = 0x6099
 OD_HOMING_ACCELERATION = 0x609A

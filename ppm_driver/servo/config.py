@@ -2,7 +2,10 @@
 
 Loaded from YAML (``config/servo.yaml`` for the cell, ``config/servo_sim.yaml`` for
 simulation).  Lengths are metres unless the file has a top-level ``length_unit: mm``; times
-are seconds.  Every key is checked; an unknown or bad key raises
+are seconds.  Each axis says how its drive encodes velocities and accelerations
+(``velocity_unit``, ``acceleration_unit``, default counts/s and counts/s^2; see
+:mod:`ppm_driver.servo.scaling`).  Every key is checked, and every value the master writes to a
+drive must fit its object's type; an unknown or bad key raises
 :class:`~ppm_driver.servo.errors.ServoConfigError` naming it.
 """
 
@@ -16,7 +19,10 @@ import yaml
 
 from ppm_driver.config_paths import config_dirs, find_config
 from ppm_driver.servo.errors import ServoConfigError
-from ppm_driver.servo.scaling import INT32_MAX, AxisScaling
+from ppm_driver.servo.objects import (INTERPOLATION_INDEX_MS, INTERPOLATION_INDICES,
+                                      check_parameter_ranges, interpolation_period_value)
+from ppm_driver.servo.scaling import (COUNTS_PER_SECOND, COUNTS_PER_SECOND_SQUARED, INT32_MAX,
+                                      AxisScaling, DriveUnit, parse_drive_unit)
 
 # Defaults, with their units in the name.
 DEFAULT_BITRATE_BPS = 1_000_000
@@ -32,6 +38,7 @@ DEFAULT_SDO_TIMEOUT_S = 0.5
 DEFAULT_STATE_TIMEOUT_S = 1.0
 DEFAULT_ENABLE_TIMEOUT_S = 2.0
 DEFAULT_HOMING_TIMEOUT_S = 60.0
+DEFAULT_MASTER_LISTEN_S = 0.25
 DEFAULT_EDS = 'ppm_fake_drive.eds'
 
 #: The detection bound the issue sets: a silent drive is found within 3 heartbeat periods.
@@ -50,6 +57,7 @@ class ServoTimeouts:
     state: float = DEFAULT_STATE_TIMEOUT_S        # one CiA 402 transition (statusword)
     enable: float = DEFAULT_ENABLE_TIMEOUT_S      # switched on -> operation enabled, all axes
     homing: float = DEFAULT_HOMING_TIMEOUT_S      # homing start until homing attained
+    master_listen: float = DEFAULT_MASTER_LISTEN_S  # listen for another master before start
 
 
 @dataclass(frozen=True)
@@ -71,11 +79,16 @@ class AxisConfig:
     quick_stop_deceleration: float = 10.0   # 0x6085
     following_error_limit: float = 0.005    # 0x6065 and the master's own check
     following_error_timeout: float = 0.01   # 0x6066
+    velocity_unit: DriveUnit = COUNTS_PER_SECOND                  # 0x606C, 0x607F, 0x6099
+    acceleration_unit: DriveUnit = COUNTS_PER_SECOND_SQUARED      # 0x609A, 0x60C5, 0x6085
+    counts_per_revolution: Optional[float] = None    # encoder counts per motor revolution
+    interpolation_time_index: int = INTERPOLATION_INDEX_MS        # 0x60C2:02 (-3: ms)
 
     @property
     def scaling(self) -> AxisScaling:
-        """The metres <-> counts conversion of this axis."""
-        return AxisScaling(self.counts_per_metre, self.direction)
+        """The unit conversions of this axis (metres <-> counts, drive velocity units)."""
+        return AxisScaling(self.counts_per_metre, self.direction, self.velocity_unit,
+                           self.acceleration_unit, self.counts_per_revolution)
 
 
 @dataclass(frozen=True)
@@ -97,6 +110,7 @@ class ServoConfig:
     homing_required: bool = False                     # enable() refuses unhomed axes
     cycle_thread_priority: int = 0                    # >0: SCHED_FIFO priority of the cycle
     python_switch_interval: float = 0.0               # >0: sys.setswitchinterval [s]
+    latched_emcy_codes: Tuple[int, ...] = ()          # EMCY codes that latch a fault anyway
     timeouts: ServoTimeouts = ServoTimeouts()
     eds: str = DEFAULT_EDS                            # object dictionary of the drives
     source: str = '<mapping>'
@@ -160,8 +174,8 @@ def load_servo_config(name_or_path: str) -> ServoConfig:
                 f'(searched {searched})')
         path = found
     try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
+        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise ServoConfigError(f'{path}: cannot read: {exc}') from exc
     return _parse_servo(data, str(path))
 
@@ -218,6 +232,14 @@ def _parse_servo(data: Any, source: str) -> ServoConfig:
             kwargs[key] = data[key]
     if 'eds' in data:
         kwargs['eds'] = _string(data, 'eds', source)
+    if 'latched_emcy_codes' in data:
+        codes = data['latched_emcy_codes']
+        if not isinstance(codes, list) or not all(
+                isinstance(c, int) and not isinstance(c, bool) and 0 < c <= 0xFFFF
+                for c in codes):
+            raise ServoConfigError(f'{source}: latched_emcy_codes must be a list of EMCY '
+                                   f'codes 0x0001..0xFFFF, got {codes!r}')
+        kwargs['latched_emcy_codes'] = tuple(codes)
     if 'timeouts' in data:
         timeouts = data['timeouts']
         if not isinstance(timeouts, Mapping):
@@ -264,6 +286,26 @@ def _parse_axis(data: Any, index: int, unit: float, source: str) -> AxisConfig:
     if 'following_error_timeout' in data:
         kwargs['following_error_timeout'] = _number(
             data, 'following_error_timeout', source, minimum=0.0, prefix=prefix)
+    for key, acceleration in (('velocity_unit', False), ('acceleration_unit', True)):
+        if key in data:
+            try:
+                kwargs[key] = parse_drive_unit(data[key], acceleration)
+            except ServoConfigError as exc:
+                raise ServoConfigError(f'{source}: {prefix}{key}: {exc}') from None
+    if 'counts_per_revolution' in data:
+        kwargs['counts_per_revolution'] = _number(data, 'counts_per_revolution', source,
+                                                  positive=True, prefix=prefix)
+    if 'interpolation_time_index' in data:
+        index = data['interpolation_time_index']
+        if index not in INTERPOLATION_INDICES or isinstance(index, bool):
+            raise ServoConfigError(f'{source}: {prefix}interpolation_time_index must be one '
+                                   f'of {INTERPOLATION_INDICES}, got {index!r}')
+        kwargs['interpolation_time_index'] = index
+    units = [kwargs.get(key) for key in ('velocity_unit', 'acceleration_unit')]
+    if any(unit is not None and unit.base == 'rev' for unit in units) \
+            and 'counts_per_revolution' not in kwargs:
+        raise ServoConfigError(f'{source}: {prefix}counts_per_revolution is needed with '
+                               f'revolution-based units')
     axis = AxisConfig(**kwargs)
     if not axis.lower_limit < axis.upper_limit:
         raise ServoConfigError(f'{source}: {prefix}lower_limit must be below upper_limit')
@@ -297,6 +339,22 @@ def _check_consistency(config: ServoConfig) -> None:
             raise ServoConfigError(f'{source}: {key} must fit 16 bits of milliseconds')
     if config.cycle_time < 0.0005:
         raise ServoConfigError(f'{source}: cycle_time must be at least 0.0005 s')
+    check_servo_values(config)
+
+
+def check_servo_values(config: ServoConfig) -> None:
+    """Check what the master will write: the cycle time in 0x60C2 and every value's type.
+
+    Also called for a configuration built with ``dataclasses.replace`` (which skips the
+    checks of the loader) before it is used.
+    """
+    for index, axis in enumerate(config.axes):
+        prefix = f'axes[{index}].'
+        try:
+            interpolation_period_value(config.cycle_time, axis.interpolation_time_index)
+        except ServoConfigError as exc:
+            raise ServoConfigError(f'{config.source}: {prefix[:-1]}: {exc}') from None
+        check_parameter_ranges(axis, config, prefix)
 
 
 def _reject_unknown(data: Mapping[str, Any], known: set, source: str, prefix: str) -> None:

@@ -19,20 +19,25 @@ class PeriodicThread:
     deadlines (counted in :attr:`overruns`) instead of bursting to catch up.
 
     :param period: period [s].
-    :param callback: called from the thread; exceptions are logged and counted, not raised.
+    :param callback: called from the thread; an exception it raises is counted and given to
+        ``on_error`` (logged when there is none); the thread goes on.
     :param name: thread name.
     :param priority: 0 for the normal scheduler, 1..99 for SCHED_FIFO at that priority
         (needs CAP_SYS_NICE; without it a warning is logged and the thread runs normally).
+    :param on_error: ``on_error(exc)`` reports a failed callback without blocking (e.g. it
+        queues a fault); it runs on this thread, so it must not do I/O itself.
     """
 
     def __init__(self, period: float, callback: Callable[[], None], name: str,
-                 priority: int = 0) -> None:
+                 priority: int = 0,
+                 on_error: Optional[Callable[[Exception], None]] = None) -> None:
         if not period > 0:
             raise ValueError(f'period must be positive, got {period!r}')
         self.period = period
         self._callback = callback
         self._name = name
         self._priority = priority
+        self._on_error = on_error
         self._stop = threading.Event()
         self._thread: Optional[threading.Thread] = None
         self.cycles = 0
@@ -86,7 +91,16 @@ class PeriodicThread:
                 break
             try:
                 self._callback()
-            except Exception:   # noqa: B902 - a cycle must never kill the thread
+            except Exception as exc:   # noqa: B902 - a cycle must never kill the thread
                 self.errors += 1
-                LOGGER.exception('%s: cycle callback failed', self._name)
+                self._report(exc)
             self.cycles += 1
+
+    def _report(self, exc: Exception) -> None:
+        if self._on_error is None:
+            LOGGER.error('%s: cycle callback failed: %r', self._name, exc)
+            return
+        try:
+            self._on_error(exc)
+        except Exception:   # noqa: B902 - nor may its error report
+            self.errors += 1

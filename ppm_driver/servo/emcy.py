@@ -15,7 +15,10 @@ EMCY_DC_LINK_UNDER_VOLTAGE = 0x3220
 EMCY_DRIVE_TEMPERATURE = 0x4310
 EMCY_MOTOR_BLOCKED = 0x7121
 EMCY_POSITION_SENSOR = 0x7320
+EMCY_CAN_OVERRUN = 0x8110         # CAN overrun (frames lost)
+EMCY_CAN_ERROR_PASSIVE = 0x8120   # the drive's CAN controller is error passive
 EMCY_HEARTBEAT_ERROR = 0x8130     # life guard or heartbeat consumer error
+EMCY_CAN_BUS_OFF_RECOVERED = 0x8140   # recovered from bus-off
 EMCY_FOLLOWING_ERROR = 0x8611
 EMCY_REFERENCE_LIMIT = 0x8612
 
@@ -28,7 +31,10 @@ _KNOWN: Dict[int, str] = {
     EMCY_DRIVE_TEMPERATURE: 'drive over-temperature',
     EMCY_MOTOR_BLOCKED: 'motor blocked',
     EMCY_POSITION_SENSOR: 'position sensor fault',
+    EMCY_CAN_OVERRUN: 'CAN overrun',
+    EMCY_CAN_ERROR_PASSIVE: 'CAN in error passive mode',
     EMCY_HEARTBEAT_ERROR: 'heartbeat or life guard error',
+    EMCY_CAN_BUS_OFF_RECOVERED: 'recovered from bus-off',
     EMCY_FOLLOWING_ERROR: 'following error',
     EMCY_REFERENCE_LIMIT: 'reference (position) limit',
 }

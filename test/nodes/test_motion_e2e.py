@@ -340,7 +340,8 @@ def test_fault_mid_motion_aborts_stops_and_blocks_enable_until_reset(cell, geome
     assert diagnostics is not None, 'no ERROR for drive y2 on /diagnostics'
     assert drive_status(diagnostics, 'y1').level != DiagnosticStatus.ERROR
     refused = trigger(cell, 'enable')
-    assert not refused.success and 'reset_fault' in refused.message
+    # The servo layer says what to do in words; the node may add its ROS service names.
+    assert not refused.success and 'reset' in refused.message
     status, result = result_of(move(cell, named_pose='home'))
     assert result.error_code == MoveTo.Result.NOT_READY
     reset = trigger(cell, 'reset_fault')

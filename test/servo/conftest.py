@@ -1,8 +1,9 @@
 """Fixtures of the servo tests: a fresh virtual CAN channel, fake drives, a frame capture.
 
-Everything runs in-process on python-can's ``virtual`` bus.  Cycle time, heartbeat periods
-and timeouts are stretched by TEST_TIME_SCALE so that a loaded test machine does not cause
-spurious heartbeat or PDO timeouts; no test asserts on timing.
+Everything runs in-process on python-can's ``virtual`` bus, against fake drives of the default
+(strict) profile unless a test says otherwise.  Cycle time, heartbeat periods and timeouts are
+stretched by TEST_TIME_SCALE so that a loaded test machine does not cause spurious heartbeat
+or PDO timeouts; no test asserts on timing.
 """
 
 import itertools
@@ -11,11 +12,10 @@ from typing import Iterator
 
 import pytest
 
-from ppm_driver.servo import DriveSystem, FakeDriveSet, ServoConfig, load_servo_config
-from vcan_scenarios import Capture, NODE_IDS, scaled_config
-
-#: Stretch of all servo timing in the in-process tests (cycle 4 ms, heartbeat loss 1 s).
-TEST_TIME_SCALE = 2.0
+from ppm_driver.fake_drives import FakeDriveSet
+from ppm_driver.servo import DriveSystem, ServoConfig, load_servo_config
+from support.can_capture import Capture
+from vcan_scenarios import NODE_IDS, scaled_config, TEST_TIME_SCALE
 _CHANNELS = itertools.count()
 
 

@@ -37,7 +37,7 @@ def test_extended_frame_is_longer() -> None:
 
 
 def test_error_frames_classified() -> None:
-    """Bus-off is severe; a single protocol violation is only counted."""
+    """Bus-off is severe; a protocol violation or an error-passive controller is counted."""
     assert is_severe_error_frame(bus_off_error_frame())
     assert 'bus-off' in describe_error_frame(bus_off_error_frame())
     protocol = can.Message(arbitration_id=0x008, is_error_frame=True, data=bytes(8))
@@ -45,7 +45,7 @@ def test_error_frames_classified() -> None:
     assert describe_error_frame(protocol) == 'protocol violation'
     passive = can.Message(arbitration_id=0x004, is_error_frame=True,
                           data=bytes([0, 0x20, 0, 0, 0, 0, 0, 0]))
-    assert is_severe_error_frame(passive)
+    assert not is_severe_error_frame(passive)
     assert 'error passive' in describe_error_frame(passive)
 
 

@@ -6,8 +6,9 @@ from typing import List
 
 import pytest
 
-from ppm_driver.servo import cli, FakeDriveSet
-from vcan_scenarios import Capture
+from ppm_driver.fake_drives import FakeDriveSet
+from ppm_driver.servo import cli
+from support.can_capture import Capture
 
 
 def run_cli(capsys: pytest.CaptureFixture, channel: str, args: List[str]) -> tuple:
@@ -20,7 +21,7 @@ def run_cli(capsys: pytest.CaptureFixture, channel: str, args: List[str]) -> tup
 
 def nmt_frames(capture: Capture) -> list:
     """Return the NMT frames seen."""
-    return [data for can_id, data, _ in capture.frames() if can_id == 0x000]
+    return [data for can_id, data, *_ in capture.frames() if can_id == 0x000]
 
 
 def test_status_reads_and_changes_nothing(capsys: pytest.CaptureFixture, channel: str,

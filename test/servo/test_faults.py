@@ -8,11 +8,12 @@ import can
 from can.interfaces.virtual import VirtualBus
 import pytest
 
+from ppm_driver.fake_drives import FakeDriveSet, FaultKind
 from ppm_driver.servo import (BusError, DriveFaultError, DriveSystem, DriveTimeoutError,
-                              FakeDriveSet, FaultKind, ServoConfig, ServoError, State)
-from vcan_scenarios import NODE_IDS, wait_until
+                              ServoConfig, ServoError, State)
+from support.can_capture import wait_until
+from vcan_scenarios import NODE_IDS, TEST_TIME_SCALE
 
-from conftest import TEST_TIME_SCALE
 
 #: Longest wait for detection, reaction and recovery in these tests [s].
 WAIT_S = 3.0 * TEST_TIME_SCALE

@@ -7,12 +7,12 @@ import time
 
 import pytest
 
-from ppm_driver.servo import (BusError, DriveError, DriveSystem, DriveTimeoutError, FakeDriveSet,
-                              FaultKind, LimitError, ServoConfig, State)
+from ppm_driver.fake_drives import FakeDriveSet, FaultKind
+from ppm_driver.servo import (BusError, DriveError, DriveSystem, DriveTimeoutError, LimitError,
+                              ServoConfig, State)
 from ppm_driver.servo.emcy import EMCY_HEARTBEAT_ERROR
-from vcan_scenarios import Capture, NODE_IDS, run_scenarios, SCENARIOS, wait_until
-
-from conftest import TEST_TIME_SCALE
+from support.can_capture import Capture, wait_until
+from vcan_scenarios import NODE_IDS, run_scenarios, SCENARIOS, TEST_TIME_SCALE
 
 
 def states(system: DriveSystem) -> list:
@@ -22,7 +22,7 @@ def states(system: DriveSystem) -> list:
 
 def rpdo_targets(capture: Capture, node_id: int) -> list:
     """Return the target positions [counts] of every RPDO1 sent to ``node_id``."""
-    return [struct.unpack('<Hl', data)[1] for can_id, data, _ in capture.frames()
+    return [struct.unpack('<Hl', data)[1] for can_id, data, *_ in capture.frames()
             if can_id == 0x200 + node_id]
 
 
@@ -73,17 +73,17 @@ def test_sync_producer_period_and_frame_count(system: DriveSystem, capture: Capt
     (between a quarter and 1.5 times the nominal number over the window).
     """
     assert system.sync_running and system.sync_period == config.cycle_time
-    before = sum(1 for can_id, _, _ in capture.frames() if can_id == 0x080)
+    before = sum(1 for can_id, *_ in capture.frames() if can_id == 0x080)
     window = 1.0
     time.sleep(window)
-    after = sum(1 for can_id, _, _ in capture.frames() if can_id == 0x080)
+    after = sum(1 for can_id, *_ in capture.frames() if can_id == 0x080)
     nominal = window / config.cycle_time
     assert 0.25 * nominal <= after - before <= 1.5 * nominal
     system.stop_sync()
     time.sleep(0.05)
-    stopped = sum(1 for can_id, _, _ in capture.frames() if can_id == 0x080)
+    stopped = sum(1 for can_id, *_ in capture.frames() if can_id == 0x080)
     time.sleep(0.2)
-    assert sum(1 for can_id, _, _ in capture.frames() if can_id == 0x080) == stopped
+    assert sum(1 for can_id, *_ in capture.frames() if can_id == 0x080) == stopped
 
 
 def test_setpoint_beyond_limit_never_reaches_the_bus(enabled: DriveSystem, capture: Capture,
@@ -195,5 +195,5 @@ def test_probe_changes_nothing(channel: str, capture: Capture, config: ServoConf
         assert [p.reachable for p in probes] == [True] * 3
         assert all(p.device_type == 0x00020192 and p.error is None for p in probes)
         assert all(p.state == State.SWITCH_ON_DISABLED.value for p in probes)
-    sent = {can_id for can_id, _, _ in capture.frames()}
+    sent = {can_id for can_id, *_ in capture.frames()}
     assert not sent & {0x000, 0x080, 0x201, 0x202, 0x203}

@@ -5,10 +5,11 @@ Run with the venv python where vcan0 exists (natively, or inside the QEMU guest)
     python test/servo/vcan_scenarios.py SCENARIO [SCENARIO ...] [--interface socketcan]
                                         [--channel vcan0] [--time-scale 4]
 
-It starts ``ppm-fake-drive`` (``python -m ppm_driver.servo.fake_cli``) as its own process
-on the channel, drives it with a :class:`~ppm_driver.servo.DriveSystem` in this process,
-watches the bus with a third endpoint, runs the scenarios one after the other (each starts
-with an NMT reset of the drives, so they share the fake process), and prints one JSON line::
+It starts ``ppm-fake-drive`` (``python -m ppm_driver.fake_drives.cli``) as its own process
+on the channel, with the drive profile ``--profile`` (default ``strict``), drives it with a
+:class:`~ppm_driver.servo.DriveSystem` in this process, watches the bus with a third
+endpoint, runs the scenarios one after the other (each starts with an NMT reset of the drives,
+so they share the fake process), and prints one JSON line::
 
     {"ok": true, "scenarios": {"bringup": {"ok": true, "checks": {...}, "details": {...}}}}
 
@@ -32,16 +33,21 @@ import traceback
 from typing import Callable, Dict, List, Optional, Tuple
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
+for _path in (REPO, REPO / 'test'):
+    if str(_path) not in sys.path:
+        sys.path.insert(0, str(_path))
 
-import can  # noqa: E402
-
-from ppm_driver.servo import (DriveFaultError, DriveSystem, FakeDriveSet, FaultKind,  # noqa: E402
-                              ServoConfig, ServoError, State, load_servo_config)
+from ppm_driver.fake_drives import (DEFAULT_PROFILE, FakeDriveSet, FaultKind,  # noqa: E402
+                                    PROFILES)
+from ppm_driver.servo import (DriveFaultError, DriveSystem, ServoConfig,  # noqa: E402
+                              ServoConfigError, ServoError, State, load_servo_config)
 from ppm_driver.servo.cli import trapezoid  # noqa: E402
+from ppm_driver.servo.scaling import parse_drive_unit  # noqa: E402
+from support.can_capture import Capture, wait_until  # noqa: E402
 
 NODE_IDS = (1, 2, 3)
+#: Stretch of all servo timing in the in-process tests (cycle 4 ms, heartbeat loss 1 s).
+TEST_TIME_SCALE = 2.0
 MASTER_HEARTBEAT_COB = 0x77F
 #: How long the fake process may take to print its ready line [s] (times the time scale).
 FAKE_READY_TIMEOUT_S = 20.0
@@ -68,7 +74,8 @@ def scaled_config(config: ServoConfig, scale: float) -> ServoConfig:
         return config
     timeouts = dataclasses.replace(
         config.timeouts, **{field.name: getattr(config.timeouts, field.name) * scale
-                            for field in dataclasses.fields(config.timeouts)})
+                            for field in dataclasses.fields(config.timeouts)
+                            if field.name != 'master_listen'})
     return dataclasses.replace(
         config, cycle_time=config.cycle_time * scale,
         heartbeat_period=min(config.heartbeat_period * scale, 60.0),
@@ -88,25 +95,31 @@ def thread_dump() -> Dict[str, List[str]]:
     return dump
 
 
-def wait_until(predicate: Callable[[], bool], timeout: float, interval: float = 0.01) -> bool:
-    """Poll ``predicate`` until it is true or ``timeout`` [s] passes; return its last value."""
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(interval)
-    return True
-
-
 # ----------------------------------------------------------------------------------------
 # Endpoints: the fake drives (in-process or a process) and a frame capture
+
+
+def profile_config(config: ServoConfig, profile: str) -> ServoConfig:
+    """Return ``config`` with the axis units the drive profile needs (e.g. rpm)."""
+    keys = PROFILES[profile].servo_axis_keys()
+    if not keys:
+        return config
+    try:
+        units = {'velocity_unit': parse_drive_unit(keys['velocity_unit'], False),
+                 'acceleration_unit': parse_drive_unit(keys['acceleration_unit'], True),
+                 'counts_per_revolution': float(keys['counts_per_revolution'])}
+    except ServoConfigError as exc:
+        raise RuntimeError(f'profile {profile}: {exc}') from exc
+    return dataclasses.replace(config, axes=tuple(dataclasses.replace(axis, **units)
+                                                  for axis in config.axes))
 
 
 class InProcessFakes:
     """Fake drives in this process (virtual bus)."""
 
-    def __init__(self, channel: str, interface: str = 'virtual') -> None:
-        self.set = FakeDriveSet(channel, NODE_IDS, interface=interface)
+    def __init__(self, channel: str, interface: str = 'virtual',
+                 profile: str = DEFAULT_PROFILE) -> None:
+        self.set = FakeDriveSet(channel, NODE_IDS, interface=interface, profile=profile)
 
     def inject(self, kind: FaultKind, node_id: int, **options: object) -> None:
         """Inject a fault now."""
@@ -128,9 +141,10 @@ class InProcessFakes:
 class ProcessFakes:
     """``ppm-fake-drive`` as a separate process, controlled through its stdin."""
 
-    def __init__(self, interface: str, channel: str, scale: float) -> None:
-        argv = [sys.executable, '-m', 'ppm_driver.servo.fake_cli', '--interface', interface,
-                '--channel', channel, '--stdin-control']
+    def __init__(self, interface: str, channel: str, scale: float,
+                 profile: str = DEFAULT_PROFILE) -> None:
+        argv = [sys.executable, '-m', 'ppm_driver.fake_drives.cli', '--interface', interface,
+                '--channel', channel, '--stdin-control', '--profile', profile]
         for node_id in NODE_IDS:
             argv += ['--node-id', str(node_id)]
         env = dict(os.environ, PYTHONPATH=str(REPO))
@@ -213,36 +227,6 @@ class ProcessFakes:
                 self._process.wait(5.0)
 
 
-class Capture:
-    """A third bus endpoint recording every frame (id, data, error frame flag)."""
-
-    def __init__(self, interface: str, channel: str) -> None:
-        self._bus = can.Bus(interface=interface, channel=channel)
-        self._frames: List[Tuple[int, bytes, bool]] = []
-        self._start = 0
-        self._lock = threading.Lock()
-        self._notifier = can.Notifier(self._bus, [self._on_message], timeout=0.1)
-
-    def _on_message(self, msg: can.Message) -> None:
-        with self._lock:
-            self._frames.append((msg.arbitration_id, bytes(msg.data), msg.is_error_frame))
-
-    def frames(self) -> List[Tuple[int, bytes, bool]]:
-        """Return the frames since the last :meth:`restart`, in order."""
-        with self._lock:
-            return self._frames[self._start:]
-
-    def restart(self) -> None:
-        """Forget the frames so far (for the next scenario)."""
-        with self._lock:
-            self._start = len(self._frames)
-
-    def close(self) -> None:
-        """Stop capturing."""
-        self._notifier.stop(1.0)
-        self._bus.shutdown()
-
-
 @dataclasses.dataclass
 class Environment:
     """What a scenario gets besides the DriveSystem."""
@@ -322,7 +306,7 @@ def scenario_move(system: DriveSystem, env: Environment) -> Tuple[Checks, Detail
 
 
 def _frames_with(frames: List[Tuple[int, bytes, bool]], cob_id: int) -> List[bytes]:
-    return [data for can_id, data, error in frames if can_id == cob_id and not error]
+    return [data for can_id, data, error, _ in frames if can_id == cob_id and not error]
 
 
 def scenario_frames(system: DriveSystem, env: Environment) -> Tuple[Checks, Details]:
@@ -341,9 +325,12 @@ def scenario_frames(system: DriveSystem, env: Environment) -> Tuple[Checks, Deta
         checks[f'nmt_start_{node}'] = bytes([0x01, node]) in nmt
         requests = _frames_with(frames, 0x600 + node)
         responses = _frames_with(frames, 0x580 + node)
-        # First request: upload of 0x1000 device type; answer: 4 bytes 0x00020192.
-        checks[f'sdo_read_device_type_{node}'] = bool(requests) and \
-            requests[0][:4] == bytes([0x40, 0x00, 0x10, 0x00])
+        # Device type 0x1000 is read (upload) before any CiA 402 object is written.
+        device_type = [i for i, r in enumerate(requests) if r[:4] == bytes([0x40, 0, 0x10, 0])]
+        profile_writes = [i for i, r in enumerate(requests)
+                          if r[0] & 0xE0 == 0x20 and r[2] >= 0x60]
+        checks[f'sdo_read_device_type_{node}'] = bool(device_type) and bool(profile_writes) \
+            and device_type[0] < profile_writes[0]
         checks[f'sdo_device_type_answer_{node}'] = \
             bytes([0x43, 0x00, 0x10, 0x00, 0x92, 0x01, 0x02, 0x00]) in responses
         # Producer heartbeat time 0x1017 = 100 ms: expedited download of 2 bytes (0x2B).
@@ -376,7 +363,7 @@ def scenario_frames(system: DriveSystem, env: Environment) -> Tuple[Checks, Deta
     for node in NODE_IDS:
         expected |= {0x080 + node, 0x180 + node, 0x200 + node, 0x280 + node, 0x580 + node,
                      0x600 + node, 0x700 + node}
-    seen = {can_id for can_id, _, error in frames if not error}
+    seen = {can_id for can_id, _, error, _ in frames if not error}
     checks['only_expected_cob_ids'] = seen <= expected
     return checks, {'frames': len(frames), 'unexpected': sorted(hex(c) for c in seen - expected),
                     'sync_frames': len(sync)}
@@ -454,20 +441,23 @@ SCENARIOS: Dict[str, Callable[[DriveSystem, Environment], Tuple[Checks, Details]
 
 
 def run_scenarios(names: List[str], interface: str = 'virtual', channel: str = 'ppm_scenario',
-                  scale: float = 1.0, cycle_time: Optional[float] = None) -> dict:
+                  scale: float = 1.0, cycle_time: Optional[float] = None,
+                  profile: str = DEFAULT_PROFILE) -> dict:
     """Run scenarios one after the other on one set of fakes; return the result mapping.
 
-    ``cycle_time`` [s] overrides the scaled SYNC period (an emulated guest needs a slow one).
+    ``cycle_time`` [s] overrides the scaled SYNC period (an emulated guest needs a slow one);
+    ``profile`` is the fake drives' profile.
     """
     unknown = [name for name in names if name not in SCENARIOS]
     if unknown:
         raise ValueError(f'unknown scenarios {unknown}; known: {sorted(SCENARIOS)}')
     config = scaled_config(load_servo_config('servo_sim').with_bus(interface, channel), scale)
+    config = profile_config(config, profile)
     if cycle_time is not None:
         config = dataclasses.replace(config, cycle_time=cycle_time)
     capture = Capture(interface, channel)
-    fakes = InProcessFakes(channel) if interface == 'virtual' else \
-        ProcessFakes(interface, channel, scale)
+    fakes = InProcessFakes(channel, profile=profile) if interface == 'virtual' else \
+        ProcessFakes(interface, channel, scale, profile)
     env = Environment(config=config, fakes=fakes, capture=capture, scale=scale)
     results = {}
     try:
@@ -491,7 +481,7 @@ def run_scenarios(names: List[str], interface: str = 'virtual', channel: str = '
                         if isinstance(fakes, ProcessFakes):
                             details['fake_stderr'] = fakes.stderr()
                         details['last_frames'] = [
-                            f'{can_id:03X}:{data.hex()}' for can_id, data, _ in capture.frames()
+                            f'{can_id:03X}:{data.hex()}' for can_id, data, *_ in capture.frames()
                             if can_id in (0x080, 0x181, 0x201)][-60:]
             except ServoError as exc:
                 checks = {'no_servo_error': False}
@@ -501,7 +491,7 @@ def run_scenarios(names: List[str], interface: str = 'virtual', channel: str = '
     finally:
         fakes.close()
         capture.close()
-    return {'interface': interface, 'channel': channel, 'time_scale': scale,
+    return {'interface': interface, 'channel': channel, 'time_scale': scale, 'profile': profile,
             'cycle_time': config.cycle_time,
             'ok': all(result['ok'] for result in results.values()), 'scenarios': results}
 
@@ -517,9 +507,11 @@ def main(argv: Optional[List[str]] = None) -> int:
                         help='factor on cycle time, heartbeat periods and timeouts')
     parser.add_argument('--cycle-time', type=float, default=None,
                         help='SYNC period [s], overriding the scaled one')
+    parser.add_argument('--profile', choices=sorted(PROFILES), default=DEFAULT_PROFILE,
+                        help='profile of the fake drives')
     args = parser.parse_args(argv)
     result = run_scenarios(args.scenarios, args.interface, args.channel, args.time_scale,
-                           args.cycle_time)
+                           args.cycle_time, args.profile)
     print(json.dumps(result), flush=True)
     return 0 if result['ok'] else 1
 

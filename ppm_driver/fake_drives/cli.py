@@ -4,16 +4,20 @@ Example::
 
     ppm-fake-drive --interface socketcan --channel vcan0 --node-id 1 --node-id 2 --node-id 3
 
+``--profile NAME`` chooses how strictly the drives behave (default ``strict``; see
+:mod:`ppm_driver.fake_drives.profiles`, ``--list-profiles`` prints them).
+
 It prints one ready line, ``ppm-fake-drive ready: nodes 1,2,3 on socketcan/vcan0``, then runs
 until SIGTERM or SIGINT (or ``--duration``) and prints ``ppm-fake-drive stopped``.
 
 Fault injection into the running process:
 
 * ``--fault-at SECONDS:KIND:NODE[:KEY=VALUE,...]`` (repeatable): inject KIND (a
-  :class:`~ppm_driver.servo.fake_drive.FaultKind` value such as ``emcy_fault``,
-  ``following_error``, ``heartbeat_stop``, ``refuse_enable``, ``slow_boot``, ``silent``,
-  ``bus_error``) into NODE that many seconds after start; keys: ``code`` (EMCY code, e.g.
-  ``0x2310``), ``amount`` (counts), ``delay`` / ``duration`` (seconds).
+  :class:`~ppm_driver.fake_drives.FaultKind` value such as ``emcy_fault``, ``emcy_warning``,
+  ``following_error``, ``heartbeat_stop``, ``refuse_enable``, ``local_control``,
+  ``slow_boot``, ``silent``, ``bus_error``) into NODE that many seconds after start; keys:
+  ``code`` (EMCY code, e.g. ``0x2310``), ``amount`` (counts), ``delay`` / ``duration``
+  (seconds).
 * ``--stdin-control``: read commands from stdin, one per line, answered with one JSON line:
   ``fault KIND NODE [KEY=VALUE ...]``, ``clear KIND NODE``, ``status``, ``quit``.
 """
@@ -25,8 +29,10 @@ import sys
 import threading
 from typing import Dict, List, Optional, Sequence, Tuple
 
-from ppm_driver.servo.errors import ServoError
-from ppm_driver.servo.fake_drive import FakeDriveSet, FaultKind
+from ppm_driver.fake_drives.drive_set import FakeDriveSet
+from ppm_driver.fake_drives.errors import FakeDriveError
+from ppm_driver.fake_drives.node import FaultKind
+from ppm_driver.fake_drives.profiles import DEFAULT_PROFILE, PROFILES
 
 _INT_KEYS = ('code', 'amount')
 _FLOAT_KEYS = ('delay', 'duration')
@@ -79,8 +85,12 @@ def build_parser() -> argparse.ArgumentParser:
                                      'drives (CANopen) for simulation and tests.')
     parser.add_argument('--interface', default='socketcan', help='python-can interface')
     parser.add_argument('--channel', default='vcan0', help='CAN channel')
-    parser.add_argument('--node-id', type=int, action='append', required=True,
+    parser.add_argument('--node-id', type=int, action='append',
                         help='node ID of a drive (repeat for several drives)')
+    parser.add_argument('--profile', choices=sorted(PROFILES), default=DEFAULT_PROFILE,
+                        help=f'how strictly the drives behave (default {DEFAULT_PROFILE})')
+    parser.add_argument('--list-profiles', action='store_true',
+                        help='print the drive profiles and exit')
     parser.add_argument('--boot-delay', type=parse_node_value, action='append', default=[],
                         metavar='NODE:SECONDS', help='boot-up message this late')
     parser.add_argument('--initial-position', type=parse_node_value, action='append',
@@ -96,7 +106,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run ``ppm-fake-drive``; return the exit status."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.list_profiles:
+        for name, profile in PROFILES.items():
+            print(f'{name:16} {profile.summary}')
+        return 0
+    if not args.node_id:
+        parser.error('--node-id is required')
     for node_id in args.node_id:
         if not 1 <= node_id <= 127:
             print(f'ppm-fake-drive: node ID {node_id} outside 1..127', file=sys.stderr)
@@ -109,19 +126,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         fakes = FakeDriveSet(
             args.channel, args.node_id, interface=args.interface,
             boot_delays={node: value for node, value in args.boot_delay},
-            initial_positions={node: round(value) for node, value in args.initial_position})
-    except ServoError as exc:
+            initial_positions={node: round(value) for node, value in args.initial_position},
+            profile=args.profile)
+    except FakeDriveError as exc:
         print(f'ppm-fake-drive: {type(exc).__name__}: {exc}', file=sys.stderr)
         return 1
     try:
         for at, kind, node_id, options in args.fault_at:
             fakes.schedule_fault(at, node_id, kind, **options)
         print(f'ppm-fake-drive ready: nodes {",".join(map(str, args.node_id))} on '
-              f'{args.interface}/{args.channel}', flush=True)
+              f'{args.interface}/{args.channel}, profile {args.profile}', flush=True)
         if args.stdin_control:
             threading.Thread(target=_control_loop, args=(fakes, stop), daemon=True).start()
         stop.wait(args.duration)
-    except ServoError as exc:
+    except FakeDriveError as exc:
         print(f'ppm-fake-drive: {type(exc).__name__}: {exc}', file=sys.stderr)
         return 1
     finally:
@@ -156,11 +174,12 @@ def handle_command(fakes: FakeDriveSet, words: List[str]) -> Dict[str, object]:
                 fakes[node_id].clear_fault(kind)
             return {'ok': True, 'command': command, 'kind': kind.value, 'node': node_id}
         if command == 'status':
-            return {'ok': True, 'command': 'status', 'drives': {
+            return {'ok': True, 'command': 'status', 'profile': fakes.profile.name, 'drives': {
                 str(drive.node_id): {'state': drive.state.value, 'nmt': drive.nmt_state,
                                      'position': drive.position, 'online': drive.online,
                                      'error_code': drive.error_code,
                                      'statusword': drive.statusword,
+                                     'mode': drive.mode_display,
                                      'controlword': drive.controlword}
                 for drive in fakes}}
         if command == 'quit':

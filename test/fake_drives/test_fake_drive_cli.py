@@ -8,11 +8,12 @@ import threading
 import argparse
 import pytest
 
-from ppm_driver.servo import FakeDriveSet, FaultKind, State
-from ppm_driver.servo import fake_cli
-from vcan_scenarios import Capture
+from ppm_driver.fake_drives import cli as fake_cli
+from ppm_driver.fake_drives import FakeDriveSet, FaultKind
+from ppm_driver.servo import State
+from support.can_capture import Capture
 
-FAKE = [sys.executable, '-m', 'ppm_driver.servo.fake_cli']
+FAKE = [sys.executable, '-m', 'ppm_driver.fake_drives.cli']
 
 
 def test_fault_at_parsing() -> None:
@@ -49,9 +50,10 @@ def test_scheduled_fault_in_main(channel: str, capture: Capture) -> None:
     thread.start()
     thread.join(10.0)
     assert code == [0]
-    emcy = [data for can_id, data, _ in capture.frames() if can_id == 0x081]
+    emcy = [data for can_id, data, *_ in capture.frames() if can_id == 0x081]
     assert emcy and emcy[0][:3] == bytes([0x10, 0x23, 0x03])
-    assert (0x701, bytes([0x00]), False) in capture.frames()      # the boot-up message
+    assert any(frame.can_id == 0x701 and frame.data == bytes([0x00])      # the boot-up
+               for frame in capture.frames())
 
 
 def test_own_process_ready_and_sigterm() -> None:
@@ -61,7 +63,7 @@ def test_own_process_ready_and_sigterm() -> None:
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         ready = process.stdout.readline().strip()
-        assert ready == 'ppm-fake-drive ready: nodes 1,3 on virtual/ppm-sig'
+        assert ready == 'ppm-fake-drive ready: nodes 1,3 on virtual/ppm-sig, profile strict'
         assert process.poll() is None
         process.send_signal(signal.SIGTERM)
         out, err = process.communicate(timeout=30)

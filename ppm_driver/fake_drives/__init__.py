@@ -1,0 +1,23 @@
+"""Simulated CiA 402 slider drives on a CAN bus (python-can + canopen's LocalNode).
+
+Kept apart from the production servo layer (as ros2_canopen keeps ``canopen_fake_slaves``):
+:mod:`ppm_driver.servo` never imports this package; this package uses only the servo layer's
+CiA 402 definitions (:mod:`ppm_driver.servo.cia402`).
+
+* :class:`FakeDriveSet`: several drives on one bus (in-process, or ``ppm-fake-drive``);
+* :class:`FakeDrive`: one drive, :class:`FaultKind` the faults it can be told to have;
+* :data:`PROFILES` / :class:`DriveProfile`: how strictly the drives behave, each modelled on
+  documented behaviour of real drives (:mod:`ppm_driver.fake_drives.profiles`); the default
+  is :data:`DEFAULT_PROFILE` (``strict``), ``permissive`` is the forgiving fake of old.
+"""
+
+from ppm_driver.fake_drives.drive_set import FakeDriveSet
+from ppm_driver.fake_drives.errors import FakeBusError, FakeDriveConfigError, FakeDriveError
+from ppm_driver.fake_drives.node import FakeDrive, FaultKind
+from ppm_driver.fake_drives.profiles import (DEFAULT_PROFILE, PROFILES, DriveProfile,
+                                             get_profile)
+
+__all__ = [
+    'DEFAULT_PROFILE', 'DriveProfile', 'FakeBusError', 'FakeDrive', 'FakeDriveConfigError',
+    'FakeDriveError', 'FakeDriveSet', 'FaultKind', 'PROFILES', 'get_profile',
+]
