@@ -292,9 +292,9 @@ class DriveModel:
             if self.mode is OperationMode.CYCLIC_SYNCHRONOUS_POSITION:
                 if self.following_target():
                     self._follow_target(dt)
-                else:
+                else:                                   # target ignored: it holds
                     self._follow_cycles += 1
-                    self.target = self._previous_target = self.position_actual()
+                    self._previous_target = self.position_actual()
                     self.velocity = 0.0
             elif self.mode is OperationMode.HOMING:
                 self._step_homing(dt)

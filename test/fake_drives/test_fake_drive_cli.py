@@ -83,3 +83,23 @@ def test_bad_start_exits_with_a_message(args: list, code: int) -> None:
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == code
     assert 'ppm-fake-drive' in result.stderr and 'Traceback' not in result.stderr
+
+
+def test_profile_option_and_list(capsys: pytest.CaptureFixture) -> None:
+    """--list-profiles prints every profile; a bad --profile is a usage error (exit 2)."""
+    assert fake_cli.main(['--list-profiles']) == 0
+    listed = capsys.readouterr().out
+    assert all(name in listed for name in ('strict', 'permissive', 'rpm_units',
+                                           'minimal_objects', 'self_starting'))
+    with pytest.raises(SystemExit) as raised:
+        fake_cli.main(['--node-id', '1', '--profile', 'lenient'])
+    assert raised.value.code == 2
+
+
+def test_status_names_the_profile(channel: str) -> None:
+    """The status reply says which profile the drives have, and their mode display."""
+    with FakeDriveSet(channel, [1], profile='self_starting') as drives:
+        assert drives.wait_booted(2.0)
+        reply = fake_cli.handle_command(drives, ['status'])
+    assert reply['profile'] == 'self_starting' and reply['drives']['1']['nmt'] == 'OPERATIONAL'
+    assert reply['drives']['1']['mode'] == 0

@@ -6,6 +6,7 @@ stretched by TEST_TIME_SCALE so that a loaded test machine does not cause spurio
 or PDO timeouts; no test asserts on timing.
 """
 
+import dataclasses
 import itertools
 import os
 from typing import Iterator
@@ -25,11 +26,17 @@ def channel() -> str:
     return f'ppm-test-{os.getpid()}-{next(_CHANNELS)}'
 
 
+#: How long configure() listens for another master in these tests [s]: 15 test cycles.
+TEST_MASTER_LISTEN_S = 0.06
+
+
 @pytest.fixture
 def config(channel: str) -> ServoConfig:
     """Return the simulation servo config on this test's channel, time-scaled."""
-    return scaled_config(load_servo_config('servo_sim').with_bus('virtual', channel),
-                         TEST_TIME_SCALE)
+    config = scaled_config(load_servo_config('servo_sim').with_bus('virtual', channel),
+                           TEST_TIME_SCALE)
+    return dataclasses.replace(config, timeouts=dataclasses.replace(
+        config.timeouts, master_listen=TEST_MASTER_LISTEN_S))
 
 
 @pytest.fixture

@@ -80,6 +80,15 @@ def _broken(path: str, value: Any) -> Dict[str, Any]:
     ('length_unit', 'inch', 'length_unit'),
     ('velocity_pdo', 'yes', 'velocity_pdo'),
     ('python_switch_interval', 0.5, 'python_switch_interval'),
+    ('axes.0.following_error_timeout', 70, r'axes[0].following_error_timeout'),
+    ('axes.1.velocity_unit', 'furlong/fortnight', 'axes[1].velocity_unit'),
+    ('axes.1.acceleration_unit', '3 counts/s^2', 'axes[1].acceleration_unit'),
+    ('axes.2.velocity_unit', 'rpm', 'axes[2].counts_per_revolution'),
+    ('axes.0.interpolation_time_index', -5, 'axes[0].interpolation_time_index'),
+    ('cycle_time', 0.0005, 'interpolation_time_index: -4'),
+    ('cycle_time', 0.3, 'axes[0]'),
+    ('latched_emcy_codes', [0x8120, 'x'], 'latched_emcy_codes'),
+    ('timeouts.master_listen', -1, 'timeouts.master_listen'),
 ])
 def test_bad_values_name_the_key(path: str, value: Any, named: str) -> None:
     """Each bad or unknown key raises ServoConfigError whose message names it."""
@@ -109,3 +118,28 @@ def test_axis_lookup_and_bus_override() -> None:
         config.axis('y9')
     moved = config.with_bus('socketcan', 'vcan0')
     assert (moved.interface, moved.channel, moved.axes) == ('socketcan', 'vcan0', config.axes)
+
+
+def test_units_and_interpolation_keys() -> None:
+    """Per-axis units, counts per revolution and the interpolation index are taken."""
+    data = sim_mapping()
+    data['axes'][0].update(velocity_unit='0.001 rpm', acceleration_unit='rpm/s',
+                           counts_per_revolution=4096)
+    data['cycle_time'] = 0.0005
+    for axis in data['axes']:
+        axis['interpolation_time_index'] = -4
+    data['latched_emcy_codes'] = [0x8120]
+    config = ServoConfig.from_mapping(data)
+    axis = config.axes[0]
+    assert (axis.velocity_unit.name, axis.velocity_unit.exponent) == ('rpm', -3)
+    assert axis.acceleration_unit.name == 'rpm/s' and axis.counts_per_revolution == 4096
+    assert config.axes[1].velocity_unit.name == 'counts/s'          # the default
+    assert config.latched_emcy_codes == (0x8120,)
+
+
+def test_unreadable_file_is_one_clear_error(tmp_path: pathlib.Path) -> None:
+    """A file that is not UTF-8 gives ServoConfigError naming it, no UnicodeDecodeError."""
+    path = tmp_path / 'servo.yaml'
+    path.write_bytes(b'interface: \xff\xfe socketcan\n')
+    with pytest.raises(ServoConfigError, match='servo.yaml: cannot read'):
+        load_servo_config(str(path))

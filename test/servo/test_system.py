@@ -9,7 +9,8 @@ import pytest
 
 from ppm_driver.fake_drives import FakeDriveSet, FaultKind
 from ppm_driver.servo import (BusError, DriveError, DriveSystem, DriveTimeoutError, LimitError,
-                              ServoConfig, State)
+                              load_servo_config, ServoConfig, State)
+from ppm_driver.servo import cyclic
 from ppm_driver.servo.emcy import EMCY_HEARTBEAT_ERROR
 from support.can_capture import Capture, wait_until
 from vcan_scenarios import NODE_IDS, run_scenarios, SCENARIOS, TEST_TIME_SCALE
@@ -197,3 +198,77 @@ def test_probe_changes_nothing(channel: str, capture: Capture, config: ServoConf
         assert all(p.state == State.SWITCH_ON_DISABLED.value for p in probes)
     sent = {can_id for can_id, *_ in capture.frames()}
     assert not sent & {0x000, 0x080, 0x201, 0x202, 0x203}
+
+
+def test_reset_with_nothing_latched_leaves_a_moving_cell_alone(enabled: DriveSystem,
+                                                               capture: Capture) -> None:
+    """reset_fault() without a fault: still OPERATION ENABLED, same controlword, no stop."""
+    start = enabled.actual_positions()
+    for step in range(1, 21):
+        enabled.wait_for_cycle(1.0)
+        enabled.send_setpoints([p + 0.0002 * step for p in start])
+        if step == 10:
+            capture.restart()
+            enabled.reset_fault()
+    assert states(enabled) == [State.OPERATION_ENABLED.value] * 3
+    words = {struct.unpack('<Hl', data)[0] for can_id, data, *_ in capture.frames()
+             if can_id in (0x201, 0x202, 0x203)}
+    assert words == {0x000F} and not enabled.faulted
+
+
+def test_homing_on_the_current_position_ends_at_the_home_offsets(
+        channel: str, config: ServoConfig) -> None:
+    """Methods 35 and 37 (also on the reversed y2): each axis reads its homing_offset."""
+    offsets = (0.1, -0.2, 0.3)
+    axes = tuple(dataclasses.replace(axis, homing_method=method, homing_offset=offset)
+                 for axis, method, offset in zip(config.axes, (35, 37, 35), offsets))
+    start = {1: 10_000, 2: -20_000, 3: 30_000}
+    with FakeDriveSet(channel, NODE_IDS, initial_positions=start) as fakes, \
+            DriveSystem(dataclasses.replace(config, axes=axes, homing_required=True)) as system:
+        system.configure()
+        system.home()
+        assert system.actual_positions() == pytest.approx(offsets, abs=1e-6)
+        assert [fakes[n].physical_position for n in NODE_IDS] == [10_000, -20_000, 30_000]
+        assert fakes[2].parameter(0x607C) == 200_000       # -0.2 m on a reversed axis
+        system.enable()
+        assert states(system) == [State.OPERATION_ENABLED.value] * 3
+
+
+def test_shipped_sim_config_works_without_overrides() -> None:
+    """servo_sim as shipped (virtual bus, its own channel and timing) brings up the fakes."""
+    config = load_servo_config('servo_sim')
+    with FakeDriveSet(config.channel, NODE_IDS, interface=config.interface) as fakes, \
+            DriveSystem(config) as system:
+        system.configure()
+        system.enable()
+        start = system.actual_positions()
+        for step in range(1, 51):
+            system.wait_for_cycle(1.0)
+            system.send_setpoints([p + 0.0001 * step for p in start])
+        assert wait_until(lambda: abs(fakes[1].position - 5000) <= 5, 2.0)
+        system.disable()
+        assert not system.faulted
+
+
+def test_late_cycles_never_send_two_syncs_within_half_a_period(
+        monkeypatch: pytest.MonkeyPatch, enabled: DriveSystem, capture: Capture,
+        config: ServoConfig) -> None:
+    """Every 10th cycle overruns by half a period: that SYNC is skipped, not sent at once."""
+    original = cyclic.CycleLoop._send_rpdo1
+    calls = [0]
+
+    def slow_rpdo(drive):
+        calls[0] += 1
+        if calls[0] % 30 == 0:                 # once every 10 cycles (3 drives)
+            time.sleep(1.5 * config.cycle_time)
+        return original(drive)
+
+    monkeypatch.setattr(cyclic.CycleLoop, '_send_rpdo1', staticmethod(slow_rpdo))
+    capture.restart()
+    overruns = enabled.status().cycle_overruns
+    time.sleep(1.0)
+    monkeypatch.undo()
+    stamps = [f.timestamp for f in capture.frames() if f.can_id == 0x080]
+    assert len(stamps) > 50
+    assert min(b - a for a, b in zip(stamps, stamps[1:])) >= 0.5 * config.cycle_time
+    assert enabled.status().cycle_overruns > overruns

@@ -3,7 +3,8 @@
 ``pytest -m vcan`` runs these: natively where the kernel has vcan, else inside the QEMU guest
 of tools/vcan_vm.py (the ``vcan`` fixture of test/conftest.py skips with the reason when
 neither works).  All scenarios run in one invocation of vcan_scenarios.py (one fake drive
-process, one DriveSystem per scenario); the tests below check its result per scenario.
+process with the strict drive profile, one DriveSystem per scenario); the tests below check
+its result per scenario.
 """
 
 import json
@@ -30,7 +31,8 @@ def vcan_results(vcan) -> dict:
     cycle = CYCLE_TIME_S.get(vcan.mode, CYCLE_TIME_S['qemu'])
     result = vcan.run([sys.executable, str(SCRIPT), *sorted(SCENARIOS), '--interface',
                        'socketcan', '--channel', vcan.channel, '--time-scale', str(scale),
-                       '--cycle-time', str(cycle)], timeout=RUN_TIMEOUT_S)
+                       '--cycle-time', str(cycle), '--profile', 'strict'],
+                      timeout=RUN_TIMEOUT_S)
     lines = [line for line in result.stdout.splitlines() if line.startswith('{')]
     assert lines, f'no result line (exit {result.returncode}): {result.stderr[-3000:]}'
     return json.loads(lines[-1])
@@ -41,6 +43,7 @@ def vcan_results(vcan) -> dict:
 def test_scenario_on_vcan(vcan_results: dict, name: str) -> None:
     """Each scenario passes with the fake drives in their own process on vcan0."""
     assert vcan_results['interface'] == 'socketcan'
+    assert vcan_results['profile'] == 'strict'        # the fakes as strict as real drives
     scenario = vcan_results['scenarios'][name]
     failed = [key for key, value in scenario['checks'].items() if not value]
     assert scenario['ok'], (failed, scenario['details'])
