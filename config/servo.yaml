@@ -17,12 +17,14 @@ homing_required: true       # enable() refuses axes that are not homed
 cycle_thread_priority: 0    # 1..99: SCHED_FIFO for the SYNC thread (needs CAP_SYS_NICE)
 python_switch_interval: 0.0005  # s, sys.setswitchinterval of the process (0: Python's 5 ms)
 eds: ppm_fake_drive.eds     # object dictionary with the standard CiA 402 objects used
+latched_emcy_codes: []      # EMCY codes that stop the cell even while the drive stays operational
 timeouts:                   # s
   boot: 10.0                # NMT reset -> boot-up message
   sdo: 0.5                  # one SDO request
   state: 1.0                # one CiA 402 state change
   enable: 2.0               # switched on -> operation enabled, all axes
   homing: 60.0              # homing start -> homing attained
+  master_listen: 0.25       # listen for another CANopen master before starting
 axes:
   - name: y1                # slider of chain A (joint y1)
     node_id: 1
@@ -39,6 +41,8 @@ axes:
     quick_stop_deceleration: 10.0 # m/s^2 (0x6085)
     following_error_limit: 0.005  # m (0x6065 and the driver's own check)
     following_error_timeout: 0.01 # s (0x6066)
+    velocity_unit: counts/s       # unit of 0x606C/0x607F/0x6099 (rpm, 0.1 counts/s, ...: see docs)
+    acceleration_unit: counts/s^2 # unit of 0x609A/0x60C5/0x6085
   - name: y2                # slider of chain B (joint y2)
     node_id: 2
     counts_per_metre: 1000000
@@ -54,6 +58,8 @@ axes:
     quick_stop_deceleration: 10.0
     following_error_limit: 0.005
     following_error_timeout: 0.01
+    velocity_unit: counts/s
+    acceleration_unit: counts/s^2
   - name: y3                # slider of loop II (joint y3)
     node_id: 3
     counts_per_metre: 1000000
@@ -69,3 +75,5 @@ axes:
     quick_stop_deceleration: 10.0
     following_error_limit: 0.005
     following_error_timeout: 0.01
+    velocity_unit: counts/s
+    acceleration_unit: counts/s^2

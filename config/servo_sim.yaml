@@ -17,12 +17,14 @@ homing_required: false     # the fake drives start at known positions
 cycle_thread_priority: 0
 python_switch_interval: 0.0005  # s, sys.setswitchinterval of the process (0: Python's 5 ms)
 eds: ppm_fake_drive.eds
+latched_emcy_codes: []      # EMCY codes that stop the cell even while the drive stays operational
 timeouts:
   boot: 2.0
   sdo: 0.5
   state: 1.0
   enable: 2.0
   homing: 10.0
+  master_listen: 0.25       # listen for another CANopen master before starting
 axes:
   - name: y1
     node_id: 1
@@ -37,6 +39,8 @@ axes:
     quick_stop_deceleration: 10.0
     following_error_limit: 0.02   # wider than the cell: the fakes share a loaded CPU
     following_error_timeout: 0.05
+    velocity_unit: counts/s       # unit of 0x606C/0x607F/0x6099 (rpm, 0.1 counts/s, ...: see docs)
+    acceleration_unit: counts/s^2 # unit of 0x609A/0x60C5/0x6085
   - name: y2
     node_id: 2
     counts_per_metre: 1000000
@@ -50,6 +54,8 @@ axes:
     quick_stop_deceleration: 10.0
     following_error_limit: 0.02   # wider than the cell: the fakes share a loaded CPU
     following_error_timeout: 0.05
+    velocity_unit: counts/s
+    acceleration_unit: counts/s^2
   - name: y3
     node_id: 3
     counts_per_metre: 1000000
@@ -63,3 +69,5 @@ axes:
     quick_stop_deceleration: 10.0
     following_error_limit: 0.02   # wider than the cell: the fakes share a loaded CPU
     following_error_timeout: 0.05
+    velocity_unit: counts/s
+    acceleration_unit: counts/s^2

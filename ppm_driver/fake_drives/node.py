@@ -24,6 +24,7 @@ from ppm_driver.servo.cia402 import State
 from ppm_driver.fake_drives.errors import FakeDriveConfigError
 from ppm_driver.fake_drives.model import (DEFAULT_STROKE_COUNTS, ERROR_REGISTER_COMMUNICATION,
                                           ERROR_REGISTER_CURRENT, PARAMETERS, DriveModel)
+from ppm_driver.fake_drives.objects import ABORT_VALUE_RANGE, ObjectRules
 from ppm_driver.fake_drives.profiles import DriveProfile
 
 if TYPE_CHECKING:
@@ -44,20 +45,10 @@ EMCY_HEARTBEAT_ERROR = 0x8130
 #: SocketCAN error class of a bus-off controller (linux/can/error.h).
 CAN_ERR_BUSOFF = 0x040
 
-# SDO abort codes (CiA 301).
-ABORT_OBJECT_DOES_NOT_EXIST = 0x06020000
-ABORT_READ_ONLY = 0x06010002
-ABORT_VALUE_RANGE = 0x06090030
-ABORT_DEVICE_STATE = 0x08000022
-ABORT_CANNOT_MAP = 0x06040041
 
 _NMT_START, _NMT_STOP, _NMT_PRE_OPERATIONAL = 0x01, 0x02, 0x80
 _NMT_RESET_NODE, _NMT_RESET_COMMUNICATION = 0x81, 0x82
 _OPERATIONAL, _STOPPED = 'OPERATIONAL', 'STOPPED'
-# PDO parameter objects (CiA 301).
-_RPDO_COMMUNICATION, _RPDO_MAPPING = 0x1400, 0x1600
-_TPDO_COMMUNICATION, _TPDO_MAPPING = 0x1800, 0x1A00
-_PDO_NOT_VALID, _RTR_NOT_ALLOWED = 1 << 31, 1 << 30
 
 #: A struct packing a TPDO's byte-aligned variables, and their indices.
 _Packer = Tuple[struct.Struct, Tuple[int, ...]]
@@ -132,7 +123,8 @@ class FakeDrive:
         self._tpdo_plan: List[Tuple[canopen.pdo.PdoMap, Optional[_Packer]]] = []
         self._sync_count = 0
         self._last_step = time.monotonic()
-        self._write_factory_pdos()
+        self.objects = ObjectRules(self.node, profile, self.model)
+        self.objects.write_factory_pdos()
 
     # ------------------------------------------------------------------------------------
     # Properties for tests
@@ -340,22 +332,9 @@ class FakeDrive:
         else:
             for index in [i for i in self.node.data_store if 0x1000 <= i < 0x2000]:
                 del self.node.data_store[index]
-        self._write_factory_pdos()
+        self.objects.write_factory_pdos()
         self._master_heartbeat_seen = None
         self._boot_at = time.monotonic() + self.boot_delay
-
-    def _write_factory_pdos(self) -> None:
-        """Restore the factory PDOs of a strict drive: RPDO1 = controlword, TPDO1 = statusword."""
-        if not self.profile.factory_pdos:
-            return
-        store = self.node.data_store
-        for communication, mapping, cob_id, index in (
-                (_RPDO_COMMUNICATION, _RPDO_MAPPING, 0x200 + self.node_id,
-                 cia402.OD_CONTROLWORD),
-                (_TPDO_COMMUNICATION, _TPDO_MAPPING, _RTR_NOT_ALLOWED | 0x180 + self.node_id,
-                 cia402.OD_STATUSWORD)):
-            store[communication] = {1: struct.pack('<L', cob_id), 2: bytes([255])}
-            store[mapping] = {0: bytes([1]), 1: struct.pack('<L', index << 16 | 16)}
 
     def housekeeping(self, now: float) -> None:
         """Boot when due; state delays; watch the master's heartbeat (the set's thread).
@@ -450,18 +429,11 @@ class FakeDrive:
                       data: bytes) -> None:
         """Check and take a write before the SDO server stores it (raise: abort)."""
         value = od.decode_raw(data)
-        profile, model = self.profile, self.model
+        model = self.model
         now = time.monotonic()
         with self.lock:
-            if index in profile.absent_objects or (
-                    index == cia402.OD_SI_UNIT_VELOCITY and profile.si_unit_velocity is None):
-                raise SdoAbortedError(ABORT_OBJECT_DOES_NOT_EXIST)
-            if (index, subindex) in profile.read_only_values \
-                    or index == cia402.OD_SI_UNIT_VELOCITY:
-                raise SdoAbortedError(ABORT_READ_ONLY)
-            if 0x1400 <= index <= 0x1BFF:
-                self._check_pdo_write(index, subindex, value)
-            elif index == cia402.OD_MODES_OF_OPERATION:
+            self.objects.check_write(index, subindex, value)   # PDOs: taken at NMT start
+            if index == cia402.OD_MODES_OF_OPERATION:
                 try:
                     model.set_mode(value, now)
                 except ValueError:
@@ -477,91 +449,10 @@ class FakeDrive:
                     raise SdoAbortedError(ABORT_VALUE_RANGE) from None
         self._send_emcys()
 
-    def _check_pdo_write(self, index: int, subindex: int, value: int) -> None:
-        """Enforce CiA 301's rules for PDO parameters, where the profile is strict about them."""
-        profile = self.profile
-        if not profile.strict_pdo_rules:
-            return
-        if self.node.nmt.state == _OPERATIONAL:
-            raise SdoAbortedError(ABORT_DEVICE_STATE)
-        is_mapping = index >= 0x1600 and not 0x1800 <= index < 0x1A00
-        communication = index - 0x200 if is_mapping else index
-        cob_id = self._stored(communication, 1)
-        valid = cob_id is not None and not cob_id & _PDO_NOT_VALID
-        if is_mapping:
-            if valid:
-                raise SdoAbortedError(ABORT_DEVICE_STATE)     # mapping while the PDO exists
-            count = self._stored(index, 0) or 0
-            if subindex and count:
-                raise SdoAbortedError(ABORT_DEVICE_STATE)     # entries while mapping enabled
-            if subindex == 0 and value:
-                self._check_mapping(index, value)
-            return
-        if subindex != 1:
-            return
-        new_valid = not value & _PDO_NOT_VALID
-        if valid and new_valid and (value ^ cob_id) & 0x3FFFFFFF:
-            raise SdoAbortedError(ABORT_VALUE_RANGE)          # COB-ID change while valid
-        if index >= _TPDO_COMMUNICATION and profile.tpdo_rtr_refused and new_valid \
-                and not value & _RTR_NOT_ALLOWED:
-            raise SdoAbortedError(ABORT_VALUE_RANGE)          # remote requests not supported
-
-    def _check_mapping(self, index: int, count: int) -> None:
-        bits = 0
-        for sub in range(1, count + 1):
-            entry = self._stored(index, sub) or 0
-            mapped = entry >> 16
-            if mapped not in self.node.object_dictionary:
-                raise SdoAbortedError(ABORT_CANNOT_MAP)
-            bits += entry & 0xFF
-        if bits > 64:
-            raise SdoAbortedError(0x06040042)                 # PDO length exceeded
-
-    def _stored(self, index: int, subindex: int) -> Optional[int]:
-        """Return an unsigned value from the SDO server's store (or the EDS default)."""
-        try:
-            raw = self.node.get_data(index, subindex)
-        except SdoAbortedError:
-            return None
-        return int.from_bytes(raw, 'little')
-
     def _on_sdo_read(self, index: int, subindex: int,
                      od: canopen.objectdictionary.ODVariable) -> Optional[int]:
-        profile = self.profile
-        if index in profile.absent_objects:
-            raise SdoAbortedError(ABORT_OBJECT_DOES_NOT_EXIST)
-        if index == cia402.OD_SI_UNIT_VELOCITY:
-            if profile.si_unit_velocity is None:
-                raise SdoAbortedError(ABORT_OBJECT_DOES_NOT_EXIST)
-            return profile.si_unit_velocity
-        if (index, subindex) in profile.read_only_values:
-            return profile.read_only_values[(index, subindex)]
         with self.lock:
-            return self._live_value(index)
-
-    def _live_value(self, index: int) -> Optional[int]:
-        model = self.model
-        if index == cia402.OD_STATUSWORD:
-            return model.statusword()
-        if index == cia402.OD_POSITION_ACTUAL_VALUE:
-            return model.position_actual()
-        if index == cia402.OD_VELOCITY_ACTUAL_VALUE:
-            return model.velocity_actual()
-        if index == cia402.OD_FOLLOWING_ERROR_ACTUAL_VALUE:
-            return model.target - model.position_actual()
-        if index == cia402.OD_MODES_OF_OPERATION_DISPLAY:
-            return int(model.mode)
-        if index == 0x6062:   # position demand value
-            return model.target
-        if index == cia402.OD_ERROR_CODE:
-            return model.error_code
-        if index == cia402.OD_ERROR_REGISTER:
-            return model.error_register
-        if index == cia402.OD_CONTROLWORD:
-            return model.controlword
-        if index == cia402.OD_SUPPORTED_DRIVE_MODES:
-            return model.supported_modes_bits()
-        return None
+            return self.objects.read(index, subindex)
 
     # ------------------------------------------------------------------------------------
     # PDOs and SYNC
@@ -623,9 +514,9 @@ class FakeDrive:
             if packer is not None:
                 layout, indices = packer
                 frames.append((pdo_map.cob_id,
-                               layout.pack(*(self._live_value(i) or 0 for i in indices))))
+                               layout.pack(*(self.objects.live_value(i) or 0 for i in indices))))
             else:   # bit-packed mapping: let canopen encode it
                 for var in pdo_map.map:
-                    var.raw = self._live_value(var.index) or 0
+                    var.raw = self.objects.live_value(var.index) or 0
                 frames.append((pdo_map.cob_id, bytes(pdo_map.data)))
         return frames

@@ -22,10 +22,11 @@ the object and the EDS file; no thread ends on an exception.
 import logging
 import threading
 import time
-from typing import List, Optional, Sequence
+from typing import Callable, List, Optional, Sequence
 
 from ppm_driver.servo.cia402 import Command, OperationMode, State
-from ppm_driver.servo.core import NMT_ENTER_PRE_OPERATIONAL, NMT_START, SystemCore
+from ppm_driver.servo.core import (NMT_ENTER_PRE_OPERATIONAL, NMT_RESET_NODE, NMT_START,
+                                   SystemCore)
 from ppm_driver.servo.drive import NMT_OPERATIONAL, NMT_PRE_OPERATIONAL, AxisDrive, Phase
 from ppm_driver.servo.errors import (DriveError, DriveObjectError, DriveTimeoutError,
                                      ServoError)
@@ -36,6 +37,9 @@ from ppm_driver.servo.pdo_mapping import configure_pdos
 from ppm_driver.servo.scaling import decode_si_velocity
 from ppm_driver.servo.statemachine import StateWalker
 from ppm_driver.servo.supervision import FAULT_STATES
+
+#: Pause between NMT commands to different drives (some drives drop NMT bursts) [s].
+NMT_COMMAND_GAP_S = 0.002
 
 
 class BringUp:
@@ -61,6 +65,52 @@ class BringUp:
         if self._worker is not None:
             self._worker.join(timeout)
         self._worker = None
+
+    def reset_and_configure(self, start_sync: Callable[[], None]) -> None:
+        """NMT reset node, boot-up messages, SYNC, each drive configured (SWITCHED ON).
+
+        A drive that has not booted within ``timeouts.boot`` raises DriveTimeoutError after
+        the others are configured; it is configured as soon as it boots.  Otherwise the
+        ServoError of the first drive that failed is raised.
+        """
+        core, timeout = self.core, self.core.config.timeouts.boot
+        with core.lock:
+            core.pickup_enabled = False
+            for drive in core.drives:
+                drive.phase = Phase.BOOTING
+                drive.booted = False
+                drive.homed = False
+                drive.expect_enabled = False
+        for drive in core.drives:
+            core.send_nmt(drive, NMT_RESET_NODE)
+            time.sleep(NMT_COMMAND_GAP_S)
+        with core.lock:
+            core.changed.wait_for(lambda: all(d.booted for d in core.drives), timeout)
+            booted = [d for d in core.drives if d.booted]
+            missing = [d for d in core.drives if not d.booted]
+            for drive in missing:
+                drive.phase = Phase.ABSENT
+            core.pickup_enabled = True     # from now on a boot-up message brings a drive up
+        start_sync()
+        errors = self.configure_all(booted)
+        if missing:
+            names = ', '.join(d.label() for d in missing)
+            raise DriveTimeoutError(
+                f'no boot-up message from {names} within {timeout:g} s; it is configured as '
+                f'soon as it boots', node_id=missing[0].node_id, axis=missing[0].name)
+        if errors:
+            raise errors[0]
+
+    def wait_configured(self, timeout: float) -> None:
+        """Wait until every drive is configured (e.g. after a late boot); DriveTimeoutError."""
+        core = self.core
+        with core.lock:
+            if not core.changed.wait_for(
+                    lambda: all(d.phase is Phase.READY for d in core.drives), timeout):
+                missing = [d for d in core.drives if d.phase is not Phase.READY]
+                raise DriveTimeoutError(
+                    f'{", ".join(d.label() for d in missing)} not configured within '
+                    f'{timeout:g} s', node_id=missing[0].node_id, axis=missing[0].name)
 
     def configure_all(self, drives: Sequence[AxisDrive]) -> List[ServoError]:
         """Configure drives concurrently; return the errors (one per failed drive)."""

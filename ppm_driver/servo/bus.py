@@ -71,7 +71,7 @@ def is_severe_error_frame(msg: can.Message) -> bool:
 
 
 def bus_off_error_frame() -> can.Message:
-    """Build the error frame a controller reports on bus-off (what the fake drive injects)."""
+    """Build the error frame a SocketCAN controller reports on bus-off."""
     return can.Message(arbitration_id=CAN_ERR_BUSOFF, is_error_frame=True,
                        is_extended_id=False, data=bytes(8))
 

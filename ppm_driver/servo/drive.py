@@ -21,9 +21,11 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 from ppm_driver.servo import cia402
 from ppm_driver.servo.cia402 import OperationMode, State
 from ppm_driver.servo.config import AxisConfig, ServoConfig
-from ppm_driver.servo.errors import BusError, DriveError, DriveObjectError, DriveTimeoutError
+from ppm_driver.servo.errors import (BusError, DriveError, DriveObjectError, DriveTimeoutError,
+                                     ServoError)
+from ppm_driver.servo.emcy import format_emcy
 from ppm_driver.servo.scaling import AxisScaling
-from ppm_driver.servo.status import FaultCause
+from ppm_driver.servo.status import AxisStatus, DriveProbe, FaultCause
 
 # Predefined connection set (CiA 301): COB-ID = function code + node ID.
 COB_NMT = 0x000
@@ -218,6 +220,25 @@ class AxisDrive:
             f'abort 0x{exc.code:08X} ({describe_abort(exc)})', node_id=self.node_id,
             axis=self.name, index=index, subindex=subindex, abort_code=exc.code)
 
+    def probe(self) -> DriveProbe:
+        """Read device type, statusword, mode, position and error code by SDO."""
+        try:
+            device_type = self.sdo_read(cia402.OD_DEVICE_TYPE)
+            statusword = self.sdo_read(cia402.OD_STATUSWORD)
+            return DriveProbe(
+                name=self.name, node_id=self.node_id, reachable=True,
+                error=None if device_type & 0xFFFF == cia402.DEVICE_PROFILE_402
+                else f'device type 0x{device_type:08X} is not CiA 402',
+                device_type=device_type, statusword=statusword,
+                state=cia402.state_from_statusword(statusword).value,
+                mode=self.sdo_read(cia402.OD_MODES_OF_OPERATION_DISPLAY),
+                position=self.scaling.counts_to_position(
+                    self.sdo_read(cia402.OD_POSITION_ACTUAL_VALUE)),
+                error_code=self.sdo_read(cia402.OD_ERROR_CODE))
+        except ServoError as exc:
+            return DriveProbe(name=self.name, node_id=self.node_id, reachable=False,
+                              error=str(exc))
+
     def check_device_type(self) -> None:
         """Read 0x1000 and refuse a device that is not a CiA 402 drive."""
         device_type = self.sdo_read(cia402.OD_DEVICE_TYPE)
@@ -227,6 +248,19 @@ class AxisDrive:
 
     # ------------------------------------------------------------------------------------
     # Feedback decoding (called with the system lock held)
+
+    def status(self, fault_cause: Optional[FaultCause]) -> AxisStatus:
+        """Return a snapshot of what is known (called with the system lock held)."""
+        emcy = self.last_emcy
+        return AxisStatus(
+            name=self.name, node_id=self.node_id, phase=self.phase.value,
+            nmt_state=self.nmt_state, state=self.state.value, statusword=self.statusword,
+            mode=int(self.mode), enabled=self.expect_enabled, homed=self.homed,
+            heartbeat_ok=self.heartbeat_ok, fault=self.fault,
+            last_emcy=format_emcy(emcy.code, emcy.register) if emcy else None,
+            last_emcy_code=emcy.code if emcy else None,
+            position=self.position(), velocity=self.velocity(), fault_cause=fault_cause,
+            warning=self.warning)
 
     def position(self) -> Optional[float]:
         """Latest position actual value [m], None before the first TPDO."""

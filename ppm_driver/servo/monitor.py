@@ -253,6 +253,24 @@ class Monitor:
             self._foreign_reported = True
             core.report_fault(error, ('second-master',), FaultCause.SECOND_MASTER)
 
+    def refuse_second_master(self, listen_until: float) -> None:
+        """Before our SYNC and heartbeat start: listen until then; SecondMasterError if heard.
+
+        :param listen_until: time.monotonic() until which to listen (from the bus opening).
+        """
+        core = self.core
+        if core.master_active:
+            return                   # we run: another master would already be a fault
+        remaining = listen_until - time.monotonic()
+        if remaining > 0:
+            core.closing.wait(remaining)
+        with core.lock:
+            foreign = core.foreign_master
+            if foreign is None:
+                core.master_active = True     # our heartbeat starts with the next supervision
+        if foreign is not None:
+            raise foreign
+
     def forget_foreign_master(self) -> None:
         """Start looking afresh (before a new configure)."""
         with self.core.lock:

@@ -11,15 +11,17 @@ import time
 from typing import Optional, Sequence
 
 from ppm_driver.servo import cia402
-from ppm_driver.servo.cia402 import OperationMode, State, StatusBit
+from ppm_driver.servo.cia402 import Command, ControlBit, OperationMode, State, StatusBit
 from ppm_driver.servo.core import SystemCore
 from ppm_driver.servo.drive import EXCHANGING, AxisDrive
-from ppm_driver.servo.emcy import format_emcy
-from ppm_driver.servo.errors import DriveError, DriveFaultError, DriveTimeoutError
+from ppm_driver.servo.emcy import describe_emcy, format_emcy
+from ppm_driver.servo.errors import DriveError, DriveFaultError, DriveTimeoutError, ServoError
 from ppm_driver.servo.supervision import FAULT_STATES
 
 #: Poll interval of the waits, bounding how late a wait notices its deadline [s].
 WAIT_SLICE_S = 0.05
+#: Cycles the drive needs to see a new homing start before its statusword counts.
+HOMING_ACK_CYCLES = 2
 #: Shortest pause between two SDO reads of the mode display 0x6061 [s].
 MODE_POLL_MIN_S = 0.002
 
@@ -76,6 +78,50 @@ class StateWalker:
             return   # not ready to switch on, fault reaction active, unknown: the drive moves
         if transition is not None:
             drive.controlword = transition.command.controlword
+
+    def enable(self, drives: Sequence[AxisDrive], deadline: float) -> None:
+        """Confirm mode 8, hold the actual positions, go to OPERATION ENABLED, wait for bit 12.
+
+        :param deadline: time.monotonic() by which every drive must follow the target.
+        """
+        for drive in drives:
+            self.confirm_mode(drive, OperationMode.CYCLIC_SYNCHRONOUS_POSITION,
+                              self.core.config.timeouts.state)
+        with self.core.lock:
+            for drive in drives:
+                drive.hold_position()
+        self.walk(drives, State.OPERATION_ENABLED, max(0.0, deadline - time.monotonic()))
+        self.wait_following(drives, max(0.0, deadline - time.monotonic()))
+
+    def run_homing(self, drives: Sequence[AxisDrive], timeout: float) -> None:
+        """From SWITCHED ON: mode 6, OPERATION ENABLED, homing start, wait for attained."""
+        core, timeouts = self.core, self.core.config.timeouts
+        for drive in drives:
+            self.set_mode(drive, OperationMode.HOMING, timeouts.state)
+        self.walk(drives, State.OPERATION_ENABLED, timeouts.enable)
+        with core.lock:
+            start_cycle = core.cycle_count
+            for drive in drives:
+                drive.homed = False
+                drive.expect_enabled = True
+                drive.controlword = Command.ENABLE_OPERATION.controlword \
+                    | ControlBit.HOMING_START
+        self.wait_homing(drives, start_cycle, HOMING_ACK_CYCLES, timeout)
+
+    def leave_homing(self, drives: Sequence[AxisDrive]) -> None:
+        """After homing: back to SWITCHED ON and mode 8, homed, holding the new position."""
+        core, timeouts = self.core, self.core.config.timeouts
+        with core.lock:
+            for drive in drives:
+                drive.expect_enabled = False
+                drive.controlword = Command.ENABLE_OPERATION.controlword
+        self.walk(drives, State.SWITCHED_ON, timeouts.state)
+        for drive in drives:
+            self.set_mode(drive, OperationMode.CYCLIC_SYNCHRONOUS_POSITION, timeouts.state)
+        with core.lock:
+            for drive in drives:
+                drive.homed = True
+                drive.hold_position()
 
     def wait_following(self, drives: Sequence[AxisDrive], timeout: float) -> None:
         """Wait until each drive in mode 8 sets statusword bit 12 (it follows the target)."""
@@ -143,6 +189,18 @@ class StateWalker:
             time.sleep(pause)
         with self.core.lock:
             drive.mode = mode
+
+
+def with_error_code(drive: Optional[AxisDrive], exc: DriveError) -> DriveError:
+    """Add the error code 0x603F of a drive that stays in FAULT to the error of a reset."""
+    if drive is None or drive.state not in FAULT_STATES:
+        return exc
+    try:
+        code = drive.sdo_read(cia402.OD_ERROR_CODE)
+    except ServoError:
+        return exc
+    return DriveFaultError(f'{exc}; error code 0x603F = 0x{code:04X} ({describe_emcy(code)})',
+                           node_id=drive.node_id, axis=drive.name, emcy_code=code)
 
 
 def stuck_hint(drive: AxisDrive, goal: State) -> str:

@@ -26,34 +26,29 @@ import threading
 import time
 from typing import Iterable, List, Optional, Sequence, Tuple
 
+import can
 import canopen
 
 from ppm_driver.servo import cia402
 from ppm_driver.servo.bringup import BringUp
 from ppm_driver.servo.bus import open_bus
-from ppm_driver.servo.cia402 import Command, ControlBit, OperationMode, State
+from ppm_driver.servo.cia402 import Command, OperationMode, State
 from ppm_driver.servo.config import ServoConfig, check_servo_values
-from ppm_driver.servo.core import NMT_RESET_NODE, SystemCore
+from ppm_driver.servo.core import SystemCore
 from ppm_driver.servo.cyclic import CycleLoop
 from ppm_driver.servo.drive import AxisDrive, Phase
-from ppm_driver.servo.emcy import describe_emcy, format_emcy
-from ppm_driver.servo.errors import (BusError, DriveError, DriveFaultError, DriveTimeoutError,
-                                     ServoError)
+from ppm_driver.servo.errors import BusError, DriveError, DriveFaultError, ServoError
 from ppm_driver.servo.faults import FaultListener
 from ppm_driver.servo.monitor import Monitor
 from ppm_driver.servo.setpoints import check_setpoints, check_step
-from ppm_driver.servo.statemachine import StateWalker
+from ppm_driver.servo.statemachine import StateWalker, with_error_code
 from ppm_driver.servo.status import AxisStatus, DriveProbe, FaultCause, SystemStatus
 from ppm_driver.servo.supervision import FAULT_STATES
 
 #: Cycles to hold controlword 0 before a fault reset, so that bit 7 rises.
 FAULT_RESET_EDGE_CYCLES = 2
-#: Cycles the drive needs to see a new homing start before its statusword counts.
-HOMING_ACK_CYCLES = 2
 #: Receive timeout of the Notifier thread, bounding how long close() waits for it [s].
 NOTIFIER_CYCLE_S = 0.1
-#: Pause between NMT commands to different drives (some drives drop NMT bursts) [s].
-NMT_COMMAND_GAP_S = 0.002
 #: How long close() waits for each thread [s].
 THREAD_JOIN_S = 2.0
 
@@ -69,7 +64,7 @@ class DriveSystem:
         ``config.interface`` / ``config.channel``.
     """
 
-    def __init__(self, config: ServoConfig, bus: Optional[object] = None) -> None:
+    def __init__(self, config: ServoConfig, bus: Optional[can.BusABC] = None) -> None:
         self.config = config
         self._given_bus = bus
         self._core = SystemCore(config)
@@ -173,60 +168,14 @@ class DriveSystem:
         as its boot-up message arrives, without a restart.  Any other failure raises the
         :class:`ServoError` of the first drive that failed.
         """
-        core = self._core
         check_servo_values(self.config)
-        core.require_open()
-        self._refuse_second_master()
-        with core.lock:
-            core.master_active = True       # our heartbeat starts with the next supervision
-            core.pickup_enabled = False
-            for drive in core.drives:
-                drive.phase = Phase.BOOTING
-                drive.booted = False
-                drive.homed = False
-                drive.expect_enabled = False
-        for drive in core.drives:
-            core.send_nmt(drive, NMT_RESET_NODE)
-            time.sleep(NMT_COMMAND_GAP_S)
-        with core.lock:
-            core.changed.wait_for(lambda: all(d.booted for d in core.drives),
-                                  self.config.timeouts.boot)
-            booted = [d for d in core.drives if d.booted]
-            missing = [d for d in core.drives if not d.booted]
-            for drive in missing:
-                drive.phase = Phase.ABSENT
-            core.pickup_enabled = True     # from now on a boot-up message brings a drive up
-        self.start_sync()
-        errors = self._bringup.configure_all(booted)
-        if missing:
-            names = ', '.join(d.label() for d in missing)
-            raise DriveTimeoutError(
-                f'no boot-up message from {names} within {self.config.timeouts.boot:g} s; '
-                f'it is configured as soon as it boots', node_id=missing[0].node_id,
-                axis=missing[0].name)
-        if errors:
-            raise errors[0]
-
-    def _refuse_second_master(self) -> None:
-        core = self._core
-        remaining = self._opened_at + self.config.timeouts.master_listen - time.monotonic()
-        if remaining > 0 and not core.master_active:
-            core.closing.wait(remaining)
-        with core.lock:
-            foreign = core.foreign_master
-        if foreign is not None and not core.master_active:
-            raise foreign
+        self._core.require_open()
+        self._monitor.refuse_second_master(self._opened_at + self.config.timeouts.master_listen)
+        self._bringup.reset_and_configure(self.start_sync)
 
     def wait_configured(self, timeout: float) -> None:
         """Wait until every drive is configured (e.g. after a late boot); DriveTimeoutError."""
-        core = self._core
-        with core.lock:
-            if not core.changed.wait_for(
-                    lambda: all(d.phase is Phase.READY for d in core.drives), timeout):
-                missing = [d for d in core.drives if d.phase is not Phase.READY]
-                raise DriveTimeoutError(
-                    f'{", ".join(d.label() for d in missing)} not configured within '
-                    f'{timeout:g} s', node_id=missing[0].node_id, axis=missing[0].name)
+        self._bringup.wait_configured(timeout)
 
     # ------------------------------------------------------------------------------------
     # Power stage
@@ -258,15 +207,7 @@ class DriveSystem:
                                      f'{drive.mode.name}', node_id=drive.node_id,
                                      axis=drive.name)
         try:
-            for drive in core.drives:
-                self._walker.confirm_mode(drive, OperationMode.CYCLIC_SYNCHRONOUS_POSITION,
-                                          self.config.timeouts.state)
-            with core.lock:
-                for drive in core.drives:
-                    drive.hold_position()
-            self._walker.walk(core.drives, State.OPERATION_ENABLED,
-                              max(0.0, deadline - time.monotonic()))
-            self._walker.wait_following(core.drives, max(0.0, deadline - time.monotonic()))
+            self._walker.enable(core.drives, deadline)
         except DriveError as exc:
             self._latch(exc, ('enable', exc.node_id), FaultCause.ENABLE_FAILED)
             raise
@@ -323,31 +264,11 @@ class DriveSystem:
                                      axis=drive.name)
         walker.walk(drives, State.SWITCHED_ON, timeouts.state)
         try:
-            for drive in drives:
-                walker.set_mode(drive, OperationMode.HOMING, timeouts.state)
-            walker.walk(drives, State.OPERATION_ENABLED, timeouts.enable)
-            with core.lock:
-                start_cycle = core.cycle_count
-                for drive in drives:
-                    drive.homed = False
-                    drive.expect_enabled = True
-                    drive.controlword = (Command.ENABLE_OPERATION.controlword
-                                         | ControlBit.HOMING_START)
-            walker.wait_homing(drives, start_cycle, HOMING_ACK_CYCLES, timeout)
+            walker.run_homing(drives, timeout)
         except DriveError as exc:
             self._latch(exc, ('homing', exc.node_id), FaultCause.HOMING_FAILED)
             raise
-        with core.lock:
-            for drive in drives:
-                drive.expect_enabled = False
-                drive.controlword = Command.ENABLE_OPERATION.controlword
-        walker.walk(drives, State.SWITCHED_ON, timeouts.state)
-        for drive in drives:
-            walker.set_mode(drive, OperationMode.CYCLIC_SYNCHRONOUS_POSITION, timeouts.state)
-        with core.lock:
-            for drive in drives:
-                drive.homed = True
-                drive.hold_position()
+        walker.leave_homing(drives)
 
     def reset_fault(self, timeout: Optional[float] = None) -> None:
         """Clear the latched faults; drives end in SWITCHED ON (fault reset, transition 15).
@@ -382,7 +303,8 @@ class DriveSystem:
         try:
             self._walker.walk(core.drives, State.SWITCHED_ON, timeout, allow_fault_reset=True)
         except DriveError as exc:
-            raise self._with_error_code(exc) from exc
+            drive = next((d for d in core.drives if d.node_id == exc.node_id), None)
+            raise with_error_code(drive, exc) from exc
         with core.lock:
             if len(core.latch) > faults_before:
                 raise core.latch.errors[faults_before]
@@ -392,19 +314,6 @@ class DriveSystem:
                 drive.warning = None
                 drive.pdo_ok = True
                 drive.hold_position()
-
-    def _with_error_code(self, exc: DriveError) -> DriveError:
-        """Add the error code 0x603F of the drive that is still in FAULT to a reset error."""
-        drive = next((d for d in self._core.drives if d.node_id == exc.node_id), None)
-        if drive is None or drive.state not in FAULT_STATES:
-            return exc
-        try:
-            code = drive.sdo_read(cia402.OD_ERROR_CODE)
-        except ServoError:
-            return exc
-        return DriveFaultError(f'{exc}; error code 0x603F = 0x{code:04X} '
-                               f'({describe_emcy(code)})', node_id=drive.node_id,
-                               axis=drive.name, emcy_code=code)
 
     # ------------------------------------------------------------------------------------
     # SYNC
@@ -516,7 +425,8 @@ class DriveSystem:
         with core.lock:
             latch = core.latch
             return SystemStatus(
-                axes=tuple(self._axis_status(d) for d in core.drives), faulted=bool(latch),
+                axes=tuple(d.status(latch.cause_for(d.node_id)) for d in core.drives),
+                faulted=bool(latch),
                 faults=tuple(str(f) for f in latch.errors), bus_ok=core.bus_ok,
                 bus_error=core.bus_error, error_frames=core.error_frames,
                 sync_running=self.sync_running, cycles=core.cycle_count,
@@ -529,27 +439,8 @@ class DriveSystem:
         Changes nothing on the bus (no NMT command, no SYNC, no heartbeat): safe next to a
         running driver.  Needs :meth:`open`; drives in NMT stopped do not answer SDO.
         """
-        core = self._core
-        core.require_open()
-        results = []
-        for drive in core.drives:
-            try:
-                device_type = drive.sdo_read(cia402.OD_DEVICE_TYPE)
-                statusword = drive.sdo_read(cia402.OD_STATUSWORD)
-                results.append(DriveProbe(
-                    name=drive.name, node_id=drive.node_id, reachable=True,
-                    error=None if device_type & 0xFFFF == cia402.DEVICE_PROFILE_402
-                    else f'device type 0x{device_type:08X} is not CiA 402',
-                    device_type=device_type, statusword=statusword,
-                    state=cia402.state_from_statusword(statusword).value,
-                    mode=drive.sdo_read(cia402.OD_MODES_OF_OPERATION_DISPLAY),
-                    position=drive.scaling.counts_to_position(
-                        drive.sdo_read(cia402.OD_POSITION_ACTUAL_VALUE)),
-                    error_code=drive.sdo_read(cia402.OD_ERROR_CODE)))
-            except ServoError as exc:
-                results.append(DriveProbe(name=drive.name, node_id=drive.node_id,
-                                          reachable=False, error=str(exc)))
-        return tuple(results)
+        self._core.require_open()
+        return tuple(drive.probe() for drive in self._core.drives)
 
     # ------------------------------------------------------------------------------------
     # Internals
@@ -584,18 +475,6 @@ class DriveSystem:
             raise DriveError(f'unknown axes {sorted(unknown)}; axes are '
                              f'{", ".join(self.config.axis_names)}')
         return selected
-
-    def _axis_status(self, drive: AxisDrive) -> AxisStatus:
-        emcy = drive.last_emcy
-        return AxisStatus(
-            name=drive.name, node_id=drive.node_id, phase=drive.phase.value,
-            nmt_state=drive.nmt_state, state=drive.state.value, statusword=drive.statusword,
-            mode=int(drive.mode), enabled=drive.expect_enabled, homed=drive.homed,
-            heartbeat_ok=drive.heartbeat_ok, fault=drive.fault,
-            last_emcy=format_emcy(emcy.code, emcy.register) if emcy else None,
-            last_emcy_code=emcy.code if emcy else None,
-            position=drive.position(), velocity=drive.velocity(),
-            fault_cause=self._core.latch.cause_for(drive.node_id), warning=drive.warning)
 
 
 def _feedback(drive: AxisDrive, value: Optional[float], what: str) -> float:
