@@ -21,6 +21,7 @@ SWITCHED ON; motion needs an explicit :meth:`DriveSystem.enable` and fresh setpo
 actual positions.
 """
 
+import queue
 import sys
 import threading
 import time
@@ -109,6 +110,7 @@ class DriveSystem:
         with core.lock:
             core.network = network
             core.drives = tuple(drives)
+            core.jobs = queue.Queue()
             core.closing.clear()
             core.bus_ok = True
             core.master_active = False
