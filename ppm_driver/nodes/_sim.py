@@ -20,7 +20,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ppm_driver import kinematics, servo
+from ppm_driver import fake_drives, kinematics, servo
 from ppm_driver.nodes._params import ParamSpec
 from ppm_driver.nodes.errors import ParameterError
 
@@ -96,7 +96,7 @@ class SimulatedDrives:
         reach = max(abs(limit) for axis in config.axes
                     for limit in (axis.lower_limit, axis.upper_limit)) + END_STOP_MARGIN_M
         end_stop = max(round(reach * axis.counts_per_metre) for axis in config.axes)
-        self.drives = servo.FakeDriveSet(
+        self.drives = fake_drives.FakeDriveSet(
             config.channel, [axis.node_id for axis in config.axes],
             interface=config.interface, eds=str(config.eds_path()),
             initial_positions={axis.node_id: axis.scaling.position_to_counts(float(value))
@@ -117,9 +117,9 @@ class SimulatedDrives:
     def _inject_fault(self, request: InjectFault.Request,
                       response: InjectFault.Response) -> InjectFault.Response:
         try:
-            kind = servo.FaultKind(request.kind.strip().lower())
+            kind = fake_drives.FaultKind(request.kind.strip().lower())
         except ValueError:
-            known = ', '.join(k.value for k in servo.FaultKind)
+            known = ', '.join(k.value for k in fake_drives.FaultKind)
             response.message = f'unknown fault kind {request.kind!r}; one of {known}'
             return response
         drives = self.drives

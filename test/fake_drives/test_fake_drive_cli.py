@@ -8,11 +8,12 @@ import threading
 import argparse
 import pytest
 
-from ppm_driver.servo import FakeDriveSet, FaultKind, State
-from ppm_driver.servo import fake_cli
-from vcan_scenarios import Capture
+from ppm_driver.fake_drives import cli as fake_cli
+from ppm_driver.fake_drives import FakeDriveSet, FaultKind
+from ppm_driver.servo import State
+from support.can_capture import Capture
 
-FAKE = [sys.executable, '-m', 'ppm_driver.servo.fake_cli']
+FAKE = [sys.executable, '-m', 'ppm_driver.fake_drives.cli']
 
 
 def test_fault_at_parsing() -> None:
@@ -49,9 +50,10 @@ def test_scheduled_fault_in_main(channel: str, capture: Capture) -> None:
     thread.start()
     thread.join(10.0)
     assert code == [0]
-    emcy = [data for can_id, data, _ in capture.frames() if can_id == 0x081]
+    emcy = [data for can_id, data, *_ in capture.frames() if can_id == 0x081]
     assert emcy and emcy[0][:3] == bytes([0x10, 0x23, 0x03])
-    assert (0x701, bytes([0x00]), False) in capture.frames()      # the boot-up message
+    assert any(frame.can_id == 0x701 and frame.data == bytes([0x00])      # the boot-up
+               for frame in capture.frames())
 
 
 def test_own_process_ready_and_sigterm() -> None:
@@ -61,7 +63,7 @@ def test_own_process_ready_and_sigterm() -> None:
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         ready = process.stdout.readline().strip()
-        assert ready == 'ppm-fake-drive ready: nodes 1,3 on virtual/ppm-sig'
+        assert ready == 'ppm-fake-drive ready: nodes 1,3 on virtual/ppm-sig, profile strict'
         assert process.poll() is None
         process.send_signal(signal.SIGTERM)
         out, err = process.communicate(timeout=30)
@@ -81,3 +83,23 @@ def test_bad_start_exits_with_a_message(args: list, code: int) -> None:
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == code
     assert 'ppm-fake-drive' in result.stderr and 'Traceback' not in result.stderr
+
+
+def test_profile_option_and_list(capsys: pytest.CaptureFixture) -> None:
+    """--list-profiles prints every profile; a bad --profile is a usage error (exit 2)."""
+    assert fake_cli.main(['--list-profiles']) == 0
+    listed = capsys.readouterr().out
+    assert all(name in listed for name in ('strict', 'permissive', 'rpm_units',
+                                           'minimal_objects', 'self_starting'))
+    with pytest.raises(SystemExit) as raised:
+        fake_cli.main(['--node-id', '1', '--profile', 'lenient'])
+    assert raised.value.code == 2
+
+
+def test_status_names_the_profile(channel: str) -> None:
+    """The status reply says which profile the drives have, and their mode display."""
+    with FakeDriveSet(channel, [1], profile='self_starting') as drives:
+        assert drives.wait_booted(2.0)
+        reply = fake_cli.handle_command(drives, ['status'])
+    assert reply['profile'] == 'self_starting' and reply['drives']['1']['nmt'] == 'OPERATIONAL'
+    assert reply['drives']['1']['mode'] == 0
