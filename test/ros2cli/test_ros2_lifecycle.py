@@ -39,7 +39,7 @@ def node(start_process):
 
 
 def state() -> str:
-    """Return the label of servo_interface's lifecycle state (ros2 lifecycle get)."""
+    """Return the label of the node's lifecycle state, as ros2 lifecycle get prints it."""
     result = ros2(f'ros2 lifecycle get {NODE}')
     match = re.match(r'(\w+) \[\d+\]', result.stdout.strip())
     assert match, f'ros2 lifecycle get printed {result.stdout!r} {result.stderr!r}'
@@ -100,7 +100,7 @@ def test_inactive_means_configured_without_torque(node):
 
 
 def test_enable_and_disable_are_the_lifecycle_transitions(node):
-    """enable makes the node active (torque on), disable inactive again: never contradicting."""
+    """The enable and disable services are the lifecycle transitions: never contradicting."""
     assert 'success=True' in trigger('enable')
     assert state() == 'active'
     states = drive_states()

@@ -14,8 +14,9 @@ from typing import Iterator
 import pytest
 
 from ppm_driver.fake_drives import FakeDriveSet
-from ppm_driver.servo import DriveSystem, ServoConfig, load_servo_config
+from ppm_driver.servo import DriveSystem, ServoConfig
 from support.can_capture import Capture
+from servo_values import fixed_servo_config
 from vcan_scenarios import NODE_IDS, scaled_config, TEST_TIME_SCALE
 _CHANNELS = itertools.count()
 
@@ -33,7 +34,7 @@ TEST_MASTER_LISTEN_S = 0.06
 @pytest.fixture
 def config(channel: str) -> ServoConfig:
     """Return the simulation servo config on this test's channel, time-scaled."""
-    config = scaled_config(load_servo_config('servo_sim').with_bus('virtual', channel),
+    config = scaled_config(fixed_servo_config().with_bus('virtual', channel),
                            TEST_TIME_SCALE)
     return dataclasses.replace(config, timeouts=dataclasses.replace(
         config.timeouts, master_listen=TEST_MASTER_LISTEN_S))

@@ -4,11 +4,12 @@ import dataclasses
 
 import pytest
 
-from ppm_driver.servo import load_servo_config, ServoConfigError
+from ppm_driver.servo import ServoConfigError
 from ppm_driver.servo.objects import (interpolation_period_value, Need, parameter_writes)
 from ppm_driver.servo.scaling import parse_drive_unit
+from servo_values import fixed_servo_config
 
-CONFIG = load_servo_config('servo_sim')
+CONFIG = fixed_servo_config()
 
 
 def writes_by_object(config=CONFIG, axis=None) -> dict:

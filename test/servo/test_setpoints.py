@@ -4,10 +4,11 @@ import math
 
 import pytest
 
-from ppm_driver.servo import LimitError, load_servo_config
+from ppm_driver.servo import LimitError
 from ppm_driver.servo.setpoints import check_setpoints, check_step
+from servo_values import fixed_servo_config
 
-AXES = load_servo_config('servo_sim').axes        # +-0.8 m, 0.5 m/s, window 20 mm
+AXES = fixed_servo_config().axes        # +-0.8 m, 0.5 m/s, window 20 mm
 
 
 @pytest.mark.parametrize('positions, words', [
