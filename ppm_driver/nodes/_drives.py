@@ -50,6 +50,8 @@ def drive_states_from_status(status, stamp=None) -> DriveStates:
         faulted = axis.fault is not None or axis.state in FAULT_STATES
         message.drives.append(DriveState(
             name=axis.name, node_id=int(axis.node_id), state=axis.state, fault=faulted,
+            fault_cause='' if axis.fault_cause is None else str(axis.fault_cause.value),
+            warning=axis.warning or '',
             fault_message=axis.fault or (axis.last_emcy if faulted and axis.last_emcy else ''),
             heartbeat_ok=bool(axis.heartbeat_ok),
             position=math.nan if axis.position is None else float(axis.position),

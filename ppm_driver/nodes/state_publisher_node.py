@@ -12,7 +12,7 @@ and one for the mechanism, level from the singularity classifier) at ``rates.dia
 """
 
 import math
-from typing import List, Optional
+from typing import List, Optional, Tuple
 
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -180,19 +180,9 @@ class StatePublisherNode(Node):
     def _drive_status(self, drive, snapshot: DriveStates) -> DiagnosticStatus:
         status = DiagnosticStatus(name=f'{self._prefix}: drive {drive.name}',
                                   hardware_id=f'CANopen node {drive.node_id}')
-        if drive.fault:
-            status.level = DiagnosticStatus.ERROR
-            status.message = f'fault: {drive.fault_message or drive.state}'
-        elif not drive.heartbeat_ok or not snapshot.bus_ok:
-            status.level = DiagnosticStatus.ERROR
-            status.message = 'no heartbeat' if snapshot.bus_ok else 'bus not usable'
-        elif snapshot.faults:
-            status.level = DiagnosticStatus.WARN
-            status.message = f'stopped by a fault of the system ({drive.state})'
-        else:
-            status.level = DiagnosticStatus.OK
-            status.message = drive.state
+        status.level, status.message = drive_diagnosis(drive, snapshot)
         status.values = [KeyValue(key='state', value=drive.state),
+                         KeyValue(key='fault_cause', value=drive.fault_cause),
                          KeyValue(key='position [m]', value=f'{drive.position:.6f}'),
                          KeyValue(key='velocity [m/s]', value=f'{drive.velocity:.6f}'),
                          KeyValue(key='heartbeat_ok', value=str(drive.heartbeat_ok))]
@@ -213,6 +203,26 @@ class StatePublisherNode(Node):
                                   value=f'{getattr(margins, name):.6f}')
                          for name in _convert.MARGIN_FIELDS]
         return status
+
+
+def drive_diagnosis(drive, snapshot: DriveStates) -> Tuple[int, str]:
+    """Return the /diagnostics level and message of one drive.
+
+    ERROR: a latched fault of this drive or of the whole bus (bus-off, lost bus, a second
+    master), no heartbeat, the bus unusable. WARN: a healthy drive stopped by another drive's
+    fault, or an emergency that is no fault. OK otherwise.
+    """
+    cause = drive.fault_cause
+    if drive.fault or (cause and cause != 'stopped'):
+        return DiagnosticStatus.ERROR, (f'{cause or "fault"}: '
+                                        f'{drive.fault_message or drive.state}')
+    if not drive.heartbeat_ok or not snapshot.bus_ok:
+        return DiagnosticStatus.ERROR, 'no heartbeat' if snapshot.bus_ok else 'bus not usable'
+    if cause == 'stopped' or snapshot.faults:
+        return DiagnosticStatus.WARN, f'stopped by another fault ({drive.state})'
+    if drive.warning:
+        return DiagnosticStatus.WARN, f'warning: {drive.warning}'
+    return DiagnosticStatus.OK, drive.state
 
 
 def _point(values) -> Point:

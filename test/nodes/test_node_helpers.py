@@ -7,13 +7,16 @@ from types import SimpleNamespace
 
 import pytest
 import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.parameter import Parameter
 
 from ppm_driver import kinematics, servo
+from ppm_driver.servo import FaultCause
 from ppm_driver.nodes import bringup
 from ppm_driver.nodes._catalog import known_parameter_names
 from ppm_driver.nodes._convert import quaternion_about_y
 from ppm_driver.nodes._drives import drive_states_from_status
+from ppm_driver.nodes.state_publisher_node import drive_diagnosis
 from ppm_driver.nodes._params import (NODE_OPTIONS, ParamSpec, check_overrides,
                                       check_parameter_file, declare_parameters,
                                       parameter_file_names, shipped_parameter_file)
@@ -22,6 +25,7 @@ from ppm_driver.nodes.errors import ParameterError
 RATE = ParamSpec('rates.state_hz', 50.0, 'rate [Hz]', value_range=(1.0, 1000.0))
 IDS = ParamSpec('drives.node_ids', [1, 2, 3], 'node IDs', value_range=(1, 127), length=3)
 NAME = ParamSpec('kind', 'a', 'a kind', choices=('a', 'b'))
+AXES = (('y1', 1), ('y2', 2), ('y3', 3))
 
 
 @pytest.fixture
@@ -101,10 +105,12 @@ def test_quaternion_is_a_rotation_about_y():
     assert q.y == pytest.approx(math.sin(0.3)) and q.w == pytest.approx(math.cos(0.3))
 
 
-def _axis(name, node_id, state='OPERATION ENABLED', fault=None, position=0.1):
+def _axis(name, node_id, state='OPERATION ENABLED', fault=None, position=0.1, cause=None,
+          heartbeat_ok=True, warning=None):
     return SimpleNamespace(name=name, node_id=node_id, state=state, fault=fault,
-                           last_emcy=None, heartbeat_ok=True, position=position, velocity=0.0,
-                           enabled=state == 'OPERATION ENABLED')
+                           last_emcy=None, heartbeat_ok=heartbeat_ok, position=position,
+                           velocity=0.0, enabled=state == 'OPERATION ENABLED',
+                           fault_cause=cause, warning=warning)
 
 
 def test_drive_states_mark_the_faulted_drive():
@@ -168,3 +174,29 @@ def test_overrides_nobody_declares_are_refused(make_node):
     typo = make_node(Parameter('rates.state_hzz', value=20.0))
     with pytest.raises(ParameterError, match="'rates.state_hzz'"):
         check_overrides([typo], known_parameter_names(), ('named_poses.',))
+
+
+@pytest.mark.parametrize('axes, bus_ok, levels', [
+    # A latched bus-off concerns every drive: ERROR on each, even once the bus is back.
+    ([_axis(n, i, 'SWITCH ON DISABLED', cause=FaultCause.BUS_OFF) for n, i in AXES], True,
+     [DiagnosticStatus.ERROR] * 3),
+    # One drive's heartbeat lost: ERROR there, the others WARN (stopped by it).
+    ([_axis('y1', 1, 'SWITCH ON DISABLED', cause=FaultCause.STOPPED),
+      _axis('y2', 2, 'SWITCH ON DISABLED', cause=FaultCause.HEARTBEAT_LOST,
+            heartbeat_ok=False),
+      _axis('y3', 3, 'SWITCH ON DISABLED', cause=FaultCause.STOPPED)], True,
+     [DiagnosticStatus.WARN, DiagnosticStatus.ERROR, DiagnosticStatus.WARN]),
+    # A warning EMCY only: WARN on that drive, nothing latched.
+    ([_axis('y1', 1), _axis('y2', 2, warning='EMCY 0x8120'), _axis('y3', 3)], True,
+     [DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.OK]),
+    # The bus down: ERROR everywhere.
+    ([_axis(n, i) for n, i in AXES], False, [DiagnosticStatus.ERROR] * 3),
+])
+def test_diagnostics_levels_follow_the_fault_causes(axes, bus_ok, levels):
+    """ERROR for a drive's own or the bus's fault, WARN for stopped or warned, else OK."""
+    faults = tuple(f'{a.name}: {a.fault_cause.value}' for a in axes
+                   if a.fault_cause not in (None, FaultCause.STOPPED))
+    status = SimpleNamespace(axes=tuple(axes), faulted=bool(faults), faults=faults,
+                             bus_ok=bus_ok)
+    message = drive_states_from_status(status)
+    assert [drive_diagnosis(d, message)[0] for d in message.drives] == levels
