@@ -320,6 +320,7 @@ class ServoInterfaceNode(GuardedLifecycleNode):
     def _enable(self) -> str:
         if self.lifecycle_state == 'active':
             return 'drives already enabled (lifecycle active)'
+        self.get_logger().info('enabling the drives')
         success, message = self.request_transition('activate')
         if not success:
             raise _Refused(message)
@@ -341,6 +342,7 @@ class ServoInterfaceNode(GuardedLifecycleNode):
                 raise _Refused(f'homing needs lifecycle state inactive (no torque), not '
                                f'{self.lifecycle_state!r}: call {self.service_name("disable")} '
                                'first')
+            self.get_logger().info('homing started')
             self.system.home()
         return f'drives homed (no torque; call {self.service_name("enable")} to move)'
 

@@ -12,8 +12,8 @@ No ROS, no kinematics and no simulation here (the simulated drives are
 from ppm_driver.servo.cia402 import Command, OperationMode, State
 from ppm_driver.servo.config import AxisConfig, ServoConfig, ServoTimeouts, load_servo_config
 from ppm_driver.servo.errors import (BusError, DriveError, DriveFaultError, DriveObjectError,
-                                     DriveTimeoutError, LimitError, SecondMasterError,
-                                     ServoConfigError, ServoError)
+                                     DriveTimeoutError, QuickStopInterruptError, LimitError,
+                                     SecondMasterError, ServoConfigError, ServoError)
 from ppm_driver.servo.scaling import AxisScaling, DriveUnit
 from ppm_driver.servo.status import AxisStatus, DriveProbe, FaultCause, SystemStatus
 from ppm_driver.servo.system import DriveSystem
@@ -21,7 +21,8 @@ from ppm_driver.servo.system import DriveSystem
 __all__ = [
     'AxisConfig', 'AxisScaling', 'AxisStatus', 'BusError', 'Command', 'DriveError',
     'DriveFaultError', 'DriveObjectError', 'DriveProbe', 'DriveSystem', 'DriveTimeoutError',
-    'DriveUnit', 'FaultCause', 'LimitError', 'OperationMode', 'SecondMasterError',
+    'DriveUnit', 'FaultCause', 'QuickStopInterruptError', 'LimitError', 'OperationMode',
+    'SecondMasterError',
     'ServoConfig', 'ServoConfigError', 'ServoError', 'ServoTimeouts', 'State', 'SystemStatus',
     'load_servo_config',
 ]

@@ -46,6 +46,8 @@ class SystemCore:
         self.jobs: 'queue.Queue[Optional[AxisDrive]]' = queue.Queue()   # late bring-ups
         self.closing = threading.Event()
         self.cycle_count = 0
+        #: Counts quick_stop() calls; an enable or homing that sees it change stops at once.
+        self.stop_generation = 0
         self.bus_ok = False
         self.bus_error: Optional[str] = None
         self.error_frames = 0

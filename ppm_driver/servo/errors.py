@@ -8,6 +8,7 @@
      |    +-- SecondMasterError     another CANopen master (SYNC or our heartbeat) on the bus
      +-- DriveError                 a problem of one drive; carries .node_id and .axis
      |    +-- DriveTimeoutError     boot-up, SDO, state transition, enable or homing timeout
+     |    +-- QuickStopInterruptError a quick stop ended an enable or a homing (no fault)
      |    +-- DriveFaultError       fault state, EMCY, following error, heartbeat lost, reboot
      |    +-- DriveObjectError      an object could not be read or written (not in the EDS,
      |                              value does not fit its type, SDO aborted); names the object
@@ -62,6 +63,14 @@ class DriveError(ServoError):
 
 class DriveTimeoutError(DriveError):
     """A drive did not boot, answer an SDO, reach a state, enable or home in time."""
+
+
+class QuickStopInterruptError(DriveError):
+    """A quick stop ended an enable or a homing in progress: the drives stopped, no fault.
+
+    The walk stops commanding transitions at once, so that no later controlword of the
+    enable or homing sequence overrides the quick stop.
+    """
 
 
 class DriveFaultError(DriveError):

@@ -15,7 +15,8 @@ from ppm_driver.servo.cia402 import Command, ControlBit, OperationMode, State, S
 from ppm_driver.servo.core import SystemCore
 from ppm_driver.servo.drive import EXCHANGING, AxisDrive
 from ppm_driver.servo.emcy import describe_emcy, format_emcy
-from ppm_driver.servo.errors import DriveError, DriveFaultError, DriveTimeoutError, ServoError
+from ppm_driver.servo.errors import (DriveError, DriveFaultError, DriveTimeoutError,
+                                     QuickStopInterruptError, ServoError)
 from ppm_driver.servo.supervision import FAULT_STATES
 
 #: Poll interval of the waits, bounding how late a wait notices its deadline [s].
@@ -33,12 +34,18 @@ class StateWalker:
         self.core = core
 
     def walk(self, drives: Sequence[AxisDrive], goal: State, timeout: float,
-             allow_fault_reset: bool = False) -> None:
-        """Drive each of ``drives`` to ``goal`` through the CiA 402 transition table."""
+             allow_fault_reset: bool = False, since: Optional[int] = None) -> None:
+        """Drive each of ``drives`` to ``goal`` through the CiA 402 transition table.
+
+        :param since: the quick-stop generation when the operation began; a quick stop since
+            then ends the walk at once (QuickStopInterruptError), before any further command.
+        """
         core = self.core
         deadline = time.monotonic() + timeout
         with core.lock:
             while True:
+                if since is not None:
+                    self.check_not_stopped(drives, since, f'going to {goal.value}')
                 pending = [d for d in drives if d.state is not goal]
                 if not pending:
                     return
@@ -79,10 +86,23 @@ class StateWalker:
         if transition is not None:
             drive.controlword = transition.command.controlword
 
-    def enable(self, drives: Sequence[AxisDrive], deadline: float) -> None:
+    def check_not_stopped(self, drives: Sequence[AxisDrive], since: int, what: str) -> None:
+        """Raise QuickStopInterruptError if quick_stop() was called since generation ``since``.
+
+        Call with the core's lock held.
+        """
+        if self.core.stop_generation != since:
+            drive = drives[0] if drives else None
+            raise QuickStopInterruptError(
+                f'{what} interrupted by a quick stop: the drives stop and lose torque',
+                node_id=drive.node_id if drive else None, axis=drive.name if drive else None)
+
+    def enable(self, drives: Sequence[AxisDrive], deadline: float,
+               since: Optional[int] = None) -> None:
         """Confirm mode 8, hold the actual positions, go to OPERATION ENABLED, wait for bit 12.
 
         :param deadline: time.monotonic() by which every drive must follow the target.
+        :param since: quick-stop generation at the start (see :meth:`walk`).
         """
         for drive in drives:
             self.confirm_mode(drive, OperationMode.CYCLIC_SYNCHRONOUS_POSITION,
@@ -90,23 +110,28 @@ class StateWalker:
         with self.core.lock:
             for drive in drives:
                 drive.hold_position()
-        self.walk(drives, State.OPERATION_ENABLED, max(0.0, deadline - time.monotonic()))
+        self.walk(drives, State.OPERATION_ENABLED, max(0.0, deadline - time.monotonic()),
+                  since=since)
         self.wait_following(drives, max(0.0, deadline - time.monotonic()))
 
-    def run_homing(self, drives: Sequence[AxisDrive], timeout: float) -> None:
-        """From SWITCHED ON: mode 6, OPERATION ENABLED, homing start, wait for attained."""
+    def run_homing(self, drives: Sequence[AxisDrive], timeout: float, since: int) -> None:
+        """From SWITCHED ON: mode 6, OPERATION ENABLED, homing start, wait for attained.
+
+        :param since: quick-stop generation at the start (see :meth:`walk`).
+        """
         core, timeouts = self.core, self.core.config.timeouts
         for drive in drives:
             self.set_mode(drive, OperationMode.HOMING, timeouts.state)
-        self.walk(drives, State.OPERATION_ENABLED, timeouts.enable)
+        self.walk(drives, State.OPERATION_ENABLED, timeouts.enable, since=since)
         with core.lock:
+            self.check_not_stopped(drives, since, 'homing')
             start_cycle = core.cycle_count
             for drive in drives:
                 drive.homed = False
                 drive.expect_enabled = True
                 drive.controlword = Command.ENABLE_OPERATION.controlword \
                     | ControlBit.HOMING_START
-        self.wait_homing(drives, start_cycle, HOMING_ACK_CYCLES, timeout)
+        self.wait_homing(drives, start_cycle, HOMING_ACK_CYCLES, timeout, since)
 
     def leave_homing(self, drives: Sequence[AxisDrive]) -> None:
         """After homing: back to SWITCHED ON and mode 8, homed, holding the new position."""
@@ -144,7 +169,7 @@ class StateWalker:
                 node_id=late.node_id, axis=late.name)
 
     def wait_homing(self, drives: Sequence[AxisDrive], start_cycle: int,
-                    ack_cycles: int, timeout: float) -> None:
+                    ack_cycles: int, timeout: float, since: int) -> None:
         """Wait for homing attained and target reached (bits 12, 10) on every drive."""
         core = self.core
         done_bits = StatusBit.HOMING_ATTAINED | StatusBit.TARGET_REACHED
@@ -153,6 +178,7 @@ class StateWalker:
             while True:
                 if core.latch:
                     raise core.latch.errors[0]
+                self.check_not_stopped(drives, since, 'homing')
                 acknowledged = core.cycle_count >= start_cycle + ack_cycles
                 if acknowledged and all((d.statusword or 0) & done_bits == done_bits
                                         for d in drives):

@@ -38,7 +38,8 @@ from ppm_driver.servo.config import ServoConfig, check_servo_values
 from ppm_driver.servo.core import SystemCore
 from ppm_driver.servo.cyclic import CycleLoop
 from ppm_driver.servo.drive import AxisDrive, Phase
-from ppm_driver.servo.errors import BusError, DriveError, DriveFaultError, ServoError
+from ppm_driver.servo.errors import (BusError, DriveError, DriveFaultError,
+                                     QuickStopInterruptError, ServoError)
 from ppm_driver.servo.faults import FaultListener
 from ppm_driver.servo.monitor import Monitor
 from ppm_driver.servo.setpoints import check_setpoints, check_step
@@ -198,6 +199,7 @@ class DriveSystem:
         self._require_ready('enable')
         self._raise_if_faulted('enable')
         with core.lock:
+            since = core.stop_generation
             if self.config.homing_required:
                 unhomed = [d.label() for d in core.drives if not d.homed]
                 if unhomed:
@@ -209,11 +211,14 @@ class DriveSystem:
                                      f'{drive.mode.name}', node_id=drive.node_id,
                                      axis=drive.name)
         try:
-            self._walker.enable(core.drives, deadline)
+            self._walker.enable(core.drives, deadline, since)
+        except QuickStopInterruptError:
+            raise
         except DriveError as exc:
             self._latch(exc, ('enable', exc.node_id), FaultCause.ENABLE_FAILED)
             raise
         with core.lock:
+            self._walker.check_not_stopped(core.drives, since, 'enable')
             for drive in core.drives:
                 drive.hold_position()
                 drive.expect_enabled = True
@@ -238,9 +243,11 @@ class DriveSystem:
         :meth:`enable` is called again.
         """
         with self._core.lock:
+            self._core.stop_generation += 1
             for drive in self._core.drives:
                 drive.expect_enabled = False
                 drive.controlword = Command.QUICK_STOP.controlword
+            self._core.changed.notify_all()
 
     def home(self, timeout: Optional[float] = None,
              axes: Optional[Iterable[str]] = None) -> None:
@@ -256,6 +263,7 @@ class DriveSystem:
         self._raise_if_faulted('home')
         drives = self._select(axes)
         with core.lock:
+            since = core.stop_generation
             if any(d.expect_enabled for d in core.drives):
                 raise DriveError('cannot home while enabled: disable the drives first')
             for drive in drives:
@@ -264,9 +272,13 @@ class DriveSystem:
                     raise DriveError(f'cannot home {drive.label()}: its homing method 0x6098 '
                                      f'could not be set ({reason})', node_id=drive.node_id,
                                      axis=drive.name)
-        walker.walk(drives, State.SWITCHED_ON, timeouts.state)
+        walker.walk(drives, State.SWITCHED_ON, timeouts.state, since=since)
         try:
-            walker.run_homing(drives, timeout)
+            walker.run_homing(drives, timeout, since)
+        except QuickStopInterruptError:
+            for drive in drives:   # back to mode 8 for the next enable; no fault to latch
+                walker.set_mode(drive, OperationMode.CYCLIC_SYNCHRONOUS_POSITION, timeouts.state)
+            raise
         except DriveError as exc:
             self._latch(exc, ('homing', exc.node_id), FaultCause.HOMING_FAILED)
             raise
