@@ -110,7 +110,9 @@ def check_consistency(streamer: 'trajectory_streamer_node.TrajectoryStreamerNode
       setpoint per SYNC: at a lower rate the drives see a staircase and fall behind);
     * the trajectory limits must not exceed the drives' own;
     * the homing positions (each axis at its home offset) must be a configuration of the
-      geometry's modes, clear of its singularities: where homing ends, motion starts.
+      geometry's modes, clear of its singularities: where homing ends, motion starts;
+    * every named pose and destination must lie within the drives' software limits (a goal to
+      it would be rejected every time).
     """
     config = servo_node.config
     sync_rate = 1.0 / config.cycle_time
@@ -129,6 +131,19 @@ def check_consistency(streamer: 'trajectory_streamer_node.TrajectoryStreamerNode
                     f'parameter {name!r}: {planned} for {axis.name} exceeds the drive\'s '
                     f'{allowed} in {config.source}')
     check_homing_positions(streamer.geometry, config)
+    check_named_poses_within_limits(streamer.geometry, config)
+
+
+def check_named_poses_within_limits(geometry: 'kinematics.Geometry', config) -> None:
+    """Refuse named poses whose joints lie outside the drives' software limits."""
+    for name, pose in geometry.named_poses.items():
+        joints = kinematics.solve_inverse_checked(geometry, pose).as_array()
+        for axis, joint in zip(config.axes, joints):
+            if not axis.lower_limit <= joint <= axis.upper_limit:
+                raise ParameterError(
+                    f'named pose {name!r} of geometry {geometry.name!r} needs {axis.name} = '
+                    f'{joint:.4f} m, outside the drive\'s software limits [{axis.lower_limit:g}, '
+                    f'{axis.upper_limit:g}] m in {config.source}')
 
 
 def check_homing_positions(geometry: 'kinematics.Geometry', config) -> None:

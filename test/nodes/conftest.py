@@ -206,9 +206,13 @@ def make_supervisor(ros_executor):
 
 @pytest.fixture(scope='module')
 def start_bringup(start_node_process):
-    """Return a function starting ``bringup --sim --no-demo-cycle ARGS``, drives enabled."""
+    """Return a function starting ``bringup --sim --no-demo-cycle ARGS``, drives enabled.
+
+    ``--demo-cycle`` in ARGS replaces ``--no-demo-cycle``.
+    """
     def start(*args: str) -> NodeProcess:
-        process = start_node_process('bringup', '--sim', '--no-demo-cycle', *args)
+        demo = () if '--demo-cycle' in args else ('--no-demo-cycle',)
+        process = start_node_process('bringup', '--sim', *demo, *args)
         if not process.wait_for_log('bringup ready', STARTUP_TIMEOUT):
             pytest.fail(f'bringup did not come up:\n{process.log()[-3000:]}')
         if 'drives enabled' not in process.log():
