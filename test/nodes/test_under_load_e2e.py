@@ -25,7 +25,7 @@ LONGEST_GAP = 2.0
 
 @pytest.fixture(scope='module')
 def loaded(start_bringup, make_supervisor):
-    """A cell in namespace 'loaded' and its supervisor."""
+    """Start a cell in namespace loaded; return its supervisor."""
     start_bringup('--namespace', 'loaded')
     supervisor = make_supervisor('/loaded')
     supervisor.wait_for_service(Trigger, 'stop')

@@ -70,7 +70,7 @@ def test_bringup_stops_cleanly_every_time(start_process):
 @pytest.mark.parametrize('name, module', [('kinematics', 'kinematics_node'),
                                           ('state_publisher', 'state_publisher_node')])
 def test_standalone_nodes_stop_cleanly(start_process, launcher, name, module):
-    """kinematics and state_publisher: SIGINT ends them with 0, nothing on stderr but logs."""
+    """The kinematics and state_publisher nodes: SIGINT ends them with 0, stderr clean."""
     command = {'ros2 run': [str(ROS2), 'run', 'ppm_driver', name],
                'console script': [str(VENV_BIN / name)],
                'python -m': [sys.executable, '-m', f'ppm_driver.nodes.{module}']}[launcher]

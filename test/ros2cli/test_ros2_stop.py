@@ -92,7 +92,7 @@ def lifecycle_state() -> str:
 
 
 def test_stop_during_homing_is_answered_first_and_ends_the_homing(node):
-    """home runs; stop answers success while it does; home then fails: interrupted."""
+    """The home service runs; stop answers while it does; homing then fails: interrupted."""
     assert lifecycle_state() == 'inactive'
     home = Background(f'ros2 service call {NAMESPACE}/home std_srvs/srv/Trigger')
     wait_for_new_log(node, 'homing started')
@@ -109,7 +109,7 @@ def test_stop_during_homing_is_answered_first_and_ends_the_homing(node):
 
 
 def test_stop_during_enable_is_answered_first(node):
-    """enable waits for a drive that refuses transition 4; stop answers before it."""
+    """The enable service waits for a drive refusing transition 4; stop answers first."""
     injected = ros2(f'ros2 service call {NAMESPACE}/sim/inject_fault '
                     'ppm_interfaces/srv/InjectFault "{node_id: 2, kind: refuse_enable}"')
     assert 'success=True' in injected.stdout, injected.stdout
