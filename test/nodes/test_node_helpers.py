@@ -200,3 +200,11 @@ def test_diagnostics_levels_follow_the_fault_causes(axes, bus_ok, levels):
                              bus_ok=bus_ok)
     message = drive_states_from_status(status)
     assert [drive_diagnosis(d, message)[0] for d in message.drives] == levels
+
+
+@pytest.mark.parametrize('flags, demo', [
+    (['--sim'], True), (['--sim', '--no-demo-cycle'], False), (['--autostart'], False),
+    ([], False), (['--autostart', '--demo-cycle'], True)])
+def test_the_demo_cycle_runs_only_in_simulation_or_when_asked(flags, demo):
+    """A real cell (no --sim) never moves by itself: the demo needs --demo-cycle there."""
+    assert bringup.parse_arguments(flags).demo_cycle is demo
