@@ -36,8 +36,8 @@ EXPECTED_FIELDS: Dict[type, Dict[str, str]] = {
     AssemblyModeSolution: {'mode': 'ppm_interfaces/AssemblyMode', 'real': 'boolean',
                            'y': 'double', 'z': 'double', 'beta': 'double'},
     DriveState: {'name': 'string', 'node_id': 'uint8', 'state': 'string', 'fault': 'boolean',
-                 'fault_message': 'string', 'heartbeat_ok': 'boolean', 'position': 'double',
-                 'velocity': 'double'},
+                 'fault_cause': 'string', 'warning': 'string', 'fault_message': 'string',
+                 'heartbeat_ok': 'boolean', 'position': 'double', 'velocity': 'double'},
     PlatformState: {'header': 'std_msgs/Header', 'y': 'double', 'z': 'double',
                     'beta': 'double', 'joints': 'double[3]', 'joint_velocities': 'double[3]',
                     'assembly_mode': 'ppm_interfaces/AssemblyMode',
@@ -107,7 +107,8 @@ def test_move_to_constants() -> None:
     assert (MoveTo.Goal.TARGET_POSE, MoveTo.Goal.TARGET_JOINTS) == (0, 1)
     assert (MoveTo.Goal.SPACE_JOINT, MoveTo.Goal.SPACE_CARTESIAN) == (0, 1)
     codes = {'SUCCESSFUL': 0, 'INVALID_GOAL': -1, 'REJECTED': -2, 'TRIPPED': -3,
-             'DRIVE_FAULT': -4, 'CANCELED': -5, 'PREEMPTED': -6, 'NOT_READY': -7}
+             'DRIVE_FAULT': -4, 'CANCELED': -5, 'PREEMPTED': -6, 'NOT_READY': -7,
+             'STOPPED': -8, 'SETPOINT_REFUSED': -9}
     assert {name: getattr(MoveTo.Result, name) for name in codes} == codes
     assert MoveTo.Goal().target_type == MoveTo.Goal.TARGET_POSE
     assert MoveTo.Goal().space == MoveTo.Goal.SPACE_JOINT

@@ -51,8 +51,9 @@ SIGNAL_POLL_S = 0.1
 #: Longest wait for the running callbacks at each step of the shutdown [s].
 SHUTDOWN_TIMEOUT_S = 10.0
 #: How long a node waits for DDS discovery before deciding that no other process already
-#: serves its name [s]. Loopback discovery of a running process takes a few 100 ms here.
-DUPLICATE_CHECK_S = 1.5
+#: serves its name [s]. Loopback discovery of a running process takes a few 100 ms on a quiet
+#: machine and over 1.5 s on a loaded one.
+DUPLICATE_CHECK_S = 3.0
 #: Exit status of a process that could not start or whose executor broke.
 EXIT_FAILURE = 1
 

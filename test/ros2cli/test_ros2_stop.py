@@ -4,8 +4,8 @@ servo_interface runs on its own with simulated drives whose homing is slow (meth
 negative limit switch, at 5 mm/s, so a homing takes much longer than the test) and, for the
 enable case, a fake drive that refuses transition 4 (enable timeout 20 s). ``home`` and
 ``enable`` are called with ``ros2 service call`` in the background; ``stop`` is called while
-they run and must be answered before them. The order of the answers is the assertion, not a
-duration.
+they run and must be answered before them: the node's log shows the operation started, the quick stop, then the operation's
+refusal. The order is the assertion, not a duration.
 """
 
 import re
@@ -26,18 +26,16 @@ RUN_BEFORE_STOP = 1.5
 
 
 class Background:
-    """A ros2 command running in a thread; records when it answered."""
+    """A ros2 command running in a thread."""
 
     def __init__(self, command: str) -> None:
         self.command = command
         self.result = None
-        self.answered_at = None
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
     def _run(self) -> None:
         self.result = ros2(self.command)
-        self.answered_at = time.monotonic()
 
     def join(self, timeout: float = 60.0) -> subprocess.CompletedProcess:
         """Wait for the answer; return it."""
@@ -81,6 +79,13 @@ def wait_for_new_log(node, text: str, timeout: float = 60.0) -> None:
         time.sleep(0.05)
 
 
+def assert_logged_in_order(node, *texts: str) -> None:
+    """Assert that the node's latest lines with ``texts`` were logged in this order."""
+    lines = node.log().splitlines()
+    last = [max(i for i, line in enumerate(lines) if text in line) for text in texts]
+    assert last == sorted(last), f'logged out of order: {list(zip(texts, last))}'
+
+
 def trigger(name: str) -> str:
     """Call a Trigger service of the node; return what ros2 printed."""
     return ros2(f'ros2 service call {NAMESPACE}/{name} std_srvs/srv/Trigger').stdout
@@ -99,11 +104,10 @@ def test_stop_during_homing_is_answered_first_and_ends_the_homing(node):
     time.sleep(RUN_BEFORE_STOP)
     assert home.result is None, 'homing finished before the stop: not slow enough to test'
     stop = trigger('stop')
-    stopped_at = time.monotonic()
     assert 'success=True' in stop and 'quick stop' in stop
     result = home.join()
-    assert home.answered_at > stopped_at
     assert 'success=False' in result.stdout, result.stdout
+    assert_logged_in_order(node, 'homing started', 'quick stop commanded', 'home refused')
     assert node.running()
     assert lifecycle_state() == 'inactive'
 
@@ -119,11 +123,11 @@ def test_stop_during_enable_is_answered_first(node):
         time.sleep(RUN_BEFORE_STOP)
         assert enable.result is None, 'enable answered before the stop: nothing to test'
         stop = trigger('stop')
-        stopped_at = time.monotonic()
         assert 'success=True' in stop
         result = enable.join()
-        assert enable.answered_at > stopped_at
         assert 'success=False' in result.stdout
+        assert_logged_in_order(node, 'enabling the drives', 'quick stop commanded',
+                               'enable refused')
     finally:
         ros2(f'ros2 service call {NAMESPACE}/sim/inject_fault ppm_interfaces/srv/InjectFault '
              '"{node_id: 2, kind: refuse_enable, clear: true}"')
