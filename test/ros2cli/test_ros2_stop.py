@@ -4,8 +4,8 @@ servo_interface runs on its own with simulated drives whose homing is slow (meth
 negative limit switch, at 5 mm/s, so a homing takes much longer than the test) and, for the
 enable case, a fake drive that refuses transition 4 (enable timeout 20 s). ``home`` and
 ``enable`` are called with ``ros2 service call`` in the background; ``stop`` is called while
-they run and must be answered before them: the node's log shows the operation started, the quick stop, then the operation's
-refusal. The order is the assertion, not a duration.
+they run and must be answered before them: the node's log shows the operation started, the
+quick stop, then the operation's refusal. The order is the assertion, not a duration.
 """
 
 import re
