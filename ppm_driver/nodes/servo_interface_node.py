@@ -379,11 +379,15 @@ class _Refused(Exception):
     """A Trigger service refused by this node (not by the servo layer)."""
 
 
+#: Bring-up phases of a drive that is late but on its way (the servo layer picks it up).
+LATE_PHASES = ('absent', 'booting', 'configuring', 'starting')
+
+
 def _only_not_booted(system: 'servo.DriveSystem') -> bool:
-    """Whether every drive is configured or still waiting for its boot-up message."""
+    """Whether every drive is configured or late and still on its way (booting, configuring)."""
     axes = system.status().axes
-    return any(axis.phase == 'absent' for axis in axes) and all(
-        axis.phase in ('ready', 'absent') for axis in axes)
+    return any(axis.phase in LATE_PHASES for axis in axes) and all(
+        axis.phase in ('ready',) + LATE_PHASES for axis in axes)
 
 
 def main(args: Optional[List[str]] = None) -> int:
