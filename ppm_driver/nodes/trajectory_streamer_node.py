@@ -35,12 +35,12 @@ from trajectory_msgs.msg import JointTrajectory
 from ppm_driver import kinematics, motion, servo
 from ppm_driver.motion import (MonotonicClock, MotionResult, MotionSpace, Planner, ResultCode,
                                StreamerRunner, TrajectoryStreamer)
-from ppm_driver.motion.config import MAX_CONTROL_RATE_HZ
 from ppm_driver.nodes import _goals
 from ppm_driver.nodes._drives import DriveHub, SyncClock, TopicDrives
 from ppm_driver.nodes._catalog import known_parameter_names
-from ppm_driver.nodes._params import (check_overrides, GEOMETRY, NODE_OPTIONS, ParamSpec,
-                                      STATE_RATE, declare_parameters)
+from ppm_driver.nodes._params import check_overrides, declare_parameters, NODE_OPTIONS
+from ppm_driver.nodes._streamer_params import (BASE_PARAMETERS, motion_parameters,  # noqa: F401
+                                               named_pose_parameters, with_named_poses)
 from ppm_driver.nodes._runner import checked, run_nodes
 from ppm_driver.nodes.errors import (DrivesUnavailableError, GoalError, NodeError,
                                      ParameterError)
@@ -62,68 +62,6 @@ RESULT_CODES = {
     ResultCode.RUCKIG_ERROR: MoveTo.Result.TRIPPED,
     ResultCode.SETPOINT_REFUSED: MoveTo.Result.SETPOINT_REFUSED,
 }
-
-BASE_PARAMETERS = (
-    GEOMETRY,
-    STATE_RATE,
-    ParamSpec('motion_config', 'motion',
-              'Motion configuration: a shipped name (config/<name>.yaml) or a path; task '
-              'limits, tolerances and singularity policy, and the defaults of the limits '
-              'below.'),
-    ParamSpec('rates.feedback_hz', 20.0, 'Rate [Hz] of move_to feedback.',
-              value_range=(0.5, 200.0)),
-    ParamSpec('preemption_lookahead', 0.12,
-              'Time [s] ahead of the running plan at which a preempting goal takes over; it is '
-              'planned meanwhile, so setpoints keep flowing (0: plan holding the cycle, which '
-              'stalls the setpoints for the planning time).', value_range=(0.0, 1.0)),
-)
-
-
-def motion_parameters(config: 'motion.MotionConfig') -> Tuple[ParamSpec, ...]:
-    """Return the parameters whose defaults come from the motion config."""
-    limits = config.joint_limits
-    return (
-        ParamSpec('rates.stream_hz', float(config.control_rate),
-                  'Rate [Hz] of the setpoints streamed to the drives.',
-                  value_range=(10.0, MAX_CONTROL_RATE_HZ)),
-        ParamSpec('limits.max_velocity', [float(v) for v in limits.max_velocity],
-                  'Slider velocity limits y1, y2, y3 [m/s] (at most the drives\' own).',
-                  value_range=(1e-6, 100.0), length=3),
-        ParamSpec('limits.max_acceleration', [float(v) for v in limits.max_acceleration],
-                  'Slider acceleration limits y1, y2, y3 [m/s^2].',
-                  value_range=(1e-6, 1e4), length=3),
-        ParamSpec('limits.max_jerk', [float(v) for v in limits.max_jerk],
-                  'Slider jerk limits y1, y2, y3 [m/s^3].', value_range=(1e-6, 1e6),
-                  length=3),
-        ParamSpec('tolerances.path', [float(v) for v in config.tolerances.path],
-                  'Path tolerance per slider [m]: largest |actual - commanded| in motion before '
-                  'a jerk-limited stop (0: not checked).', value_range=(0.0, 1.0), length=3),
-        ParamSpec('tolerances.goal', [float(v) for v in config.tolerances.goal],
-                  'Goal tolerance per slider [m]: a goal succeeds only with every slider this '
-                  'close to its target.', value_range=(1e-6, 1.0), length=3),
-        ParamSpec('tolerances.goal_time', float(config.tolerances.goal_time),
-                  'Time [s] after the trajectory end to meet the goal tolerance (0: no limit).',
-                  value_range=(0.0, 60.0)),
-        ParamSpec('speed_scaling', float(config.speed_scaling),
-                  'Default velocity scaling in (0, 1] of goals that give 0 (time scaling: '
-                  'v*s, a*s^2, j*s^3); at least goals.min_velocity_scaling.',
-                  value_range=(1e-3, 1.0)),
-        ParamSpec('goals.min_velocity_scaling', float(config.min_speed_scaling),
-                  'Smallest velocity_scaling [1] a move_to goal may ask for (a slower goal '
-                  'plans long): refused in the goal callback.', value_range=(1e-3, 1.0)),
-        ParamSpec('goals.max_duration', float(config.max_plan_duration),
-                  'Longest plan [s] a goal or joint_trajectory may need; a longer one is '
-                  'refused before it is sampled.', value_range=(1.0, 3600.0)),
-    )
-
-
-def named_pose_parameters(geometry: 'kinematics.Geometry') -> Tuple[ParamSpec, ...]:
-    """Return one ``named_poses.<name>`` parameter per named pose of the geometry."""
-    return tuple(
-        ParamSpec(f'named_poses.{name}', [float(pose.y), float(pose.z), float(pose.beta)],
-                  f'Named pose {name!r}: y [m], z [m], beta [rad]; default from the geometry '
-                  'file.', length=3)
-        for name, pose in geometry.named_poses.items())
 
 
 class TrajectoryStreamerNode(Node):
@@ -147,7 +85,7 @@ class TrajectoryStreamerNode(Node):
         geometry = kinematics.load_geometry(values['geometry'])
         values.update(declare_parameters(self, motion_parameters(config)))
         values.update(declare_parameters(self, named_pose_parameters(geometry)))
-        self.geometry = _with_named_poses(geometry, values)
+        self.geometry = with_named_poses(geometry, values)
         self.min_speed_scaling = values['goals.min_velocity_scaling']
         if values['speed_scaling'] < self.min_speed_scaling:
             raise ParameterError(
@@ -416,18 +354,6 @@ class TrajectoryStreamerNode(Node):
         self.prepare_shutdown()
         self._action_server.destroy()
         super().destroy_node()
-
-
-def _with_named_poses(geometry: 'kinematics.Geometry', values: dict) -> 'kinematics.Geometry':
-    """Return the geometry with the ``named_poses.*`` parameters (validated by the geometry)."""
-    poses = {name: kinematics.Pose(*values[f'named_poses.{name}'])
-             for name in geometry.named_poses}
-    if poses == dict(geometry.named_poses):
-        return geometry
-    try:
-        return dataclasses.replace(geometry, named_poses=poses)
-    except kinematics.GeometryError as error:
-        raise ParameterError(f'parameter {error}') from error
 
 
 def main(args: Optional[List[str]] = None) -> int:
