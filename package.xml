@@ -10,9 +10,14 @@
   <maintainer email="dev@ppm-robotics.invalid">ppm_driver developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- rclpy brings rclpy.lifecycle and rclpy.action; their messages are packages of their own. -->
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>rclpy_lifecycle</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>ppm_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>unique_identifier_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -23,13 +28,15 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-can</exec_depend>
-  <exec_depend>python3-canopen-pip</exec_depend>
+  <exec_depend>canopen-pip</exec_depend>
+  <!-- Not in ROS's rosdep database: defined in rosdep/ppm_driver.yaml (docs/installation.md). -->
   <exec_depend>python3-ruckig-pip</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-scipy</test_depend>
+  <test_depend>python3-pytest-timeout</test_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
 
