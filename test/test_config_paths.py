@@ -33,7 +33,7 @@ def make_prefix(root: pathlib.Path, files=(GEOMETRY,)) -> pathlib.Path:
 
 @pytest.fixture
 def installed(tmp_path, monkeypatch):
-    """The module as imported from an install space: no source tree, an empty sys.prefix."""
+    """Make the module look imported from an install space: no source tree, empty sys.prefix."""
     site_packages = tmp_path / 'site-packages'
     site_packages.mkdir()
     monkeypatch.setattr(config_paths, '_SOURCE_ROOT', site_packages)
@@ -50,8 +50,8 @@ def test_the_source_tree_comes_first_in_a_checkout(monkeypatch):
     assert find_config(GEOMETRY) == REPO / 'config' / GEOMETRY
 
 
-def test_an_installed_package_finds_its_share_directory_through_the_index(installed,
-                                                                           monkeypatch):
+def test_an_installed_package_finds_its_share_directory_through_the_index(
+        installed, monkeypatch):
     """Installed: the file comes from <prefix>/share/ppm_driver/config of AMENT_PREFIX_PATH."""
     prefix = make_prefix(installed / 'install' / 'ppm_driver')
     monkeypatch.setenv('AMENT_PREFIX_PATH', f'{installed / "other"}:{prefix}')
@@ -83,8 +83,8 @@ def test_not_found_names_every_place_searched(installed, monkeypatch):
         load_geometry('sorting_cell')
 
 
-def test_without_ament_index_python_the_index_is_skipped_with_the_reason(installed,
-                                                                          monkeypatch):
+def test_without_ament_index_python_the_index_is_skipped_with_the_reason(
+        installed, monkeypatch):
     """ament_index_python not importable: the other places still work, the reason is named."""
     monkeypatch.setitem(sys.modules, 'ament_index_python.packages', None)
     monkeypatch.setenv('AMENT_PREFIX_PATH', str(make_prefix(installed / 'prefix')))
