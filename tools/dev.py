@@ -437,10 +437,14 @@ def command_shell(args: List[str]) -> int:
     return run_foreground(command, env)
 
 
+#: The commands of ``tools/dev`` besides ``setup`` (which takes no arguments).
+COMMANDS = {'run': command_run, 'test': command_test, 'shell': command_shell}
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     """Run ``tools/dev COMMAND [args...]``; return the exit status."""
     argv = sys.argv[1:] if argv is None else argv
-    commands = {'run': command_run, 'test': command_test, 'shell': command_shell}
+    commands = COMMANDS
     if not argv or argv[0] not in ('setup', *commands) or (argv[0] == 'setup' and argv[1:]):
         print(__doc__, file=sys.stderr)
         return 2
