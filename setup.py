@@ -16,7 +16,10 @@ setup(
         ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.eds')),
         ('share/' + PACKAGE + '/config/geometry', glob('config/geometry/*.yaml')),
     ],
-    install_requires=['setuptools', 'numpy', 'pyyaml', 'ruckig', 'python-can', 'canopen'],
+    # PyPI names of package.xml's non-ROS dependencies (and tools/requirements.txt's); the ROS
+    # ones (rclpy, ament_index_python, the messages) come from the ROS install.
+    install_requires=['setuptools', 'numpy', 'pyyaml', 'ruckig', 'python-can', 'canopen',
+                      'matplotlib'],
     zip_safe=True,
     maintainer='ppm_driver developers',
     maintainer_email='dev@ppm-robotics.invalid',
