@@ -6,7 +6,6 @@ install_requires, tools/requirements.txt and package.xml (through its rosdep key
 """
 
 import ast
-import pathlib
 import re
 import sys
 import xml.etree.ElementTree as ElementTree
@@ -45,7 +44,7 @@ def exec_dependencies() -> Set[str]:
 
 
 def install_requires() -> Set[str]:
-    """Return setup.py's install_requires (read from its source, not by running it)."""
+    """Return the requirements setup.py installs (read from its source, not by running it)."""
     tree = ast.parse((REPO / 'setup.py').read_text(encoding='utf-8'))
     for node in ast.walk(tree):
         if isinstance(node, ast.keyword) and node.arg == 'install_requires':
