@@ -19,7 +19,7 @@ is skipped and the error of a file not found says why.
 import os
 import pathlib
 import sys
-from typing import List, Optional
+from typing import List, Optional, Tuple
 
 PACKAGE = 'ppm_driver'
 CONFIG_DIR_ENV = 'PPM_DRIVER_CONFIG_DIR'
@@ -57,23 +57,27 @@ def _ament_share_config() -> pathlib.Path:
         raise LookupError('ament index: AMENT_PREFIX_PATH is not set') from None
 
 
-def search_places() -> List[str]:
-    """Return every place a shipped file is searched, in order, with why any is not used."""
-    places = []
+def _places() -> List[Tuple[Optional[pathlib.Path], str]]:
+    """Return (directory or None, how it is named) of every place, in search order."""
+    places: List[Tuple[Optional[pathlib.Path], str]] = []
     override = os.environ.get(CONFIG_DIR_ENV)
     if override:
-        places.append(f'{override} ({CONFIG_DIR_ENV})')
+        places.append((pathlib.Path(override), f'{override} ({CONFIG_DIR_ENV})'))
     source = _source_config()
-    if source is None:
-        places.append(f'{_SOURCE_ROOT} (not a source tree)')
-    else:
-        places.append(str(source))
+    places.append((source, str(source) if source else f'{_SOURCE_ROOT} (not a source tree)'))
     try:
-        places.append(str(_ament_share_config()))
+        share = _ament_share_config()
+        places.append((share, str(share)))
     except LookupError as reason:
-        places.append(f'({reason})')
-    places.append(str(pathlib.Path(sys.prefix) / 'share' / PACKAGE / 'config'))
+        places.append((None, f'({reason})'))
+    fallback = pathlib.Path(sys.prefix) / 'share' / PACKAGE / 'config'
+    places.append((fallback, str(fallback)))
     return places
+
+
+def search_places() -> List[str]:
+    """Return every place a shipped file is searched, in order, with why any is not used."""
+    return [name for _, name in _places()]
 
 
 def config_dirs() -> List[pathlib.Path]:
@@ -82,24 +86,13 @@ def config_dirs() -> List[pathlib.Path]:
     Raises ConfigNotFoundError when ``PPM_DRIVER_CONFIG_DIR`` is set to no directory: an
     explicit choice is never silently replaced by the shipped files.
     """
-    candidates = []
     override = os.environ.get(CONFIG_DIR_ENV)
-    if override:
-        if not pathlib.Path(override).is_dir():
-            raise ConfigNotFoundError(f'{CONFIG_DIR_ENV}={override} is not a directory')
-        candidates.append(pathlib.Path(override))
-    source = _source_config()
-    if source is not None:
-        candidates.append(source)
-    try:
-        candidates.append(_ament_share_config())
-    except LookupError:
-        pass
-    candidates.append(pathlib.Path(sys.prefix) / 'share' / PACKAGE / 'config')
-    found, seen = [], set()
-    for path in candidates:
-        if path.is_dir() and path.resolve() not in seen:
-            seen.add(path.resolve())
+    if override and not pathlib.Path(override).is_dir():
+        raise ConfigNotFoundError(f'{CONFIG_DIR_ENV}={override} is not a directory')
+    found: List[pathlib.Path] = []
+    for path, _ in _places():
+        if path is not None and path.is_dir() and path.resolve() not in {
+                known.resolve() for known in found}:
             found.append(path)
     return found
 
