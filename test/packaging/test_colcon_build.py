@@ -133,7 +133,7 @@ def workspace(request, tmp_path_factory) -> Iterator[Workspace]:
         ros2('ros2 daemon stop', built)
 
 
-def test_the_install_space_holds_config_eds_and_no_sources_of_tests(workspace):
+def test_the_install_space_holds_the_config_and_no_tests(workspace):
     """share/ppm_driver has package.xml, config/*.yaml, the EDS and every geometry file."""
     share = workspace.install / 'ppm_driver' / 'share' / 'ppm_driver'
     shipped = sorted(path.relative_to(REPO / 'config')
