@@ -89,10 +89,10 @@ def config_dirs() -> List[pathlib.Path]:
     override = os.environ.get(CONFIG_DIR_ENV)
     if override and not pathlib.Path(override).is_dir():
         raise ConfigNotFoundError(f'{CONFIG_DIR_ENV}={override} is not a directory')
-    found: List[pathlib.Path] = []
+    found, seen = [], set()
     for path, _ in _places():
-        if path is not None and path.is_dir() and path.resolve() not in {
-                known.resolve() for known in found}:
+        if path is not None and path.is_dir() and path.resolve() not in seen:
+            seen.add(path.resolve())
             found.append(path)
     return found
 

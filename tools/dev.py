@@ -444,14 +444,13 @@ COMMANDS = {'run': command_run, 'test': command_test, 'shell': command_shell}
 def main(argv: Optional[List[str]] = None) -> int:
     """Run ``tools/dev COMMAND [args...]``; return the exit status."""
     argv = sys.argv[1:] if argv is None else argv
-    commands = COMMANDS
-    if not argv or argv[0] not in ('setup', *commands) or (argv[0] == 'setup' and argv[1:]):
+    if not argv or argv[0] not in ('setup', *COMMANDS) or (argv[0] == 'setup' and argv[1:]):
         print(__doc__, file=sys.stderr)
         return 2
     try:
         setup(for_tests=argv[0] in ('setup', 'test'))
-        if argv[0] in commands:
-            return commands[argv[0]](argv[1:])
+        if argv[0] in COMMANDS:
+            return COMMANDS[argv[0]](argv[1:])
     except SetupError as error:
         log(f'ERROR: {error}')
         return 1
