@@ -19,6 +19,8 @@ import re
 import sys
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
+import yaml
+
 REPO = pathlib.Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:       # run as a script from anywhere: the source tree's package
     sys.path.insert(0, str(REPO))
@@ -27,7 +29,6 @@ from ppm_driver import kinematics, motion  # noqa: E402
 from ppm_driver.nodes import (kinematics_node, servo_interface_node,  # noqa: E402
                               state_publisher_node, trajectory_streamer_node)
 from ppm_driver.nodes._params import GEOMETRY, PARAMETER_FILE, ParamSpec  # noqa: E402
-import yaml  # noqa: E402, I100
 
 PAGE = REPO / 'docs' / 'parameters.md'
 COMMAND = '.venv/bin/python tools/gen_parameter_docs.py'
@@ -41,7 +42,7 @@ COLUMNS = ('parameter', 'type', 'unit', 'default', 'range', 'read-only', PARAMET
 
 
 class StalePageError(Exception):
-    """The page has no generated part to replace, or differs from what the code declares."""
+    """The page has no marker below which to generate the tables."""
 
 
 def node_parameters() -> Dict[str, Tuple[ParamSpec, ...]]:
