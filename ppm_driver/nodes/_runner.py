@@ -32,6 +32,7 @@ from rclpy.executors import (Executor, ExternalShutdownException, MultiThreadedE
                              ShutdownException, SingleThreadedExecutor)
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
 
 from ppm_driver.nodes._logging import install_library_logging
 from ppm_driver.nodes._params import check_command_line_parameters, parameter_file_names
@@ -56,6 +57,9 @@ SHUTDOWN_TIMEOUT_S = 10.0
 DUPLICATE_CHECK_S = 3.0
 #: Exit status of a process that could not start or whose executor broke.
 EXIT_FAILURE = 1
+#: Appended to a node's ``--help``.
+HELP_FOOTER = ('\n\nusage: <node> [--ros-args -r __ns:=/NS -p NAME:=VALUE --params-file FILE ...]'
+               '\nParameters: docs/parameters.md. Stop with SIGINT or SIGTERM.')
 
 LOGGER = logging.getLogger('ppm_driver.nodes')
 
@@ -229,17 +233,22 @@ def check_parameter_files(args: Sequence[str]) -> None:
 
 
 def run_nodes(build: Callable[[], 'Launch | Sequence[Node]'], args: Optional[List[str]] = None,
-              threads: int = 1) -> int:
+              threads: int = 1, usage: Optional[str] = None) -> int:
     """Initialise rclpy, build the nodes, spin until a signal, shut down in order.
 
     ``build`` (called after ``rclpy.init``) returns a :class:`Launch`, or a list of nodes that
-    share one executor of ``threads`` threads. Returns the exit status.
+    share one executor of ``threads`` threads. ``-h``/``--help`` outside the ROS arguments
+    prints ``usage`` instead and starts nothing. Returns the exit status.
     """
+    argv = sys.argv if args is None else args
+    if usage is not None and {'-h', '--help'} & set(remove_ros_args(list(argv))[1:]):
+        print(usage.strip() + HELP_FOOTER)
+        return 0
     logging.basicConfig(level=logging.WARNING, format='[%(levelname)s] [%(name)s]: %(message)s')
     latch = _SignalLatch()
     latch.install()
     try:
-        check_parameter_files(sys.argv if args is None else args)
+        check_parameter_files(argv)
     except NodeError as error:
         print(f'error: {_one_line(error)}', file=sys.stderr)
         return EXIT_FAILURE
@@ -258,7 +267,7 @@ def run_nodes(build: Callable[[], 'Launch | Sequence[Node]'], args: Optional[Lis
             launch = built if isinstance(built, Launch) else Launch(
                 [ExecutorSpec(list(built), threads)])
             undo_logging = install_library_logging(launch.nodes)
-            check_command_line_parameters(launch.nodes, sys.argv if args is None else args)
+            check_command_line_parameters(launch.nodes, argv)
             check_not_running_elsewhere(launch.nodes)
             spinners = [SpinThread(spec) for spec in launch.executors]
             for spinner in spinners:

@@ -56,8 +56,8 @@ def motion_parameters(config: 'motion.MotionConfig') -> Tuple[ParamSpec, ...]:
                   'Time [s] after the trajectory end to meet the goal tolerance (0: no limit).',
                   value_range=(0.0, 60.0)),
         ParamSpec('speed_scaling', float(config.speed_scaling),
-                  'Default velocity scaling in (0, 1] of goals that give 0 (time scaling: '
-                  'v*s, a*s^2, j*s^3); at least goals.min_velocity_scaling.',
+                  'Default velocity scaling [1] of goals that give 0, in (0, 1] and at least '
+                  'goals.min_velocity_scaling (time scaling: v*s, a*s^2, j*s^3).',
                   value_range=(1e-3, 1.0)),
         ParamSpec('goals.min_velocity_scaling', float(config.min_speed_scaling),
                   'Smallest velocity_scaling [1] a move_to goal may ask for (a slower goal '

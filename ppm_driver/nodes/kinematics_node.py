@@ -118,7 +118,7 @@ class KinematicsNode(Node):
 def main(args: Optional[List[str]] = None) -> int:
     """Run the kinematics node until Ctrl-C."""
     return run_nodes(lambda: [checked(KinematicsNode(), lambda node: check_overrides(
-        [node], known_parameter_names(), ('named_poses.',)))], args)
+        [node], known_parameter_names(), ('named_poses.',)))], args, usage=__doc__)
 
 
 if __name__ == '__main__':

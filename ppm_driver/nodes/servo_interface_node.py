@@ -397,7 +397,7 @@ def main(args: Optional[List[str]] = None) -> int:
             [node], known_parameter_names(), ('named_poses.',)))
         return Launch([ExecutorSpec([node], threads=4)],
                       start=node.start if node.autostart else None)
-    return run_nodes(build, args)
+    return run_nodes(build, args, usage=__doc__)
 
 
 if __name__ == '__main__':

@@ -232,7 +232,7 @@ def _point(values) -> Point:
 def main(args: Optional[List[str]] = None) -> int:
     """Run state_publisher on its own (drives from servo/drive_states)."""
     return run_nodes(lambda: [checked(StatePublisherNode(), lambda node: check_overrides(
-        [node], known_parameter_names(), ('named_poses.',)))], args)
+        [node], known_parameter_names(), ('named_poses.',)))], args, usage=__doc__)
 
 
 if __name__ == '__main__':

@@ -359,7 +359,8 @@ class TrajectoryStreamerNode(Node):
 def main(args: Optional[List[str]] = None) -> int:
     """Run trajectory_streamer on its own (drives over servo/drive_states, servo/setpoints)."""
     return run_nodes(lambda: [checked(TrajectoryStreamerNode(), lambda node: check_overrides(
-        [node], known_parameter_names(node.geometry)))], args, threads=EXECUTOR_THREADS)
+        [node], known_parameter_names(node.geometry)))], args, threads=EXECUTOR_THREADS,
+        usage=__doc__)
 
 
 if __name__ == '__main__':

@@ -94,3 +94,13 @@ def test_a_parameter_file_setting_only_one_value_starts(tmp_path):
         process.terminate()
         process.wait(30)
     assert process.returncode == 0
+
+
+@pytest.mark.parametrize('module', ['kinematics_node', 'state_publisher_node',
+                                    'trajectory_streamer_node', 'servo_interface_node'])
+def test_help_prints_the_usage_and_starts_nothing(module):
+    """``--help``: the node's description and usage on stdout, exit 0, nothing on stderr."""
+    result = start(module, '--help')
+    assert result.returncode == 0 and result.stderr == ''
+    assert 'usage: <node> [--ros-args' in result.stdout
+    assert 'docs/parameters.md' in result.stdout

@@ -151,7 +151,7 @@ def subcommand_choices(text: str) -> List[str]:
 def node_scripts() -> List[str]:
     """Return the console scripts that are single nodes (setup.py: ppm_driver.nodes.*_node).
 
-    They take ROS arguments only, and no ``--help``: asked for it, they start the node.
+    They take ROS arguments only (and ``--help``, which prints their usage).
     """
     text = (REPO / 'setup.py').read_text(encoding='utf-8')
     return re.findall(r"'([\w-]+) = ppm_driver\.nodes\.\w+_node:main'", text)
