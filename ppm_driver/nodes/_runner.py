@@ -32,7 +32,6 @@ from rclpy.executors import (Executor, ExternalShutdownException, MultiThreadedE
                              ShutdownException, SingleThreadedExecutor)
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
-from rclpy.utilities import remove_ros_args
 
 from ppm_driver.nodes._logging import install_library_logging
 from ppm_driver.nodes._params import check_command_line_parameters, parameter_file_names
@@ -241,7 +240,7 @@ def run_nodes(build: Callable[[], 'Launch | Sequence[Node]'], args: Optional[Lis
     prints ``usage`` instead and starts nothing. Returns the exit status.
     """
     argv = sys.argv if args is None else args
-    if usage is not None and {'-h', '--help'} & set(remove_ros_args(list(argv))[1:]):
+    if usage is not None and {'-h', '--help'} & set(_own_arguments(argv)):
         print(usage.strip() + HELP_FOOTER)
         return 0
     logging.basicConfig(level=logging.WARNING, format='[%(levelname)s] [%(name)s]: %(message)s')
@@ -323,6 +322,19 @@ def _shut_down(launch: Optional[Launch], spinners: Sequence[SpinThread],
         except Exception as error:   # noqa: B902 - destroy the others all the same
             LOGGER.error(f'destroying {node.get_name()} failed: {error}')
     rclpy.try_shutdown()
+
+
+def _own_arguments(argv: Sequence[str]) -> List[str]:
+    """Return the arguments outside ``--ros-args ... [--]`` (without parsing those)."""
+    own, inside = [], False
+    for arg in list(argv)[1:]:
+        if arg == '--ros-args':
+            inside = True
+        elif arg == '--' and inside:
+            inside = False
+        elif not inside:
+            own.append(arg)
+    return own
 
 
 def _one_line(error: BaseException) -> str:
