@@ -58,8 +58,8 @@ EARLY_CYCLE_FRACTION = 0.5     # step() ignores calls earlier than this fraction
 LOOKAHEAD_MARGIN = 2.0
 #: Plannings a command tries while the state keeps changing under it.
 MAX_PLAN_ATTEMPTS = 8
-#: [s] longest wait for a stop in progress to end before a command plans again: a command
-#: whose snapshot of a stopping state went stale plans from where the stop ends.
+#: [s] longest wait for a stop in progress to end: a command given during a stop whose plan
+#: from the stopping state went stale, or was rejected, plans again from where the stop ends.
 STOP_WAIT = 10.0
 STOPS = (StreamerState.STOPPING, StreamerState.PAUSING)
 
@@ -284,7 +284,11 @@ class TrajectoryStreamer:
             began = time.perf_counter()
             plan = self.planner.plan(snapshot.start, rest, space, scaling,
                                      start_space=snapshot.start_space,
-                                     history=snapshot.history).raise_if_rejected()
+                                     history=snapshot.history)
+            if (not plan.report.ok and snapshot.state in STOPS
+                    and self._wait_while_stopping()):
+                continue    # from the stop's moving state it failed: plan from where it ends
+            plan.raise_if_rejected()
             planning = time.perf_counter() - began
             with self._lock:
                 if self._unchanged(snapshot):
@@ -297,14 +301,18 @@ class TrajectoryStreamer:
         raise MotionError(f'the state kept changing while planning ({MAX_PLAN_ATTEMPTS} '
                           'attempts); nothing changed')
 
-    def _wait_while_stopping(self) -> None:
-        """Wait (without the lock) until a stop in progress has ended, STOP_WAIT at most."""
+    def _wait_while_stopping(self) -> bool:
+        """Wait (without the lock) for a stop in progress to end; return whether it did.
+
+        Waits STOP_WAIT at most: the cycles run in another thread (or nobody steps).
+        """
         deadline = time.monotonic() + STOP_WAIT
         while time.monotonic() < deadline:
             with self._lock:
                 if self._state not in STOPS:
-                    return
+                    return True
             time.sleep(self._dt)
+        return False
 
     def _snapshot(self, lookahead: int) -> _Snapshot:
         """Return the state to plan from (call with the lock held)."""

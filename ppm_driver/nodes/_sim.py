@@ -44,6 +44,11 @@ SIM_SUPERVISION = {
 
 #: The fakes' mechanical end stops lie this far beyond the widest software limit [m].
 END_STOP_MARGIN_M = 0.05
+#: An injected slow boot delays the boot-up by this many boot timeouts, SLOW_BOOT_MIN_S [s]
+#: at least: late beyond doubt, however loaded the machine (a delay equal to the timeout
+#: raced it).
+SLOW_BOOT_FACTOR = 2.5
+SLOW_BOOT_MIN_S = 5.0
 
 SIM_PARAMETERS = (
     ParamSpec('sim.enabled', False,
@@ -130,6 +135,8 @@ class SimulatedDrives:
             return response
         if request.clear:
             drive.clear_fault(kind)
+        elif kind is fake_drives.FaultKind.SLOW_BOOT:
+            drive.inject_fault(kind, delay=self.slow_boot_delay())
         else:
             drive.inject_fault(kind)
         response.success = True
@@ -137,6 +144,11 @@ class SimulatedDrives:
                             f'node {request.node_id}')
         self._node.get_logger().warning(f'simulation: {response.message}')
         return response
+
+    def slow_boot_delay(self) -> float:
+        """Return the boot delay [s] of an injected slow boot: well beyond the boot timeout."""
+        timeout = self._config.timeouts.boot if self._config is not None else 0.0
+        return max(SLOW_BOOT_MIN_S, SLOW_BOOT_FACTOR * timeout)
 
     def _publish_positions(self) -> None:
         drives = self.drives

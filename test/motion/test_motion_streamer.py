@@ -7,12 +7,13 @@ import pytest
 
 from ppm_driver.kinematics import Joints, load_geometry, Pose, solve_forward, solve_inverse
 from ppm_driver.motion.axes import SimulatedAxes
-from ppm_driver.motion.clock import SimulatedClock
+from ppm_driver.motion.clock import MonotonicClock, SimulatedClock
 from ppm_driver.motion.config import SingularityPolicy, Tolerances
 from ppm_driver.motion.errors import (
     AxisFaultError, GoalToleranceError, GuardTripError, InvalidTargetError, PlanRejectedError,
     RuckigError, SetpointRefusedError)
 from ppm_driver.motion.cycle_guard import CycleGuard
+from ppm_driver.motion.guards import Violation, ViolationKind
 from ppm_driver.motion.planner import Planner
 from ppm_driver.motion.spaces import MotionSpace
 from ppm_driver.motion.streamer import (
@@ -475,7 +476,7 @@ def test_preemption_from_another_thread_while_the_runner_streams(sorting):
     rig = Rig(sorting)
     rig.streamer = TrajectoryStreamer(rig.planner, rig.axes, on_result=rig.results.append,
                                       lookahead_cycles=20)
-    runner = StreamerRunner(rig.streamer, rig.clock).start()
+    runner = StreamerRunner(rig.streamer, MonotonicClock()).start()
     try:
         rig.streamer.start(['chute_left', 'pick', 'chute_right', 'pick'], speed_scaling=0.3)
         while rig.axes.sent < 30:
@@ -488,10 +489,10 @@ def test_preemption_from_another_thread_while_the_runner_streams(sorting):
     finally:
         runner.shutdown()
     assert rig.results[-1].goal_id == last and rig.results[-1].succeeded
-    # Usually preempted; succeeded only if the runner finished the first goal while the
-    # second was being planned (the threads are not paced by a real clock here).
+    # The runner cycles in real time (the lookahead counts cycles of the planning time):
+    # the second goal takes over the first long before it could end.
     assert len(rig.results) == 2
-    assert rig.results[0].code in {ResultCode.PREEMPTED, ResultCode.SUCCEEDED}
+    assert rig.results[0].code is ResultCode.PREEMPTED
     assert np.allclose(rig.history[-1], joints_of(sorting, 'home'), atol=1e-12)
     _assert_continuous(rig)
     assert_setpoints_pass_guards(sorting, rig.history)
@@ -617,7 +618,7 @@ def test_a_preemption_from_another_thread_without_lookahead_looks_ahead(sorting)
         return original(*args, **kwargs)
     rig.streamer.start(['chute_left', 'pick', 'chute_right'], speed_scaling=0.3)
     planner.plan = counting
-    runner = StreamerRunner(rig.streamer, rig.clock).start()
+    runner = StreamerRunner(rig.streamer, MonotonicClock()).start()
     try:
         while rig.axes.sent < 30:
             runner._thread.join(0.0005)
@@ -703,7 +704,7 @@ def test_a_goal_sent_while_a_stop_runs_in_another_thread_starts_after_it(sorting
     rig = Rig(sorting)
     rig.streamer = TrajectoryStreamer(rig.planner, rig.axes, on_result=rig.results.append)
     first = rig.streamer.start(['chute_right_2'])
-    runner = StreamerRunner(rig.streamer, rig.clock).start()
+    runner = StreamerRunner(rig.streamer, MonotonicClock()).start()
     try:
         while rig.axes.sent < 60:
             runner._thread.join(0.0005)
@@ -718,5 +719,47 @@ def test_a_goal_sent_while_a_stop_runs_in_another_thread_starts_after_it(sorting
     codes = {result.goal_id: result.code for result in rig.results}
     assert codes[first] in {ResultCode.CANCELED, ResultCode.PREEMPTED}
     assert codes[second] is ResultCode.SUCCEEDED
+    assert np.allclose(rig.history[-1], joints_of(sorting, 'home'), atol=1e-12)
+    _assert_continuous(rig)
+
+
+def test_a_goal_whose_plan_from_a_stopping_state_fails_plans_from_where_the_stop_ends(sorting):
+    """A stop's moving state is only a start if its plan passes; else the goal waits for rest.
+
+    The CI saw a plan from a fast stop run out of the workspace (momentum) although the same
+    goal from rest was fine. Here every plan from a moving start is made to fail.
+    """
+    rig = Rig(sorting)
+    rig.streamer = TrajectoryStreamer(rig.planner, rig.axes, on_result=rig.results.append)
+    planner = rig.streamer.planner
+    original = planner.plan
+    starts = []
+
+    def rejecting_from_motion(start, *args, **kwargs):
+        plan = original(start, *args, **kwargs)
+        starts.append(bool(np.any(start.velocity)))
+        if starts[-1]:
+            failed = Violation(ViolationKind.WORKSPACE, 0.1, 'made to fail by the test')
+            return dataclasses.replace(
+                plan, report=dataclasses.replace(plan.report, violations=(failed,)))
+        return plan
+    first = rig.streamer.start(['chute_right_2'])
+    planner.plan = rejecting_from_motion
+    runner = StreamerRunner(rig.streamer, MonotonicClock()).start()
+    try:
+        while rig.axes.sent < 60:
+            runner._thread.join(0.0005)
+        rig.streamer.stop()
+        second = rig.streamer.start(['home'])
+        for _ in range(200000):
+            if rig.results and rig.results[-1].goal_id == second:
+                break
+            runner._thread.join(0.0005)
+    finally:
+        runner.shutdown()
+    codes = {result.goal_id: result.code for result in rig.results}
+    assert codes[first] is ResultCode.CANCELED
+    assert codes[second] is ResultCode.SUCCEEDED
+    assert starts[0] and not starts[-1]       # refused from the stopping state, then from rest
     assert np.allclose(rig.history[-1], joints_of(sorting, 'home'), atol=1e-12)
     _assert_continuous(rig)

@@ -1,8 +1,9 @@
 """A drive that boots late (issue 9, item 6): configure keeps its promise to pick it up.
 
-Drive 2 boots 5 s after each NMT reset, longer than the boot timeout (2 s). ``configure`` then
-ends in inactive with a warning naming the drive; enable is refused while it is missing, and
-works once it has booted and been configured, without another configure.
+Drive 2 boots 5 s after each NMT reset (``_sim.slow_boot_delay``), well beyond the boot
+timeout (2 s). ``configure`` then ends in inactive with a warning naming the drive; enable is
+refused while it is missing, and works once it has booted and been configured, without
+another configure.
 """
 
 import time
