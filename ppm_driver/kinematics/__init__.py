@@ -2,7 +2,8 @@
 
 Closed-form direct kinematics (Eqs. (9)-(12), 8 assembly modes) and inverse kinematics
 (Eqs. (14)-(17), 8 working modes), Jacobians of Eq. (18), singularity margins (Section 5,
-Section 6) and vectorised batch versions. SI units throughout: metres and radians.
+Section 6), vectorised batch versions and the mechanism's points (linkage_points, for drawing
+it). SI units throughout: metres and radians.
 """
 
 from ppm_driver.kinematics.batch import (solve_forward_batch, solve_forward_batch_all,
@@ -13,6 +14,7 @@ from ppm_driver.kinematics.geometry import Geometry
 from ppm_driver.kinematics.geometry_file import load_geometry
 from ppm_driver.kinematics.jacobians import (conditioning, jacobians, joint_velocities,
                                              platform_twist)
+from ppm_driver.kinematics.linkage import LINKS, linkage_points, rail_segments
 from ppm_driver.kinematics.singularities import (classify, DEFAULT_THRESHOLDS,
                                                  classify_batch, singularity_margins,
                                                  singularity_margins_batch)
@@ -27,11 +29,12 @@ from ppm_driver.kinematics.types import (AssemblyMode, ForwardSolution, InverseS
 __all__ = [
     'AssemblyMode', 'AssemblyModeError', 'DEFAULT_THRESHOLDS', 'ForwardSolution', 'Geometry',
     'GeometryError', 'InvalidInputError', 'InverseSolution', 'Joints', 'KinematicsError',
-    'MARGIN_FIELDS', 'Pose', 'SingularityError', 'SingularityMargins', 'SingularityReport',
-    'SingularityThresholds', 'UnreachableError', 'WorkingMode', 'classify', 'classify_batch',
-    'conditioning', 'identify_modes', 'jacobians', 'joint_velocities', 'load_geometry',
-    'MODE_ROUND_TRIP_TOLERANCE', 'platform_twist', 'pose_distance', 'singularity_margins',
-    'singularity_margins_batch', 'solve_forward', 'solve_forward_all', 'solve_forward_batch',
-    'solve_forward_batch_all', 'solve_inverse', 'solve_inverse_all', 'solve_inverse_batch',
-    'solve_inverse_batch_all', 'solve_inverse_checked',
+    'LINKS', 'MARGIN_FIELDS', 'Pose', 'SingularityError', 'SingularityMargins',
+    'SingularityReport', 'SingularityThresholds', 'UnreachableError', 'WorkingMode', 'classify',
+    'classify_batch', 'conditioning', 'identify_modes', 'jacobians', 'joint_velocities',
+    'linkage_points', 'load_geometry', 'MODE_ROUND_TRIP_TOLERANCE', 'platform_twist',
+    'pose_distance', 'rail_segments', 'singularity_margins', 'singularity_margins_batch',
+    'solve_forward', 'solve_forward_all', 'solve_forward_batch', 'solve_forward_batch_all',
+    'solve_inverse', 'solve_inverse_all', 'solve_inverse_batch', 'solve_inverse_batch_all',
+    'solve_inverse_checked',
 ]

@@ -24,9 +24,9 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ppm_driver import kinematics
+from ppm_driver.kinematics import LINKS, linkage_points, rail_segments
 from ppm_driver.nodes import _convert
 from ppm_driver.nodes._drives import DriveHub, TopicDrives
-from ppm_driver.nodes._linkage import LINKS, linkage_points, rail_segments
 from ppm_driver.nodes._catalog import known_parameter_names
 from ppm_driver.nodes._params import (check_overrides, GEOMETRY, NODE_OPTIONS, ParamSpec,
                                       STATE_RATE, declare_parameters)
