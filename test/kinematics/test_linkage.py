@@ -54,11 +54,11 @@ def clear_of_singularities(geometry, joints: Joints, pose: Pose) -> bool:
     return min(margins.values()) > MIN_MARGIN
 
 
-def configured_configuration(geometry, y_fraction: float, height: float, tilt: float):
+def configured_configuration(geometry, y: float, height: float, tilt: float):
     """Return (joints, pose) of a sampled pose in both configured modes, or reject the sample."""
     reach = min(geometry.l4, 2 * geometry.l2)
     sign_m = geometry.assembly_mode.m
-    pose = Pose(0.5 * y_fraction, geometry.l1 + sign_m * height * reach, tilt)
+    pose = Pose(y, geometry.l1 + sign_m * height * reach, tilt)
     try:
         joints = solve_inverse_checked(geometry, pose)
     except KinematicsError:
@@ -69,11 +69,11 @@ def configured_configuration(geometry, y_fraction: float, height: float, tilt: f
 
 @pytest.mark.parametrize('name', sorted(GEOMETRIES))
 @SETTINGS
-@given(y_fraction=st.floats(-1, 1), height=st.floats(0.02, 0.98), tilt=st.floats(-1.2, 1.2))
-def test_every_link_has_its_length(name, y_fraction, height, tilt) -> None:
+@given(y=st.floats(-0.5, 0.5), height=st.floats(0.02, 0.98), tilt=st.floats(-1.2, 1.2))
+def test_every_link_has_its_length(name, y, height, tilt) -> None:
     """A_iB_i, B1C1 = C1D = l2, DE = EC2 = l3, B2C2 = l4, B3C3 = l5, C3F = l6, EF = l7."""
     geometry = GEOMETRIES[name]
-    joints, pose = configured_configuration(geometry, y_fraction, height, tilt)
+    joints, pose = configured_configuration(geometry, y, height, tilt)
     points = linkage_points(geometry, joints, pose)
     assert set(points) == POINT_NAMES
     assert all(point.shape == (3,) for point in points.values())
@@ -84,12 +84,12 @@ def test_every_link_has_its_length(name, y_fraction, height, tilt) -> None:
 
 @pytest.mark.parametrize('name', sorted(GEOMETRIES))
 @SETTINGS
-@given(y_fraction=st.floats(-1, 1), height=st.floats(0.02, 0.98), tilt=st.floats(-1.2, 1.2))
-def test_points_are_where_section_4_puts_them(name, y_fraction, height, tilt) -> None:
+@given(y=st.floats(-0.5, 0.5), height=st.floats(0.02, 0.98), tilt=st.floats(-1.2, 1.2))
+def test_points_are_where_section_4_puts_them(name, y, height, tilt) -> None:
     """Rails, blocks, the horizontal bar D-E-C2, E and F of the pose, the knee outside."""
     geometry = GEOMETRIES[name]
     a = geometry.a
-    joints, pose = configured_configuration(geometry, y_fraction, height, tilt)
+    joints, pose = configured_configuration(geometry, y, height, tilt)
     p = linkage_points(geometry, joints, pose)
     # Sliders on their rails (z = 0), chains A and B at x = +a, loop II at x = -a.
     assert p['A1'].tolist() == [a, joints.y1, 0.0]
@@ -119,11 +119,11 @@ def test_points_are_where_section_4_puts_them(name, y_fraction, height, tilt) ->
 
 @pytest.mark.parametrize('name', sorted(GEOMETRIES))
 @SETTINGS
-@given(y_fraction=st.floats(-1, 1), height=st.floats(0.02, 0.98), tilt=st.floats(-1.2, 1.2))
-def test_points_show_the_configured_modes(name, y_fraction, height, tilt) -> None:
+@given(y=st.floats(-0.5, 0.5), height=st.floats(0.02, 0.98), tilt=st.floats(-1.2, 1.2))
+def test_points_show_the_configured_modes(name, y, height, tilt) -> None:
     """The signs m, n, q, u, w, v read off the points are the geometry's configured modes."""
     geometry = GEOMETRIES[name]
-    joints, pose = configured_configuration(geometry, y_fraction, height, tilt)
+    joints, pose = configured_configuration(geometry, y, height, tilt)
     p = linkage_points(geometry, joints, pose)
     e, f, c3 = p['E'], p['F'], p['C3']
     z_line_at_f = e[2] + (c3[2] - e[2]) * (e[0] - f[0]) / (e[0] - c3[0])   # line E-C3 at F
