@@ -111,3 +111,15 @@ def test_a_path_is_returned_as_given(tmp_path):
     path = tmp_path / 'cell.yaml'
     path.write_text('x: 1\n')
     assert resolve_named_or_path(str(path), 'geometry') == path
+
+
+def test_every_loader_names_a_missing_override_directory_in_its_own_error(monkeypatch):
+    """Geometry, motion and servo loaders raise their layer's config error, not a traceback."""
+    from ppm_driver.motion import load_motion_config, MotionConfigError
+    from ppm_driver.servo import load_servo_config, ServoConfigError
+    monkeypatch.setenv(CONFIG_DIR_ENV, '/nonexistent/ppm_config')
+    for load, name, error in ((load_geometry, 'sorting_cell', GeometryError),
+                              (load_motion_config, 'motion', MotionConfigError),
+                              (load_servo_config, 'servo', ServoConfigError)):
+        with pytest.raises(error, match='PPM_DRIVER_CONFIG_DIR=/nonexistent/ppm_config is not'):
+            load(name)

@@ -17,7 +17,7 @@ from typing import Any, Dict, Mapping, Optional, Tuple
 
 import yaml
 
-from ppm_driver.config_paths import config_dirs, find_config
+from ppm_driver.config_paths import config_dirs, ConfigNotFoundError, find_config
 from ppm_driver.servo.errors import ServoConfigError
 from ppm_driver.servo.objects import (INTERPOLATION_INDEX_MS, INTERPOLATION_INDICES,
                                       check_parameter_ranges, interpolation_period_value)
@@ -166,7 +166,10 @@ def load_servo_config(name_or_path: str) -> ServoConfig:
     """Load a servo configuration: a YAML path or a shipped name (``'servo'``, ``'servo_sim'``)."""
     path = pathlib.Path(name_or_path)
     if not path.is_file():
-        found = find_config(f'{name_or_path}.yaml')
+        try:
+            found = find_config(f'{name_or_path}.yaml')
+        except ConfigNotFoundError as exc:      # PPM_DRIVER_CONFIG_DIR names no directory
+            raise ServoConfigError(f'{name_or_path!r}: {exc}') from None
         if found is None:
             searched = ', '.join(str(d) for d in config_dirs()) or '(no config directory)'
             raise ServoConfigError(
