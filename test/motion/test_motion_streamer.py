@@ -699,11 +699,17 @@ def test_planner_position_limits_guard_every_cycle(sorting):
     assert streamer._guard._limits is planner.position_limits
 
 
-def test_a_goal_sent_while_a_stop_runs_in_another_thread_starts_after_it(sorting):
-    """start() during a stop (runner thread): the stale plan waits for the stop, then goes."""
+def _start_during_a_stop(sorting, planner_wrapper=None):
+    """Stop a fast move to chute_right_2 from this thread, then ask for home at once.
+
+    The runner cycles in another thread in real time; ``planner_wrapper(plan)`` wraps the
+    planner's plan() once the first goal is planned. Return (rig, first id, second id).
+    """
     rig = Rig(sorting)
     rig.streamer = TrajectoryStreamer(rig.planner, rig.axes, on_result=rig.results.append)
     first = rig.streamer.start(['chute_right_2'])
+    if planner_wrapper is not None:
+        rig.streamer.planner.plan = planner_wrapper(rig.streamer.planner.plan)
     runner = StreamerRunner(rig.streamer, MonotonicClock()).start()
     try:
         while rig.axes.sent < 60:
@@ -716,7 +722,14 @@ def test_a_goal_sent_while_a_stop_runs_in_another_thread_starts_after_it(sorting
             runner._thread.join(0.0005)
     finally:
         runner.shutdown()
+    return rig, first, second
+
+
+def test_a_goal_sent_while_a_stop_runs_in_another_thread_starts_after_it(sorting):
+    """start() during a stop (runner thread): the stale plan waits for the stop, then goes."""
+    rig, first, second = _start_during_a_stop(sorting)
     codes = {result.goal_id: result.code for result in rig.results}
+    # canceled when the stop ended first, preempted when the new plan took over the stop
     assert codes[first] in {ResultCode.CANCELED, ResultCode.PREEMPTED}
     assert codes[second] is ResultCode.SUCCEEDED
     assert np.allclose(rig.history[-1], joints_of(sorting, 'home'), atol=1e-12)
@@ -729,36 +742,22 @@ def test_a_goal_whose_plan_from_a_stopping_state_fails_plans_from_where_the_stop
     The CI saw a plan from a fast stop run out of the workspace (momentum) although the same
     goal from rest was fine. Here every plan from a moving start is made to fail.
     """
-    rig = Rig(sorting)
-    rig.streamer = TrajectoryStreamer(rig.planner, rig.axes, on_result=rig.results.append)
-    planner = rig.streamer.planner
-    original = planner.plan
     starts = []
 
-    def rejecting_from_motion(start, *args, **kwargs):
-        plan = original(start, *args, **kwargs)
-        starts.append(bool(np.any(start.velocity)))
-        if starts[-1]:
+    def rejecting_from_motion(original):
+        def plan(start, *args, **kwargs):
+            made = original(start, *args, **kwargs)
+            starts.append(bool(np.any(start.velocity)))
+            if not starts[-1]:
+                return made
             failed = Violation(ViolationKind.WORKSPACE, 0.1, 'made to fail by the test')
             return dataclasses.replace(
-                plan, report=dataclasses.replace(plan.report, violations=(failed,)))
+                made, report=dataclasses.replace(made.report, violations=(failed,)))
         return plan
-    first = rig.streamer.start(['chute_right_2'])
-    planner.plan = rejecting_from_motion
-    runner = StreamerRunner(rig.streamer, MonotonicClock()).start()
-    try:
-        while rig.axes.sent < 60:
-            runner._thread.join(0.0005)
-        rig.streamer.stop()
-        second = rig.streamer.start(['home'])
-        for _ in range(200000):
-            if rig.results and rig.results[-1].goal_id == second:
-                break
-            runner._thread.join(0.0005)
-    finally:
-        runner.shutdown()
+    rig, first, second = _start_during_a_stop(sorting, rejecting_from_motion)
     codes = {result.goal_id: result.code for result in rig.results}
-    assert codes[first] is ResultCode.CANCELED
+    # canceled when the stop ended first, preempted when the new plan took over the stop
+    assert codes[first] in {ResultCode.CANCELED, ResultCode.PREEMPTED}
     assert codes[second] is ResultCode.SUCCEEDED
     assert starts[0] and not starts[-1]       # refused from the stopping state, then from rest
     assert np.allclose(rig.history[-1], joints_of(sorting, 'home'), atol=1e-12)
