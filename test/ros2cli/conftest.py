@@ -24,6 +24,8 @@ VENV_BIN = pathlib.Path(sys.executable).parent
 ROS2 = VENV_BIN / 'ros2'
 #: Longest wait for a bringup to say it is ready [s].
 STARTUP_TIMEOUT = 60.0
+#: Longest wait for bringup's demo (twelve moves) to end [s]: a loaded CI machine took 70 s.
+DEMO_TIMEOUT = 240.0
 #: Longest wait for one ros2 command [s].
 COMMAND_TIMEOUT = 60.0
 #: Longest wait for the daemon to list a process's nodes [s].
@@ -121,9 +123,9 @@ def start_process(tmp_path_factory) -> Callable[..., NodeProcess]:
 def start_bringup(start_process) -> Callable[..., NodeProcess]:
     """Return a function starting ``bringup --sim ARGS`` and waiting until ros2 sees it."""
     def start(*args: str, namespace: str = NAMESPACE, ready: str = 'bringup ready',
-              wait_for_graph: bool = True) -> NodeProcess:
+              wait_for_graph: bool = True, timeout: float = STARTUP_TIMEOUT) -> NodeProcess:
         process = start_process(node_command('bringup', '--sim', '--namespace', namespace,
-                                             *args), ready=ready)
+                                             *args), ready=ready, timeout=timeout)
         if wait_for_graph:
             wait_for_nodes([f'/{namespace}/{name}' for name in BRINGUP_NODES])
         return process

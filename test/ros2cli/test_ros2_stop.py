@@ -4,8 +4,9 @@ servo_interface runs on its own with simulated drives whose homing is slow (meth
 negative limit switch, at 5 mm/s, so a homing takes much longer than the test) and, for the
 enable case, a fake drive that refuses transition 4 (enable timeout 20 s). ``home`` and
 ``enable`` are called with ``ros2 service call`` in the background; ``stop`` is called while
-they run and must be answered before them: the node's log shows the operation started, the
-quick stop, then the operation's refusal. The order is the assertion, not a duration.
+they run and must be answered before them: the node's log shows the operation started, then
+the quick stop, and the operation is refused because the quick stop interrupted it (its refusal
+and the stop's log line come from two threads, in either order). No duration is asserted.
 """
 
 import re
@@ -107,7 +108,9 @@ def test_stop_during_homing_is_answered_first_and_ends_the_homing(node):
     assert 'success=True' in stop and 'quick stop' in stop
     result = home.join()
     assert 'success=False' in result.stdout, result.stdout
-    assert_logged_in_order(node, 'homing started', 'quick stop commanded', 'home refused')
+    assert 'interrupted by a quick stop' in result.stdout, result.stdout
+    assert_logged_in_order(node, 'homing started', 'quick stop commanded')
+    assert_logged_in_order(node, 'homing started', 'home refused')
     assert node.running()
     assert lifecycle_state() == 'inactive'
 
@@ -126,8 +129,9 @@ def test_stop_during_enable_is_answered_first(node):
         assert 'success=True' in stop
         result = enable.join()
         assert 'success=False' in result.stdout
-        assert_logged_in_order(node, 'enabling the drives', 'quick stop commanded',
-                               'enable refused')
+        assert 'interrupted by a quick stop' in result.stdout, result.stdout
+        assert_logged_in_order(node, 'enabling the drives', 'quick stop commanded')
+        assert_logged_in_order(node, 'enabling the drives', 'enable refused')
     finally:
         ros2(f'ros2 service call {NAMESPACE}/sim/inject_fault ppm_interfaces/srv/InjectFault '
              '"{node_id: 2, kind: refuse_enable, clear: true}"')

@@ -10,7 +10,7 @@ import re
 
 import pytest
 
-from conftest import ros2
+from conftest import DEMO_TIMEOUT, ros2
 
 README = pathlib.Path(__file__).resolve().parents[2] / 'README.md'
 
@@ -61,7 +61,7 @@ def test_every_tour_line_has_an_expectation():
 @pytest.fixture(scope='module')
 def cell(start_bringup):
     """``tools/dev run``: bringup --sim with its demo cycle, done."""
-    return start_bringup(ready='sorting cycle done')
+    return start_bringup(ready='sorting cycle done', timeout=DEMO_TIMEOUT)
 
 
 def test_the_tour_runs_verbatim_with_the_documented_output(cell):
