@@ -15,7 +15,7 @@ import pytest
 
 from ppm_driver.config_paths import find_config
 from ppm_driver.fake_drives import FakeDriveSet, FaultKind, PROFILES
-from support.can_capture import wait_until
+from support.can_capture import wait_for_nmt_state, wait_until
 
 EDS = str(find_config('ppm_fake_drive.eds'))
 NODE_ID = 1
@@ -47,7 +47,7 @@ def bring_up(network: canopen.Network, profile: str) -> BaseNode402:
     node.TIMEOUT_SWITCH_STATE_FINAL = 2 * STATE_TIMEOUT_S
     node.nmt.state = 'PRE-OPERATIONAL'        # a self-starting drive is operational by now
     node.sdo[0x1017].raw = 50                 # heartbeat every 50 ms
-    assert node.nmt.wait_for_heartbeat(2.0) == 'PRE-OPERATIONAL'
+    assert wait_for_nmt_state(node, 'PRE-OPERATIONAL', 2.0) == 'PRE-OPERATIONAL'
     per_unit = PROFILES[profile].counts_per_velocity_unit
     node.sdo[0x6085].raw = round(200_000 / per_unit)     # quick stop ramp 0.2 m/s^2
     node.sdo[0x60C2][1].raw = round(PERIOD_S * 1000)     # interpolation period [ms]

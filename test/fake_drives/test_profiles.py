@@ -17,7 +17,7 @@ import pytest
 from ppm_driver.config_paths import find_config
 from ppm_driver.fake_drives import (DEFAULT_PROFILE, FakeDriveConfigError, FakeDriveSet,
                                     get_profile, PROFILES)
-from support.can_capture import Capture, wait_until
+from support.can_capture import Capture, wait_for_nmt_state, wait_until
 
 EDS = str(find_config('ppm_fake_drive.eds'))
 NODE_ID = 1
@@ -91,7 +91,7 @@ def test_strict_refuses_pdo_configuration_in_operational(
             assert fakes.wait_booted(2.0)
             node = remote(network)
             node.nmt.state = 'OPERATIONAL'
-            assert node.nmt.wait_for_heartbeat(2.0) == 'OPERATIONAL'
+            assert wait_for_nmt_state(node, 'OPERATIONAL', 2.0) == 'OPERATIONAL'
             write = lambda: setattr(node.sdo[0x1401][1], 'raw', 0x80000302)  # noqa: E731
             if refused:
                 assert abort_code(write) == ABORT_DEVICE_STATE
@@ -125,7 +125,7 @@ def test_strict_answers_sdo_late_and_not_in_stopped(
             took.append(time.perf_counter() - begin)
         assert min(took) >= 0.002
         node.nmt.state = 'STOPPED'
-        assert node.nmt.wait_for_heartbeat(2.0) == 'STOPPED'
+        assert wait_for_nmt_state(node, 'STOPPED', 2.0) == 'STOPPED'
         node.sdo.RESPONSE_TIMEOUT = 0.3
         with pytest.raises(SdoCommunicationError):
             node.sdo[0x6041].raw
@@ -158,9 +158,9 @@ def test_self_starting_drive_goes_operational_by_itself(
     with FakeDriveSet(channel, [NODE_ID], profile='self_starting') as fakes:
         assert fakes.wait_booted(2.0)
         node = remote(network)
-        assert node.nmt.wait_for_heartbeat(2.0) == 'OPERATIONAL'
+        assert wait_for_nmt_state(node, 'OPERATIONAL', 2.0) == 'OPERATIONAL'
         node.nmt.state = 'PRE-OPERATIONAL'
-        assert node.nmt.wait_for_heartbeat(2.0) == 'PRE-OPERATIONAL'
+        assert wait_for_nmt_state(node, 'PRE-OPERATIONAL', 2.0) == 'PRE-OPERATIONAL'
 
 
 def test_transport_lag_answers_sync_with_the_values_before_the_rpdo(
@@ -181,7 +181,7 @@ def test_transport_lag_answers_sync_with_the_values_before_the_rpdo(
             node.rpdo[1].trans_type, node.rpdo[1].enabled = 1, True
             node.pdo.save()
             node.nmt.state = 'OPERATIONAL'
-            assert node.nmt.wait_for_heartbeat(2.0) == 'OPERATIONAL'
+            assert wait_for_nmt_state(node, 'OPERATIONAL', 2.0) == 'OPERATIONAL'
             capture.restart()
             network.send_message(0x201, struct.pack('<H', 0x0006))     # shutdown
             for _ in range(2):

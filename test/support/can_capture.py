@@ -1,4 +1,4 @@
-"""A third bus endpoint that records every frame, and a polling wait (servo and fake tests).
+"""A third bus endpoint that records every frame, and polling waits (a predicate, an NMT state).
 
 Frames are kept with the time python-can stamped them (on the ``virtual`` bus: when they were
 sent), so tests can check the order of the bring-up and the spacing of SYNC frames.
@@ -9,6 +9,7 @@ import time
 from typing import Callable, List, NamedTuple
 
 import can
+from canopen.nmt import NmtError
 
 
 class Frame(NamedTuple):
@@ -59,3 +60,22 @@ def wait_until(predicate: Callable[[], bool], timeout: float, interval: float = 
             return False
         time.sleep(interval)
     return True
+
+
+def wait_for_nmt_state(node, state: str, timeout: float) -> str:
+    """Wait for a heartbeat of canopen ``node`` reporting NMT ``state``; return the last seen.
+
+    A heartbeat already on its way when an NMT command was sent still reports the old state,
+    so the first heartbeat after a command proves nothing: wait for the one that counts.
+    """
+    deadline = time.monotonic() + timeout
+    seen = ''
+    while seen != state:
+        left = deadline - time.monotonic()
+        if left <= 0.0:
+            break
+        try:
+            seen = node.nmt.wait_for_heartbeat(left)
+        except NmtError:              # no heartbeat within the time left
+            break
+    return seen
