@@ -16,14 +16,3 @@ python3-ruckig-pip:
   ubuntu:
     pip:
       packages: [ruckig]
-
-# python-can-remote (PyPI, by the author of canopen): one python-can bus shared by several
-# processes through a websocket server on loopback. Ready for the servo layer's simulation
-# across processes; a package.xml names it with <exec_depend>python3-can-remote-pip</...>.
-python3-can-remote-pip:
-  debian:
-    pip:
-      packages: [python-can-remote]
-  ubuntu:
-    pip:
-      packages: [python-can-remote]
