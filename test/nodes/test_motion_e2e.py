@@ -34,6 +34,9 @@ NAMESPACE = '/sim_cell'
 POSITION_TOLERANCE = 1e-3
 #: Motion here is slow enough for the fake drives on a loaded machine (see bringup --sim).
 SLOW = 0.3
+#: Speed scaling of the moves a test interrupts (cancel, fault): long enough that the
+#: interruption lands mid-motion even when this process sees the motion late.
+SLOWER = 0.1
 #: Largest slider acceleration [m/s^2] of the trajectories (config/ppm_driver.yaml) ...
 MAX_ACCELERATION = 4.5
 #: ... and the slack allowed for sampling over DDS when checking continuity.
@@ -75,11 +78,24 @@ def ik(geometry, name: str):
 
 
 def fresh(recorder, timeout: float = 10.0):
-    """Return a message received after this call."""
+    """Return a message received after this call, stamped (if it has a header) after it too.
+
+    A loaded test process may take in a backlog of messages published long before: their
+    stamps tell them apart (the driver stamps with the system clock, as this process reads it).
+    """
+    since = time.time()
     recorder.clear()
-    message = recorder.wait_for(lambda _: True, timeout)
+    message = recorder.wait_for(lambda m: stamped_after(m, since), timeout)
     assert message is not None, 'no message within the timeout'
     return message
+
+
+def stamped_after(message, since: float) -> bool:
+    """Whether ``message``'s header stamp [s] is ``since`` or later (no header: True)."""
+    header = getattr(message, 'header', None)
+    if header is None:
+        return True
+    return header.stamp.sec + header.stamp.nanosec * 1e-9 >= since
 
 
 def wait_until_at(recorder, joints, timeout: float = MOTION_TIMEOUT):
@@ -291,7 +307,7 @@ def test_cancel_mid_motion_stops_jerk_limited(cell, geometry):
     cell.joint_states.clear()
     feedback = []
     handle = move(cell, feedback=feedback.append, named_pose='chute_left',
-                  velocity_scaling=SLOW)
+                  velocity_scaling=SLOWER)
     wait_for_progress(feedback, 0.3)
     cell.supervisor.cancel(handle)
     status, result = result_of(handle)
@@ -345,7 +361,7 @@ def test_empty_joint_trajectory_stops_and_holds(cell, geometry):
     start = resting_position(cell.sim_positions)
     target = ik(geometry, 'chute_left')
     message = JointTrajectory(joint_names=['slider_1', 'slider_2', 'slider_3'])
-    message.points = [JointTrajectoryPoint(positions=target, time_from_start=Duration(sec=4))]
+    message.points = [JointTrajectoryPoint(positions=target, time_from_start=Duration(sec=10))]
     cell.trajectory.publish(message)
     deadline = time.monotonic() + MOTION_TIMEOUT
     while max(abs(a - b) for a, b in zip(fresh(cell.sim_positions).position, start)) < 0.02:
@@ -394,7 +410,7 @@ def test_fault_mid_motion_aborts_stops_and_blocks_enable_until_reset(cell, geome
     """A fault injected into drive 2 mid-motion: abort, all axes stop, ERROR, reset needed."""
     feedback = []
     handle = move(cell, feedback=feedback.append, named_pose='chute_right',
-                  velocity_scaling=SLOW)
+                  velocity_scaling=SLOWER)
     wait_for_progress(feedback, 0.2)
     injected = cell.supervisor.call(InjectFault, 'sim/inject_fault',
                                     InjectFault.Request(node_id=2, kind='emcy_fault'))
