@@ -14,8 +14,10 @@ import sys
 import time
 from typing import Dict, List, Optional, Sequence
 
-#: How long a process gets to exit after SIGINT before it is killed [s].
-SHUTDOWN_TIMEOUT = 15.0
+#: How long a process gets to exit after SIGINT before it is killed [s]: beyond the runner's
+#: own bounds (_runner.SHUTDOWN_TIMEOUT_S, 10 s for callbacks to end, 10 s for the spin
+#: thread), so a slow but orderly shutdown on a loaded machine is not taken for a hang.
+SHUTDOWN_TIMEOUT = 30.0
 #: What stderr of a process that ended cleanly must not contain.
 CRASH_MARKERS = ('Traceback', 'terminate called', 'nanobind: leaked', 'never retrieved',
                  'InvalidHandle', 'RCLError', 'Segmentation fault', 'Aborted')
