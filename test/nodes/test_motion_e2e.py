@@ -28,6 +28,7 @@ from visualization_msgs.msg import MarkerArray
 from rclpy.duration import Duration as RclpyDuration
 
 from ppm_driver import kinematics
+from support.messages import now, stamped_after
 
 NAMESPACE = '/sim_cell'
 #: Goal tolerance of the motion config is 0.5 mm; the drives report whole micrometres.
@@ -78,24 +79,12 @@ def ik(geometry, name: str):
 
 
 def fresh(recorder, timeout: float = 10.0):
-    """Return a message received after this call, stamped (if it has a header) after it too.
-
-    A loaded test process may take in a backlog of messages published long before: their
-    stamps tell them apart (the driver stamps with the system clock, as this process reads it).
-    """
-    since = time.time()
+    """Return a message received after this call, stamped (if it has a header) after it too."""
+    since = now()
     recorder.clear()
     message = recorder.wait_for(lambda m: stamped_after(m, since), timeout)
     assert message is not None, 'no message within the timeout'
     return message
-
-
-def stamped_after(message, since: float) -> bool:
-    """Whether ``message``'s header stamp [s] is ``since`` or later (no header: True)."""
-    header = getattr(message, 'header', None)
-    if header is None:
-        return True
-    return header.stamp.sec + header.stamp.nanosec * 1e-9 >= since
 
 
 def wait_until_at(recorder, joints, timeout: float = MOTION_TIMEOUT):

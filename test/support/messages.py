@@ -1,0 +1,20 @@
+"""Helpers for ROS messages received by a test process."""
+
+import time
+
+
+def stamped_after(message, since: float) -> bool:
+    """Whether ``message``'s header stamp [s] is ``since`` or later (no header: True).
+
+    A loaded test process may take in a backlog of messages published long before; their
+    stamps tell them apart (the driver stamps with the system clock, as this process reads it).
+    """
+    header = getattr(message, 'header', None)
+    if header is None:
+        return True
+    return header.stamp.sec + header.stamp.nanosec * 1e-9 >= since
+
+
+def now() -> float:
+    """Return the system clock [s], the one the driver stamps its messages with."""
+    return time.time()
