@@ -54,7 +54,12 @@ def test_goal_for_one_cell_moves_only_that_cell(cells):
         named_pose='chute_left', velocity_scaling=0.3))
     status, result = cells['cell_a'].result(handle)
     assert status == GoalStatus.STATUS_SUCCEEDED, result.error_string
-    assert latest_positions(a_drives) == pytest.approx(target, abs=TOLERANCE)
+    # the fake drives follow their setpoints a few cycles late: let them settle on the target
+    since = now()
+    settled = a_drives.wait_for(
+        lambda m: stamped_after(m, since) and all(
+            abs(a - b) <= TOLERANCE for a, b in zip(m.position, target)), 10.0)
+    assert settled is not None, f'cell_a at {latest_positions(a_drives)}, not at {target}'
     assert latest_positions(b_drives) == pytest.approx(b_before, abs=1e-6)
     assert latest_positions(b_joints) == pytest.approx(b_before, abs=TOLERANCE)
 
