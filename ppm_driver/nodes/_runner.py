@@ -6,17 +6,23 @@
   process, with exit status 1.
 * The main thread waits for SIGINT and SIGTERM. The first one starts an orderly shutdown; any
   further signal is reported and waited out, so an impatient second Ctrl-C (or GNU timeout's
-  second signal) cannot break the teardown.
+  second signal) cannot break the teardown. Every other thread (rcl, DDS, executors, the servo
+  layer) is started with the two signals blocked, so they interrupt no system call but the
+  main thread's; one that arrives during the start-up is taken once the start-up is done.
 * Shutdown, in this order: every node's ``prepare_shutdown()`` (motion aborted, drives
   disabled and the bus released) while the executors still spin, so goals get their results;
   the executors stop spinning; the callbacks still running are waited for; the nodes are
   destroyed; rclpy is shut down. rclpy 7.1's ``Executor.shutdown(timeout)`` neither waits for
   running callbacks nor for the thread inside ``wait()``, so this module does both itself.
+* The teardown has a deadline (:data:`TEARDOWN_DEADLINE_S`, armed when it starts, covering the
+  interpreter's own exit): a step that hangs makes the process print every thread's stack on
+  stderr and exit with status 1, instead of running on after it was told to stop.
 * Exit status: 0 after a signal or an external shutdown, 1 for a start-up error (one line on
-  stderr naming the file or parameter) or a failed executor.
+  stderr naming the file or parameter), a failed executor or a teardown past its deadline.
 """
 
 import dataclasses
+import faulthandler
 import gc
 import logging
 import pathlib
@@ -50,10 +56,16 @@ MAX_CONSECUTIVE_FAILURES = 50
 SIGNAL_POLL_S = 0.1
 #: Longest wait for the running callbacks at each step of the shutdown [s].
 SHUTDOWN_TIMEOUT_S = 10.0
+#: Longest teardown after the spin ends [s], the interpreter's exit included: beyond it the
+#: stacks of all threads go to stderr and the process exits with status 1. A clean teardown
+#: takes well under a second; each bounded step above may take SHUTDOWN_TIMEOUT_S.
+TEARDOWN_DEADLINE_S = 25.0
 #: How long a node waits for DDS discovery before deciding that no other process already
 #: serves its name [s]. Loopback discovery of a running process takes a few 100 ms on a quiet
 #: machine and over 1.5 s on a loaded one.
 DUPLICATE_CHECK_S = 3.0
+#: The signals that stop the process: only the main thread takes them.
+STOP_SIGNALS = frozenset({signal.SIGINT, signal.SIGTERM})
 #: Exit status of a process that could not start or whose executor broke.
 EXIT_FAILURE = 1
 #: Appended to a node's ``--help``.
@@ -232,12 +244,14 @@ def check_parameter_files(args: Sequence[str]) -> None:
 
 
 def run_nodes(build: Callable[[], 'Launch | Sequence[Node]'], args: Optional[List[str]] = None,
-              threads: int = 1, usage: Optional[str] = None) -> int:
+              threads: int = 1, usage: Optional[str] = None,
+              teardown_deadline: float = TEARDOWN_DEADLINE_S) -> int:
     """Initialise rclpy, build the nodes, spin until a signal, shut down in order.
 
     ``build`` (called after ``rclpy.init``) returns a :class:`Launch`, or a list of nodes that
     share one executor of ``threads`` threads. ``-h``/``--help`` outside the ROS arguments
-    prints ``usage`` instead and starts nothing. Returns the exit status.
+    prints ``usage`` instead and starts nothing. Returns the exit status. Meant for a
+    process's main(): the teardown deadline ``teardown_deadline`` [s] ends the process.
     """
     argv = sys.argv if args is None else args
     if usage is not None and {'-h', '--help'} & set(_own_arguments(argv)):
@@ -251,9 +265,11 @@ def run_nodes(build: Callable[[], 'Launch | Sequence[Node]'], args: Optional[Lis
     except NodeError as error:
         print(f'error: {_one_line(error)}', file=sys.stderr)
         return EXIT_FAILURE
+    signal_mask = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as error:   # noqa: B902 - rcl's parse errors are plain RCLErrors
+        signal.pthread_sigmask(signal.SIG_SETMASK, signal_mask)
         print(f'error: cannot start ROS: {_one_line(error)}', file=sys.stderr)
         return EXIT_FAILURE
     launch: Optional[Launch] = None
@@ -279,12 +295,23 @@ def run_nodes(build: Callable[[], 'Launch | Sequence[Node]'], args: Optional[Lis
         except STARTUP_ERRORS as error:
             print(f'error: {_one_line(error)}', file=sys.stderr)
             return EXIT_FAILURE
+        signal.pthread_sigmask(signal.SIG_SETMASK, signal_mask)
         status = _wait(latch, spinners)
     finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, signal_mask)
+        _arm_teardown_deadline(teardown_deadline)
         _shut_down(launch, spinners, undo_logging)
         del launch, spinners
         gc.collect()   # free native objects (Ruckig) before the interpreter's own teardown
     return status
+
+
+def _arm_teardown_deadline(seconds: float) -> None:
+    """After ``seconds``, print every thread's stack and exit with status 1 (faulthandler)."""
+    try:
+        faulthandler.dump_traceback_later(seconds, exit=True, file=sys.stderr)
+    except (RuntimeError, ValueError, OSError, AttributeError) as error:   # no usable stderr
+        LOGGER.warning(f'teardown deadline not armed: {error}')
 
 
 def _wait(latch: _SignalLatch, spinners: Sequence[SpinThread]) -> int:

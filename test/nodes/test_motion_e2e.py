@@ -28,7 +28,7 @@ from visualization_msgs.msg import MarkerArray
 from rclpy.duration import Duration as RclpyDuration
 
 from ppm_driver import kinematics
-from support.messages import now, stamped_after
+from support.messages import now, stamp_of, stamped_after
 
 NAMESPACE = '/sim_cell'
 #: Goal tolerance of the motion config is 0.5 mm; the drives report whole micrometres.
@@ -45,6 +45,8 @@ ACCELERATION_SLACK = 3.0
 MOTION_TIMEOUT = 30.0
 #: [s] longest wait for the fake drives to stand still after a goal ended (they lag).
 SETTLE_TIMEOUT = 5.0
+#: Longest wait for a message published after the call [s] (CI once saw none in 10 s).
+FRESH_TIMEOUT = 30.0
 #: [s] longest wait for rest after a fault: the quick stop acts at once.
 FAULT_STOP_TIMEOUT = 2.0
 
@@ -78,12 +80,17 @@ def ik(geometry, name: str):
     return list(kinematics.solve_inverse(geometry, geometry.named_poses[name]).as_array())
 
 
-def fresh(recorder, timeout: float = 10.0):
+def fresh(recorder, timeout: float = FRESH_TIMEOUT):
     """Return a message received after this call, stamped (if it has a header) after it too."""
     since = now()
     recorder.clear()
     message = recorder.wait_for(lambda m: stamped_after(m, since), timeout)
-    assert message is not None, 'no message within the timeout'
+    if message is None:
+        received = list(recorder.messages)
+        newest = (f'newest stamped {since - stamp_of(received[-1]):.3f} s before the call'
+                  if received else 'none')
+        raise AssertionError(f'no message stamped after the call within {timeout} s: '
+                             f'{len(received)} received ({newest})')
     return message
 
 

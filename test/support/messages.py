@@ -9,10 +9,14 @@ def stamped_after(message, since: float) -> bool:
     A loaded test process may take in a backlog of messages published long before; their
     stamps tell them apart (the driver stamps with the system clock, as this process reads it).
     """
+    stamp = stamp_of(message)
+    return stamp is None or stamp >= since
+
+
+def stamp_of(message):
+    """Return ``message``'s header stamp [s] (None without a header)."""
     header = getattr(message, 'header', None)
-    if header is None:
-        return True
-    return header.stamp.sec + header.stamp.nanosec * 1e-9 >= since
+    return None if header is None else header.stamp.sec + header.stamp.nanosec * 1e-9
 
 
 def now() -> float:
