@@ -6,10 +6,11 @@ test process talks to them through real DDS with one rclpy context and ONE persi
 spinning in a background thread (building an executor per call costs ~20 ms here).
 """
 
+import contextlib
 import threading
 import time
 import uuid
-from typing import Any, Callable, Dict, List
+from typing import Any, Callable, Dict, Iterator, List
 
 import pytest
 import rclpy
@@ -29,21 +30,32 @@ DISCOVERY_SETTLE = 1.0
 
 
 class Recorder:
-    """Keeps the messages received on one topic (thread-safe)."""
+    """Keeps the latest messages received on one topic (thread-safe, at most 2 x KEPT).
+
+    A module-long recording must not grow without bound: every message kept is live for the
+    garbage collector, and a test process that slows down takes in DDS backlogs.
+    """
+
+    KEPT = 3000
 
     def __init__(self) -> None:
         self.messages: List[Any] = []
+        self._dropped = 0            # messages forgotten before messages[0]
         self._condition = threading.Condition()
 
     def __call__(self, message: Any) -> None:
         """Keep ``message`` (the subscription callback)."""
         with self._condition:
             self.messages.append(message)
+            if len(self.messages) > 2 * self.KEPT:
+                del self.messages[:self.KEPT]
+                self._dropped += self.KEPT
             self._condition.notify_all()
 
     def clear(self) -> None:
         """Forget what was received."""
         with self._condition:
+            self._dropped += len(self.messages)
             self.messages.clear()
 
     def latest(self) -> Any:
@@ -54,13 +66,13 @@ class Recorder:
     def wait_for(self, predicate: Callable[[Any], bool], timeout: float) -> Any:
         """Return the first message (old or new) satisfying ``predicate``; None on timeout."""
         deadline = time.monotonic() + timeout
-        checked = 0
         with self._condition:
+            checked = self._dropped      # messages looked at, counted from the first ever
             while True:
-                for message in self.messages[checked:]:
+                for message in self.messages[max(0, checked - self._dropped):]:
                     if predicate(message):
                         return message
-                checked = len(self.messages)
+                checked = self._dropped + len(self.messages)
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     return None
@@ -140,6 +152,17 @@ class Supervisor:
         qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.node.create_subscription(message_type, topic, recorder, qos)
         return recorder
+
+    @contextlib.contextmanager
+    def recording(self, message_type, topic: str, depth: int = 100) -> Iterator[Recorder]:
+        """Record ``topic`` for a ``with`` block only (topics few tests look at)."""
+        recorder = Recorder()
+        qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+        subscription = self.node.create_subscription(message_type, topic, recorder, qos)
+        try:
+            yield recorder
+        finally:
+            self.node.destroy_subscription(subscription)
 
     def close(self) -> None:
         """Remove the node from the executor and destroy it."""

@@ -7,6 +7,7 @@ each starts from where the previous one left the platform; the fault test comes 
 """
 
 import math
+import re
 import time
 from types import SimpleNamespace
 
@@ -43,10 +44,15 @@ MAX_ACCELERATION = 4.5
 #: ... and the slack allowed for sampling over DDS when checking continuity.
 ACCELERATION_SLACK = 3.0
 MOTION_TIMEOUT = 30.0
-#: [s] longest wait for the fake drives to stand still after a goal ended (they lag).
-SETTLE_TIMEOUT = 5.0
+#: [s] longest wait for the fake drives to stand still after a goal ended (they lag; CI once
+#: took over 5 s after a stop).
+SETTLE_TIMEOUT = 15.0
+#: [s] positions stamped this long before a delayed start must still be the start.
+DELAYED_START_MARGIN = 0.1
 #: Longest wait for a message published after the call [s] (CI once saw none in 10 s).
 FRESH_TIMEOUT = 30.0
+#: How the driver logs the end of a joint_trajectory goal.
+TOPIC_GOAL_END = re.compile(r'joint_trajectory goal \d+ (done|ended: [a-z_]+)')
 #: [s] longest wait for rest after a fault: the quick stop acts at once.
 FAULT_STOP_TIMEOUT = 2.0
 
@@ -68,10 +74,6 @@ def cell(start_bringup, make_supervisor):
         move_to=supervisor.action(MoveTo, 'move_to'),
         joint_states=supervisor.record(JointState, 'joint_states', depth=500),
         sim_positions=supervisor.record(JointState, 'sim/drive_positions', depth=500),
-        platform_state=supervisor.record(PlatformState, 'platform_state'),
-        platform_pose=supervisor.record(PoseStamped, 'platform_pose'),
-        markers=supervisor.record(MarkerArray, 'markers'),
-        diagnostics=supervisor.record(DiagnosticArray, '/diagnostics'),
         trajectory=supervisor.node.create_publisher(JointTrajectory, 'joint_trajectory', 10))
 
 
@@ -92,6 +94,28 @@ def fresh(recorder, timeout: float = FRESH_TIMEOUT):
         raise AssertionError(f'no message stamped after the call within {timeout} s: '
                              f'{len(received)} received ({newest})')
     return message
+
+
+def topic_goal_outcomes(process) -> list:
+    """Return how the joint_trajectory goals ended so far ('done', 'ended: <reason>')."""
+    return TOPIC_GOAL_END.findall(process.log())
+
+
+def next_topic_goal_outcome(process, seen: int, timeout: float = MOTION_TIMEOUT) -> str:
+    """Return the outcome of the first joint_trajectory goal ending after ``seen`` had."""
+    deadline = time.monotonic() + timeout
+    while True:
+        outcomes = topic_goal_outcomes(process)
+        if len(outcomes) > seen:
+            return outcomes[seen]
+        assert time.monotonic() < deadline, 'no joint_trajectory goal ended'
+        time.sleep(0.1)
+
+
+def platform_state(cell) -> PlatformState:
+    """Return a platform_state published after this call."""
+    with cell.supervisor.recording(PlatformState, 'platform_state') as recorder:
+        return fresh(recorder)
 
 
 def wait_until_at(recorder, joints, timeout: float = MOTION_TIMEOUT):
@@ -187,20 +211,23 @@ def test_state_topics_show_the_start_pose(cell, geometry):
     assert list(joints.name) == ['slider_1', 'slider_2', 'slider_3']
     assert list(joints.position) == pytest.approx(home, abs=POSITION_TOLERANCE)
     pose = geometry.named_poses['home']
-    message = fresh(cell.platform_pose)
+    with cell.supervisor.recording(PoseStamped, 'platform_pose') as platform_pose:
+        message = fresh(platform_pose)
     assert (message.pose.position.y, message.pose.position.z) == pytest.approx(
         (pose.y, pose.z), abs=POSITION_TOLERANCE)
     assert message.pose.orientation.y == pytest.approx(math.sin(pose.beta / 2), abs=1e-3)
-    state = fresh(cell.platform_state)
+    state = platform_state(cell)
     assert (state.working_mode.u, state.working_mode.w, state.working_mode.v) == (
         geometry.working_mode.u, geometry.working_mode.w, geometry.working_mode.v)
     assert state.margins.level in ('ok', 'warn') and state.margins.stroke > 0.0
     assert [d.state for d in state.drives] == ['OPERATION ENABLED'] * 3
-    markers = fresh(cell.markers)
-    assert {m.ns for m in markers.markers} == {'rails', 'links', 'joints'}
-    assert all(m.points for m in markers.markers)
-    diagnostics = cell.diagnostics.wait_for(
-        lambda m: any(s.name.startswith(NAMESPACE) for s in m.status), 10.0)
+    with cell.supervisor.recording(MarkerArray, 'markers') as markers:
+        message = fresh(markers)
+    assert {m.ns for m in message.markers} == {'rails', 'links', 'joints'}
+    assert all(m.points for m in message.markers)
+    with cell.supervisor.recording(DiagnosticArray, '/diagnostics') as recorder:
+        diagnostics = recorder.wait_for(
+            lambda m: any(s.name.startswith(NAMESPACE) for s in m.status), 10.0)
     assert diagnostics is not None
     assert all(drive_status(diagnostics, axis).level == DiagnosticStatus.OK
                for axis in ('y1', 'y2', 'y3'))
@@ -247,7 +274,7 @@ def test_second_goal_preempts_the_first_smoothly(cell, geometry):
     assert status == GoalStatus.STATUS_SUCCEEDED, result.error_string
     target = ik(geometry, 'home')
     assert wait_until_at(cell.sim_positions, target) is not None
-    assert not fresh(cell.platform_state).drives[0].fault
+    assert not platform_state(cell).drives[0].fault
     assert continuity_violations(list(cell.joint_states.messages)) == []
 
 
@@ -315,7 +342,7 @@ def test_cancel_mid_motion_stops_jerk_limited(cell, geometry):
     low, high = sorted((start[moving], target[moving]))
     assert low + POSITION_TOLERANCE < stopped[moving] < high - POSITION_TOLERANCE
     assert continuity_violations(list(cell.joint_states.messages)) == []
-    state = fresh(cell.platform_state)
+    state = platform_state(cell)
     assert [d.state for d in state.drives] == ['OPERATION ENABLED'] * 3
 
 
@@ -328,9 +355,11 @@ def test_joint_trajectory_topic_moves_through_its_points(cell, geometry):
                              time_from_start=Duration(sec=1)),
         JointTrajectoryPoint(positions=[ik(geometry, 'home')[i] for i in order],
                              time_from_start=Duration(sec=3))]
+    seen = len(topic_goal_outcomes(cell.process))
     cell.trajectory.publish(message)
     assert wait_until_at(cell.sim_positions, ik(geometry, 'pick')) is not None
     assert wait_until_at(cell.sim_positions, ik(geometry, 'home')) is not None
+    assert next_topic_goal_outcome(cell.process, seen) == 'done'
 
 
 @pytest.mark.parametrize('names, times, reason', [
@@ -378,11 +407,22 @@ def test_joint_trajectory_stamped_in_the_future_starts_then(cell, geometry):
                             + RclpyDuration(seconds=2.0)).to_msg()
     message.points = [JointTrajectoryPoint(positions=ik(geometry, 'home'),
                                            time_from_start=Duration(sec=2))]
-    sent = time.monotonic()
+    starts_at = stamp_of(message)
+    seen = len(topic_goal_outcomes(cell.process))
+    sent, published = time.monotonic(), now()
+    cell.sim_positions.clear()
     cell.trajectory.publish(message)
-    time.sleep(1.5)
-    assert list(fresh(cell.sim_positions).position) == pytest.approx(list(start), abs=1e-5)
+    # The drives' own stamps tell what happened before the start (this process may read late).
+    waited = cell.sim_positions.wait_for(
+        lambda m: stamp_of(m) >= starts_at - DELAYED_START_MARGIN, MOTION_TIMEOUT)
+    assert waited is not None, 'no position stamped near the start time'
+    before_start = [m for m in list(cell.sim_positions.messages)
+                    if published <= stamp_of(m) < starts_at - DELAYED_START_MARGIN]
+    assert before_start and stamp_of(before_start[-1]) - published > 1.0
+    for early in before_start:
+        assert list(early.position) == pytest.approx(list(start), abs=1e-5)
     assert wait_until_at(cell.sim_positions, ik(geometry, 'home')) is not None
+    assert next_topic_goal_outcome(cell.process, seen) == 'done'
     assert time.monotonic() - sent > 3.0
 
 
@@ -419,9 +459,10 @@ def test_fault_mid_motion_aborts_stops_and_blocks_enable_until_reset(cell, geome
     target = ik(geometry, 'chute_right')
     assert max(abs(a - b) for a, b in zip(stopped, target)) > POSITION_TOLERANCE, \
         'the sliders reached the target: the fault did not stop them'
-    diagnostics = cell.diagnostics.wait_for(
-        lambda m: any(s.name.startswith(NAMESPACE) and s.name.endswith('drive y2')
-                      and s.level == DiagnosticStatus.ERROR for s in m.status), 10.0)
+    with cell.supervisor.recording(DiagnosticArray, '/diagnostics') as recorder:
+        diagnostics = recorder.wait_for(
+            lambda m: any(s.name.startswith(NAMESPACE) and s.name.endswith('drive y2')
+                          and s.level == DiagnosticStatus.ERROR for s in m.status), 10.0)
     assert diagnostics is not None, 'no ERROR for drive y2 on /diagnostics'
     assert drive_status(diagnostics, 'y1').level != DiagnosticStatus.ERROR
     refused = trigger(cell, 'enable')
