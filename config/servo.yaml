@@ -15,7 +15,7 @@ pdo_timeout: 0.1            # s without a TPDO while SYNC runs => fault (0 = off
 velocity_pdo: true          # TPDO2 with velocity actual value (adds 3 frames per cycle)
 homing_required: true       # enable() refuses axes that are not homed
 cycle_thread_priority: 0    # 1..99: SCHED_FIFO for the SYNC thread (needs CAP_SYS_NICE)
-python_switch_interval: 0.0005  # s, sys.setswitchinterval of the process (0: Python's 5 ms)
+python_switch_interval: 0.0005  # s, sys.setswitchinterval that ppm-servo applies (0: Python's 5 ms)
 eds: ppm_fake_drive.eds     # object dictionary with the standard CiA 402 objects used
 latched_emcy_codes: []      # EMCY codes that stop the cell even while the drive stays operational
 timeouts:                   # s

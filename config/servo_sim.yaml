@@ -15,7 +15,7 @@ pdo_timeout: 0.5
 velocity_pdo: true
 homing_required: false     # the fake drives start at known positions
 cycle_thread_priority: 0
-python_switch_interval: 0.0005  # s, sys.setswitchinterval of the process (0: Python's 5 ms)
+python_switch_interval: 0.0005  # s, sys.setswitchinterval that ppm-servo applies (0: Python's 5 ms)
 eds: ppm_fake_drive.eds
 latched_emcy_codes: []      # EMCY codes that stop the cell even while the drive stays operational
 timeouts:

@@ -44,9 +44,6 @@ DEFAULT_NAMESPACE = 'ppm'
 SERVO_THREADS = 5
 STREAMER_THREADS = 6
 OTHER_THREADS = 3
-#: Python's thread switch interval in bringup [s] (default 5 ms): the SYNC, CAN and streaming
-#: threads must not wait several milliseconds for the interpreter lock.
-SWITCH_INTERVAL = 0.0005
 #: Default speed scaling with --sim: the fake drives share this process's interpreter with the
 #: CAN traffic of three CiA 402 drives at the SYNC rate; on a loaded machine they fall behind
 #: full-speed setpoints (following error); at a quarter of the cell's 2 m/s they keep up.
@@ -239,7 +236,7 @@ def main(args: Optional[List[str]] = None) -> int:
             return 1
         ros_args += ['--ros-args', '--params-file', str(params_file), '--']
     ros_args += argv[1:]
-    sys.setswitchinterval(SWITCH_INTERVAL)
+    sys.setswitchinterval(servo_interface_node.SWITCH_INTERVAL)
     return run_nodes(lambda: build_launch(options), ros_args)
 
 

@@ -29,6 +29,7 @@ in-process instead.
 """
 
 import dataclasses
+import sys
 import threading
 from typing import Callable, List, Optional
 
@@ -50,6 +51,10 @@ from ppm_driver.nodes._sim import SIM_PARAMETERS, SimulatedDrives, simulation_co
 from ppm_driver.nodes.errors import ParameterError
 
 NODE_NAME = 'servo_interface'
+#: Python's thread switch interval [s] of a process that runs the servo layer (bringup,
+#: servo_interface; Python's default is 5 ms): the SYNC, CAN and streaming threads must not
+#: wait milliseconds for the interpreter lock. Process-wide, so the mains set it.
+SWITCH_INTERVAL = 0.0005
 
 PARAMETERS = (
     ParamSpec('servo_config', '',
@@ -392,6 +397,8 @@ def _only_not_booted(system: 'servo.DriveSystem') -> bool:
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run servo_interface on its own (topic interface for the other nodes)."""
+    sys.setswitchinterval(SWITCH_INTERVAL)
+
     def build() -> Launch:
         node = checked(ServoInterfaceNode(), lambda node: check_overrides(
             [node], known_parameter_names(), ('named_poses.',)))

@@ -109,7 +109,7 @@ class ServoConfig:
     velocity_pdo: bool = True                         # TPDO2 with velocity actual value
     homing_required: bool = False                     # enable() refuses unhomed axes
     cycle_thread_priority: int = 0                    # >0: SCHED_FIFO priority of the cycle
-    python_switch_interval: float = 0.0               # >0: sys.setswitchinterval [s]
+    python_switch_interval: float = 0.0               # >0: ppm-servo's switch interval [s]
     latched_emcy_codes: Tuple[int, ...] = ()          # EMCY codes that latch a fault anyway
     timeouts: ServoTimeouts = ServoTimeouts()
     eds: str = DEFAULT_EDS                            # object dictionary of the drives

@@ -22,7 +22,6 @@ actual positions.
 """
 
 import queue
-import sys
 import threading
 import time
 from typing import Iterable, List, Optional, Sequence, Tuple
@@ -64,6 +63,9 @@ class DriveSystem:
     :param bus: an open python-can bus to use (tests: ``virtual``); the system then does not
         shut it down (nor reopen it when lost).  None: :meth:`open` opens
         ``config.interface`` / ``config.channel``.
+
+    Nothing here changes process-wide settings: ``config.python_switch_interval`` is for the
+    entry points to apply (``ppm-servo``, the ROS nodes' main()).
     """
 
     def __init__(self, config: ServoConfig, bus: Optional[can.BusABC] = None) -> None:
@@ -90,10 +92,6 @@ class DriveSystem:
         if core.network is not None:
             return
         eds = str(self.config.eds_path())
-        if self.config.python_switch_interval > 0:
-            # Process-wide: how long a thread may hold the GIL while another (the SYNC
-            # thread) waits for it; Python's 5 ms default shows up as SYNC jitter.
-            sys.setswitchinterval(self.config.python_switch_interval)
         bus = self._given_bus or open_bus(self.config.interface, self.config.channel,
                                           self.config.bitrate)
         network = canopen.Network(bus)

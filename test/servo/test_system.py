@@ -36,11 +36,25 @@ def test_scenario_on_virtual_bus(name: str) -> None:
     assert scenario['ok'] and result['ok'], (failed, scenario['details'])
 
 
+def test_open_leaves_the_process_switch_interval_alone(config: ServoConfig,
+                                                       fakes: FakeDriveSet) -> None:
+    """python_switch_interval is the entry points' to apply, not the library's (issue 12)."""
+    before = sys.getswitchinterval()
+    sys.setswitchinterval(0.0123)
+    drive_system = DriveSystem(dataclasses.replace(config, python_switch_interval=0.0005))
+    try:
+        drive_system.open()
+        drive_system.configure()
+        assert sys.getswitchinterval() == pytest.approx(0.0123)
+    finally:
+        drive_system.close()
+        sys.setswitchinterval(before)
+
+
 def test_configure_enable_disable(system: DriveSystem, config: ServoConfig) -> None:
     """Configure ends in SWITCHED ON; enable -> OPERATION ENABLED; disable -> SWITCHED ON."""
     assert states(system) == [State.SWITCHED_ON.value] * 3
     assert all(axis.nmt_state == 'OPERATIONAL' for axis in system.status().axes)
-    assert sys.getswitchinterval() == pytest.approx(config.python_switch_interval)
     system.enable()
     assert states(system) == [State.OPERATION_ENABLED.value] * 3
     system.disable()
