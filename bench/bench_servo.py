@@ -95,7 +95,7 @@ def sim_config(cycle_time: float, priority: int, velocity_pdo: bool = True,
                switch_interval: float = CONFIGURED_SWITCH_INTERVAL_S) -> ServoConfig:
     """Return servo_sim on a fresh virtual channel with the given cycle settings."""
     channel = f'ppm-bench-{os.getpid()}-{next(_CHANNEL_COUNTER)}'
-    sys.setswitchinterval(switch_interval)     # DriveSystem.open sets it again if configured
+    sys.setswitchinterval(switch_interval)     # as ppm-servo does (the library does not)
     return dataclasses.replace(load_servo_config('servo_sim').with_bus('virtual', channel),
                                cycle_time=cycle_time, cycle_thread_priority=priority,
                                velocity_pdo=velocity_pdo, python_switch_interval=switch_interval)
