@@ -29,7 +29,7 @@ from visualization_msgs.msg import MarkerArray
 from rclpy.duration import Duration as RclpyDuration
 
 from ppm_driver import kinematics
-from support.messages import now, stamp_of, stamped_after
+from support.messages import fresh as fresh_message, now, stamp_of
 
 NAMESPACE = '/sim_cell'
 #: Goal tolerance of the motion config is 0.5 mm; the drives report whole micrometres.
@@ -83,17 +83,8 @@ def ik(geometry, name: str):
 
 
 def fresh(recorder, timeout: float = FRESH_TIMEOUT):
-    """Return a message received after this call, stamped (if it has a header) after it too."""
-    since = now()
-    recorder.clear()
-    message = recorder.wait_for(lambda m: stamped_after(m, since), timeout)
-    if message is None:
-        received = list(recorder.messages)
-        newest = (f'newest stamped {since - stamp_of(received[-1]):.3f} s before the call'
-                  if received else 'none')
-        raise AssertionError(f'no message stamped after the call within {timeout} s: '
-                             f'{len(received)} received ({newest})')
-    return message
+    """Return a message received and stamped after this call (support.messages.fresh)."""
+    return fresh_message(recorder, timeout)
 
 
 def topic_goal_outcomes(process) -> list:

@@ -14,7 +14,7 @@ from ppm_interfaces.srv import SolveIK
 from sensor_msgs.msg import JointState
 
 from ppm_driver import kinematics
-from support.messages import now, stamped_after
+from support.messages import fresh, now, stamped_after
 
 TOLERANCE = 1e-3
 
@@ -34,11 +34,7 @@ def cells(start_node_process, start_bringup, make_supervisor):
 
 def latest_positions(recorder, timeout: float = 10.0):
     """Return the positions of a message received and stamped after this call."""
-    since = now()
-    recorder.clear()
-    message = recorder.wait_for(lambda m: stamped_after(m, since), timeout)
-    assert message is not None
-    return list(message.position)
+    return list(fresh(recorder, timeout).position)
 
 
 def test_goal_for_one_cell_moves_only_that_cell(cells):

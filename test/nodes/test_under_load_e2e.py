@@ -16,6 +16,7 @@ from ppm_interfaces.action import MoveTo
 from ppm_interfaces.srv import SolveIK
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
+from support.messages import stamp_of
 
 #: Goals of the flood.
 GOALS = 9
@@ -86,7 +87,7 @@ def test_stop_is_answered_while_a_flood_of_goals_and_requests_is_served(loaded):
         time.sleep(0.05)
     codes = [result.result().result.error_code for result in results]
     assert MoveTo.Result.SUCCESSFUL not in codes
-    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in states.messages]
+    stamps = [stamp_of(m) for m in states.messages]
     assert len(stamps) > 10
     assert max(b - a for a, b in zip(stamps, stamps[1:])) < LONGEST_GAP
     assert loaded.call(Trigger, 'enable', timeout=30.0).success
