@@ -6,10 +6,11 @@ traceback, no leaked native objects), and no node was left serving.
 """
 
 import pathlib
+import signal
 import subprocess
 
 import pytest
-from support.processes import node_command, require_local_ros_environment
+from support.processes import node_command, NodeProcess, require_local_ros_environment
 
 #: Longest a failing start may take [s] (imports, DDS start, the duplicate-name check).
 START_TIMEOUT = 60.0
@@ -81,19 +82,13 @@ def test_a_parameter_file_setting_only_one_value_starts(tmp_path):
     path.write_text('/**:\n  ros__parameters:\n    frame_id: cell_base\n')
     command = node_command('bringup', '--sim', '--no-demo-cycle', '--namespace', 'frame_only',
                            '--params-file', str(path))
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                               text=True, env=require_local_ros_environment())
+    # Output to files, not a pipe: a pipe nobody reads any more blocks the driver once full.
+    process = NodeProcess(command, tmp_path / 'frame_only.log')
     try:
-        lines = []
-        for line in process.stderr:
-            lines.append(line)
-            if 'bringup ready' in line or line.startswith('error'):
-                break
-        assert any('bringup ready' in line for line in lines), ''.join(lines)
+        assert process.wait_for_log('bringup ready', START_TIMEOUT), process.log()[-3000:]
     finally:
-        process.terminate()
-        process.wait(30)
-    assert process.returncode == 0
+        code = process.stop(signal.SIGTERM)
+    assert code == 0, process.stderr()[-3000:]
 
 
 @pytest.mark.parametrize('module', ['kinematics_node', 'state_publisher_node',
