@@ -37,5 +37,10 @@ setup(
             'servo_interface = ppm_driver.nodes.servo_interface_node:main',
             'bringup = ppm_driver.nodes.bringup:main',
         ],
+        # python-can interfaces: can.Bus(interface='ppm_ipc', channel=NAME) joins the
+        # processes of this machine on one bus (simulation, benchmarks; see servo/ipc_bus.py).
+        'can.interface': [
+            'ppm_ipc=ppm_driver.servo.ipc_bus:IpcBus',
+        ],
     },
 )

@@ -5,6 +5,7 @@ Kept apart from the production servo layer (as ros2_canopen keeps ``canopen_fake
 CiA 402 definitions (:mod:`ppm_driver.servo.cia402`).
 
 * :class:`FakeDriveSet`: several drives on one bus (in-process, or ``ppm-fake-drive``);
+* :class:`FakeDriveProcess`: ``ppm-fake-drive`` as a child process of a simulation or test;
 * :class:`FakeDrive`: one drive, :class:`FaultKind` the faults it can be told to have;
 * :data:`PROFILES` / :class:`DriveProfile`: how strictly the drives behave, each modelled on
   documented behaviour of real drives (:mod:`ppm_driver.fake_drives.profiles`); the default
@@ -14,10 +15,11 @@ CiA 402 definitions (:mod:`ppm_driver.servo.cia402`).
 from ppm_driver.fake_drives.drive_set import FakeDriveSet
 from ppm_driver.fake_drives.errors import FakeBusError, FakeDriveConfigError, FakeDriveError
 from ppm_driver.fake_drives.node import FakeDrive, FaultKind
+from ppm_driver.fake_drives.process import FakeDriveProcess
 from ppm_driver.fake_drives.profiles import (DEFAULT_PROFILE, PROFILES, DriveProfile,
                                              get_profile)
 
 __all__ = [
     'DEFAULT_PROFILE', 'DriveProfile', 'FakeBusError', 'FakeDrive', 'FakeDriveConfigError',
-    'FakeDriveError', 'FakeDriveSet', 'FaultKind', 'PROFILES', 'get_profile',
+    'FakeDriveError', 'FakeDriveProcess', 'FakeDriveSet', 'FaultKind', 'PROFILES', 'get_profile',
 ]

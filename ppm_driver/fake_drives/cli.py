@@ -19,7 +19,12 @@ Fault injection into the running process:
   ``code`` (EMCY code, e.g. ``0x2310``), ``amount`` (counts), ``delay`` / ``duration``
   (seconds).
 * ``--stdin-control``: read commands from stdin, one per line, answered with one JSON line:
-  ``fault KIND NODE [KEY=VALUE ...]``, ``clear KIND NODE``, ``status``, ``quit``.
+  ``fault KIND NODE [KEY=VALUE ...]``, ``clear KIND NODE``, ``status``, ``positions``,
+  ``quit``; a command may start with ``#N`` (a number the reply carries as ``"id"``).  The
+  process ends when its stdin closes (``quit``, or the parent gone, even killed):
+  :class:`~ppm_driver.fake_drives.process.FakeDriveProcess` runs it that way.
+
+``--stroke LOW:HIGH`` sets the mechanical end stops [counts] of every slider.
 """
 
 import argparse
@@ -31,6 +36,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 from ppm_driver.fake_drives.drive_set import FakeDriveSet
 from ppm_driver.fake_drives.errors import FakeDriveError
+from ppm_driver.fake_drives.model import DEFAULT_STROKE_COUNTS
 from ppm_driver.fake_drives.node import FaultKind
 from ppm_driver.fake_drives.profiles import DEFAULT_PROFILE, PROFILES
 
@@ -79,6 +85,20 @@ def parse_node_value(text: str) -> Tuple[int, float]:
         raise argparse.ArgumentTypeError(f'{text!r}: expected NODE:VALUE ({exc})') from exc
 
 
+def parse_stroke(text: str) -> Tuple[int, int]:
+    """Parse ``LOW:HIGH`` [counts] of ``--stroke``."""
+    low, sep, high = text.partition(':')
+    try:
+        if not sep:
+            raise ValueError('missing ":"')
+        stroke = int(low), int(high)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f'{text!r}: expected LOW:HIGH counts ({exc})') from exc
+    if stroke[0] >= stroke[1]:
+        raise argparse.ArgumentTypeError(f'{text!r}: LOW must be below HIGH')
+    return stroke
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``ppm-fake-drive``."""
     parser = argparse.ArgumentParser(prog='ppm-fake-drive', description='Fake CiA 402 slider '
@@ -95,6 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
                         metavar='NODE:SECONDS', help='boot-up message this late')
     parser.add_argument('--initial-position', type=parse_node_value, action='append',
                         default=[], metavar='NODE:COUNTS', help='physical start position')
+    parser.add_argument('--stroke', type=parse_stroke, default=DEFAULT_STROKE_COUNTS,
+                        metavar='LOW:HIGH', help='mechanical end stops [counts] (default '
+                        f'{DEFAULT_STROKE_COUNTS[0]}:{DEFAULT_STROKE_COUNTS[1]})')
     parser.add_argument('--fault-at', type=parse_fault_at, action='append', default=[],
                         metavar='SECONDS:KIND:NODE[:KEY=VALUE,...]', help='inject a fault')
     parser.add_argument('--stdin-control', action='store_true',
@@ -127,7 +150,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             args.channel, args.node_id, interface=args.interface,
             boot_delays={node: value for node, value in args.boot_delay},
             initial_positions={node: round(value) for node, value in args.initial_position},
-            profile=args.profile)
+            stroke=args.stroke, profile=args.profile)
     except FakeDriveError as exc:
         print(f'ppm-fake-drive: {type(exc).__name__}: {exc}', file=sys.stderr)
         return 1
@@ -151,13 +174,18 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 def _control_loop(fakes: FakeDriveSet, stop: threading.Event) -> None:
     for line in sys.stdin:
         words = line.split()
+        number = None
+        if words and words[0].startswith('#') and words[0][1:].isdigit():
+            number, words = int(words[0][1:]), words[1:]
         if not words:
             continue
         reply = handle_command(fakes, words)
+        if number is not None:
+            reply['id'] = number
         print(json.dumps(reply), flush=True)
         if words[0] == 'quit':
             break
-    stop.set()
+    stop.set()                         # quit, or stdin closed: the parent is gone
 
 
 def handle_command(fakes: FakeDriveSet, words: List[str]) -> Dict[str, object]:
@@ -182,10 +210,13 @@ def handle_command(fakes: FakeDriveSet, words: List[str]) -> Dict[str, object]:
                                      'mode': drive.mode_display,
                                      'controlword': drive.controlword}
                 for drive in fakes}}
+        if command == 'positions':
+            return {'ok': True, 'command': 'positions',
+                    'positions': {str(drive.node_id): drive.position for drive in fakes}}
         if command == 'quit':
             return {'ok': True, 'command': 'quit'}
         raise ValueError('expected: fault KIND NODE [KEY=VALUE ...] | clear KIND NODE | '
-                         'status | quit')
+                         'status | positions | quit')
     except (ValueError, KeyError) as exc:
         return {'ok': False, 'command': command, 'error': str(exc)}
 

@@ -78,6 +78,22 @@ class FakeNetwork(canopen.Network):
         except can.CanError as exc:
             LOGGER.debug('fake drive send 0x%03X failed: %s', can_id, exc)
 
+    def send_stamped(self, can_id: int, data: bytes, timestamp: float) -> None:
+        """Send like :meth:`send_message`, the frame carrying ``timestamp`` (0: none)."""
+        if not timestamp:
+            self.send_message(can_id, data)
+            return
+        drive = self._gates.get(can_id & 0x7F)
+        if drive is not None and not drive.may_send(can_id):
+            return
+        msg = can.Message(arbitration_id=can_id, data=data, is_extended_id=False,
+                          timestamp=timestamp)
+        try:
+            with self.send_lock:
+                self.bus.send(msg)
+        except can.CanError as exc:
+            LOGGER.debug('fake drive send 0x%03X failed: %s', can_id, exc)
+
     def send_error_frame(self, error_class: int) -> None:
         """Send a SocketCAN-style error frame of the given class (e.g. bus-off)."""
         msg = can.Message(arbitration_id=error_class, is_error_frame=True,
@@ -234,7 +250,7 @@ class FakeDriveSet:
 
     def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
         for drive in self.drives.values():
-            drive.on_sync()
+            drive.on_sync(timestamp)
 
     def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         for drive in self.drives.values():

@@ -480,11 +480,14 @@ class FakeDrive:
         if cia402.OD_CONTROLWORD in values:
             model.apply_controlword(values[cia402.OD_CONTROLWORD], now)
 
-    def on_sync(self) -> None:
+    def on_sync(self, sync_time: float = 0.0) -> None:
         """SYNC: apply the RPDOs, step the model one period, send the TPDOs.
 
         With the profile's transport lag the TPDOs carry the values sampled at the SYNC,
-        before the latest RPDO takes effect; otherwise those after this cycle's step.
+        before the latest RPDO takes effect; otherwise those after this cycle's step.  They
+        carry ``sync_time`` (the SYNC's own timestamp; 0: the time they are sent) where the
+        bus keeps a sender's timestamp (``ppm_ipc``): a drive answers within its synchronous
+        window, however late this process got to run.
         """
         model = self.model
         with self.lock:
@@ -503,7 +506,7 @@ class FakeDrive:
                 frames = self._sample_tpdos()
         network = self._network
         for cob_id, data in frames:
-            network.send_message(cob_id, data)
+            network.send_stamped(cob_id, data, sync_time)
         self._send_emcys()
 
     def _sample_tpdos(self) -> List[Tuple[int, bytes]]:

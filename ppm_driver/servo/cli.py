@@ -108,6 +108,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         logging.getLogger('canopen').setLevel(logging.CRITICAL)   # our errors say it better
     try:
         config = load_servo_config(args.config).with_bus(args.interface, args.channel)
+        if config.python_switch_interval > 0:
+            # Process-wide, so the entry point's business: how long a thread may hold the
+            # GIL while another waits (Python's 5 ms default delays the receive thread).
+            sys.setswitchinterval(config.python_switch_interval)
         if args.command == 'move':
             _check_move(config, args, unit)
         with DriveSystem(config) as system:

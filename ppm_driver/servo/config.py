@@ -109,7 +109,9 @@ class ServoConfig:
     velocity_pdo: bool = True                         # TPDO2 with velocity actual value
     homing_required: bool = False                     # enable() refuses unhomed axes
     cycle_thread_priority: int = 0                    # >0: SCHED_FIFO priority of the cycle
-    python_switch_interval: float = 0.0               # >0: sys.setswitchinterval [s]
+    cycle_process: bool = True                        # SYNC cycle in a process of its own
+    python_switch_interval: float = 0.0               # >0: sys.setswitchinterval [s] that
+    #                                                   the entry points set (not the library)
     latched_emcy_codes: Tuple[int, ...] = ()          # EMCY codes that latch a fault anyway
     timeouts: ServoTimeouts = ServoTimeouts()
     eds: str = DEFAULT_EDS                            # object dictionary of the drives
@@ -225,7 +227,7 @@ def _parse_servo(data: Any, source: str) -> ServoConfig:
                            ('cycle_thread_priority', 0, 99)):
         if key in data:
             kwargs[key] = _integer(data, key, source, low, high)
-    for key in ('velocity_pdo', 'homing_required'):
+    for key in ('velocity_pdo', 'homing_required', 'cycle_process'):
         if key in data:
             if not isinstance(data[key], bool):
                 raise ServoConfigError(f'{source}: {key} must be true or false')

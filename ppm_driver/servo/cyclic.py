@@ -3,50 +3,74 @@
 The drives answer the SYNC with their TPDOs and apply the RPDO at the next SYNC (CiA 402
 cyclic synchronous position).  A late cycle never sends two SYNCs closer than half a period
 (drives locked to SYNC report a lost synchronisation): the cycle is skipped and counted.
-No lock on this path (it would wait for the receive thread): single attribute reads and
-rebinding are atomic in CPython, and a controlword/target pair from two neighbouring updates
-is harmless.
+
+The cycle reads the frames from a :class:`~ppm_driver.servo.cycle_table.CycleTable` that the
+master writes (:class:`~ppm_driver.servo.drive.AxisDrive` on every change) and records there
+the targets each SYNC applies; nothing on its path takes a lock of the master.  It runs
+
+* in a process of its own (:class:`~ppm_driver.servo.cycle_process.CycleProcess`, the
+  default where the bus can be opened by two processes: ``socketcan``, ``ppm_ipc``): no
+  thread of the master's interpreter (ROS executors, planner, logging) can delay it; or
+* as a thread of the master (:class:`CycleThread`): for a bus object given to the
+  DriveSystem, python-can's in-process ``virtual`` bus, interfaces one process holds
+  exclusively, or ``cycle_process: false``.
 """
 
 import logging
-import time
-from typing import List, Optional, Tuple
+from typing import Optional
 
 import can
 
-from ppm_driver.servo import cia402
 from ppm_driver.servo.core import SystemCore
 from ppm_driver.servo.cycle import PeriodicThread
-from ppm_driver.servo.drive import EXCHANGING, AxisDrive
+from ppm_driver.servo.cycle_table import CycleTable, SyncCycle, table_size
 from ppm_driver.servo.errors import BusError
 from ppm_driver.servo.status import FaultCause
 
-#: Shortest interval between two SYNCs, in periods.
-MIN_SYNC_SPACING_PERIODS = 0.5
+#: Interfaces that two processes can open at once (the cycle process needs its own).
+SHAREABLE_INTERFACES = ('socketcan', 'ppm_ipc')
 
 
-class CycleLoop:
-    """The SYNC producer and RPDO sender of one drive system."""
+def uses_cycle_process(config, bus_given: bool) -> bool:
+    """Return whether the SYNC cycle of ``config`` runs in a process of its own."""
+    return bool(config.cycle_process) and not bus_given \
+        and config.interface in SHAREABLE_INTERFACES
+
+
+class CycleThread:
+    """The SYNC producer and RPDO sender as a thread of the master's process."""
+
+    #: Our own SYNC frames come back to the master's receive thread (not on this bus).
+    echoes_sync = False
 
     def __init__(self, core: SystemCore) -> None:
         config = core.config
         self.core = core
+        self.table = CycleTable(bytearray(table_size(len(config.axes))), len(config.axes))
+        self._cycle: Optional[SyncCycle] = None
         self._thread = PeriodicThread(
             config.cycle_time, self._on_cycle, 'ppm-servo-cycle', config.cycle_thread_priority,
             on_error=lambda exc: core.internal_error('SYNC cycle', exc))
-        self._min_spacing = MIN_SYNC_SPACING_PERIODS * config.cycle_time
-        self._last_sync: Optional[float] = None        # time.monotonic() after the send
-        self._pending: List[Tuple[AxisDrive, int]] = []    # sent, applied at the next SYNC
         self._send_failing = False
-        self.skipped = 0
+
+    def launch(self) -> None:
+        """Nothing to prepare in the master's process."""
 
     def start(self) -> None:
         """Start the cycle thread (no-op if it runs)."""
+        self._cycle = SyncCycle(self.table, lambda cob_id, data: self._send(cob_id, data),
+                                self.period)
+        self.table.set_running(True)
         self._thread.start()
 
     def stop(self) -> None:
         """Stop the cycle thread (no more SYNC, no more setpoints)."""
+        self.table.set_running(False)
         self._thread.stop()
+
+    def close(self) -> None:
+        """Stop (the thread has nothing else to release)."""
+        self.stop()
 
     @property
     def running(self) -> bool:
@@ -61,30 +85,29 @@ class CycleLoop:
     @property
     def overruns(self) -> int:
         """Cycles skipped: the thread was more than a period late, or too close to the last."""
-        return self._thread.overruns + self.skipped
+        return self.table.counters()[1]
+
+    @property
+    def realtime(self) -> bool:
+        """Whether the cycle runs at SCHED_FIFO."""
+        return self._thread.realtime
+
+    def supervise(self) -> None:
+        """Nothing to watch: the thread reports its own failures."""
+
+    def _send(self, cob_id: int, data: bytes) -> None:
+        network = self.core.network
+        if network is None:
+            raise BusError('bus closed')
+        network.send_message(cob_id, data)
 
     def _on_cycle(self) -> None:
-        core = self.core
-        network = core.network
-        if network is None:
-            return
-        if self._last_sync is not None \
-                and time.monotonic() - self._last_sync < self._min_spacing:
-            self.skipped += 1
+        core, cycle = self.core, self._cycle
+        if core.network is None or cycle is None:
             return
         try:
-            # Recorded before SYNC leaves, so that a TPDO answering this SYNC (stamped later)
-            # always finds its target, even if this thread is preempted right after sending.
-            sync_time = time.time()
-            for drive, target in self._pending:
-                drive.record_target(sync_time, target)
-            self._pending = []
-            network.sync.transmit()
-            self._last_sync = time.monotonic()
-            for drive in core.drives:
-                if drive.phase in EXCHANGING:
-                    self._pending.append((drive, self._send_rpdo1(drive)))
-        except (can.CanError, OSError, RuntimeError) as exc:
+            sent = cycle.step(self._thread.overruns)
+        except (can.CanError, OSError, RuntimeError, BusError) as exc:
             with core.lock:
                 core.bus_ok = False
                 core.bus_error = f'send failed: {exc}'
@@ -94,26 +117,14 @@ class CycleLoop:
                 core.report_fault(BusError(f'CAN send failed: {exc}'), ('bus-send',),
                                   FaultCause.BUS_LOST)
             return
+        if not sent:
+            return
         with core.lock:
             if self._send_failing:
                 core.notice(logging.INFO, 'CAN sending works again')
                 self._send_failing = False
-                core.bus_ok = network.notifier is not None and network.notifier.exception \
-                    is None
-            core.cycle_count += 1
+                network = core.network
+                core.bus_ok = network is not None and network.notifier is not None \
+                    and network.notifier.exception is None
+            core.cycle_count = cycle.syncs
             core.changed.notify_all()
-
-    @staticmethod
-    def _send_rpdo1(drive: AxisDrive) -> int:
-        """Send controlword + target position; return the target sent."""
-        controlword, target = drive.controlword, drive.target_counts
-        rpdo = drive.node.rpdo[1]
-        if drive.rpdo1_packer is not None:
-            layout, indices = drive.rpdo1_packer
-            values = {cia402.OD_CONTROLWORD: controlword, cia402.OD_TARGET_POSITION: target}
-            rpdo.data = bytearray(layout.pack(*(values[i] for i in indices)))
-        else:
-            rpdo[cia402.OD_CONTROLWORD].raw = controlword
-            rpdo[cia402.OD_TARGET_POSITION].raw = target
-        rpdo.transmit()
-        return target

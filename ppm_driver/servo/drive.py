@@ -21,6 +21,7 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 from ppm_driver.servo import cia402
 from ppm_driver.servo.cia402 import OperationMode, State
 from ppm_driver.servo.config import AxisConfig, ServoConfig
+from ppm_driver.servo.cycle_table import CycleTable
 from ppm_driver.servo.errors import (BusError, DriveError, DriveObjectError, DriveTimeoutError,
                                      ServoError)
 from ppm_driver.servo.emcy import format_emcy
@@ -37,9 +38,6 @@ COB_TPDO2 = 0x280
 COB_SDO_TX = 0x580      # server -> client (drive answers)
 COB_SDO_RX = 0x600      # client -> server (master asks)
 COB_HEARTBEAT = 0x700
-
-#: Cycles of RPDO targets kept for the following error check.
-SENT_TARGET_HISTORY = 32
 
 #: NMT states as canopen reports them.
 NMT_OPERATIONAL = 'OPERATIONAL'
@@ -101,8 +99,15 @@ class AxisDrive:
         self.sdo_lock = threading.Lock()
         node.sdo.RESPONSE_TIMEOUT = config.timeouts.sdo
         self._sdo_timeout = config.timeouts.sdo
+        # The cycle's table: this drive's RPDO1 frame is written into its slot on every
+        # change of controlword, target or phase (see attach_cycle).
+        self._table: Optional[CycleTable] = None
+        self._slot = 0
+        self._controlword = cia402.Command.DISABLE_VOLTAGE.controlword
+        self._target_counts = 0
+        self.rpdo1_packer: Optional[PdoPacker] = None   # set when the PDOs are mapped
         # Bring-up.
-        self.phase = Phase.ABSENT
+        self._phase = Phase.ABSENT
         self.booted = False               # boot-up message seen since the last NMT reset
         self.nmt_state: Optional[str] = None
         self.last_heartbeat: Optional[float] = None    # time.monotonic() [s]
@@ -118,14 +123,8 @@ class AxisDrive:
         self.pdo_ok = True
         self.last_emcy: Optional[EmcyRecord] = None
         self.warning: Optional[str] = None   # active EMCY that is not a fault
-        # Command (sent in RPDO1 every cycle while the phase is in EXCHANGING).
-        self.controlword = cia402.Command.DISABLE_VOLTAGE.controlword
-        self.target_counts = 0
-        # (time.time() of the SYNC, target [counts] sent just before it) of the last cycles,
-        # newest last: a TPDO is compared with the target of the SYNC it answers.  A tuple,
-        # rebound by the cycle thread: readers on other threads take it whole, lock-free.
-        self.sent_targets: Tuple[Tuple[float, int], ...] = ()
-        self.rpdo1_packer: Optional[PdoPacker] = None   # set when the PDOs are mapped
+        # A TPDO is compared with the targets of the SYNCs after this one only (enable).
+        self.targets_after_sync = 0
         self.following_error_count = 0    # consecutive TPDOs beyond the master's limit
         self.mode = OperationMode.CYCLIC_SYNCHRONOUS_POSITION
         self.expect_enabled = False       # a drop out of OPERATION ENABLED is then a fault
@@ -149,6 +148,65 @@ class AxisDrive:
     def label(self) -> str:
         """``'y1 (node 1)'`` for messages."""
         return f'{self.axis.name} (node {self.axis.node_id})'
+
+    # ------------------------------------------------------------------------------------
+    # Command: sent in RPDO1 after every SYNC while the phase is in EXCHANGING
+
+    def attach_cycle(self, table: CycleTable, slot: int) -> None:
+        """Write this drive's RPDO1 into ``slot`` of the cycle's table from now on."""
+        self._table, self._slot = table, slot
+        self._publish()
+
+    @property
+    def controlword(self) -> int:
+        """Controlword 0x6040 sent in RPDO1."""
+        return self._controlword
+
+    @controlword.setter
+    def controlword(self, value: int) -> None:
+        self._controlword = value
+        self._publish()
+
+    @property
+    def target_counts(self) -> int:
+        """Target position 0x607A [counts] sent in RPDO1."""
+        return self._target_counts
+
+    @target_counts.setter
+    def target_counts(self, value: int) -> None:
+        self._target_counts = value
+        self._publish()
+
+    @property
+    def phase(self) -> Phase:
+        """Where the master is with this drive's bring-up (RPDO1 only in EXCHANGING)."""
+        return self._phase
+
+    @phase.setter
+    def phase(self, value: Phase) -> None:
+        self._phase = value
+        self._publish()
+
+    def _publish(self) -> None:
+        """Write the RPDO1 frame into the cycle's table (called with the system lock held)."""
+        table = self._table
+        if table is None:
+            return
+        send = self._phase in EXCHANGING
+        cob_id, data = (self._rpdo1_frame() if send else (0, b''))
+        table.write_slot(self._slot, cob_id, data, self._target_counts, send)
+
+    def _rpdo1_frame(self) -> Tuple[int, bytes]:
+        """Return COB-ID and data of RPDO1: controlword + target position."""
+        rpdo = self.node.rpdo[1]
+        values = {cia402.OD_CONTROLWORD: self._controlword,
+                  cia402.OD_TARGET_POSITION: self._target_counts}
+        if self.rpdo1_packer is not None:
+            layout, indices = self.rpdo1_packer
+            return rpdo.cob_id, layout.pack(*(values[i] for i in indices))
+        for index, value in values.items():   # bit-packed mapping: canopen encodes it
+            rpdo[index].raw = value
+        return rpdo.cob_id, bytes(rpdo.data)
 
     # ------------------------------------------------------------------------------------
     # SDO access with clear errors
@@ -269,31 +327,29 @@ class AxisDrive:
         return self.scaling.counts_to_position(self.position_counts)
 
     def hold_position(self) -> None:
-        """Make the commanded target the actual position (called with the lock held)."""
+        """Make the commanded target the actual position (called with the lock held).
+
+        The following error check then forgets the targets of the SYNCs sent so far.
+        """
         if self.position_counts is not None:
             self.target_counts = self.position_counts
-        self.sent_targets = ()
+        if self._table is not None:
+            self.targets_after_sync = self._table.syncs_sent
         self.following_error_count = 0
         self.last_setpoint = self.position()
         self.last_setpoint_time = None
 
-    def record_target(self, sync_time: float, target: int) -> None:
-        """Remember the target sent before the SYNC at ``sync_time`` (cycle thread)."""
-        self.sent_targets = self.sent_targets[1 - SENT_TARGET_HISTORY:] + ((sync_time, target),)
-
     def targets_at(self, timestamp: Optional[float], lag_cycles: int) -> Tuple[int, ...]:
         """Return the targets [counts] a TPDO received at ``timestamp`` (time.time()) answers.
 
-        The target of the last SYNC sent before ``timestamp`` and those of the ``lag_cycles``
-        SYNCs before it; every recent target when no SYNC fits (e.g. a timestamp on another
-        clock).
+        The target applied at the last SYNC sent at or before ``timestamp`` (matched by its
+        SYNC, whenever the TPDO is processed) and those of the ``lag_cycles`` SYNCs before
+        it; every recent target when no SYNC fits (e.g. a timestamp on another clock).
         """
-        sent = self.sent_targets
-        if timestamp is not None:
-            for position in range(len(sent) - 1, -1, -1):
-                if sent[position][0] <= timestamp:
-                    return tuple(t for _, t in sent[max(0, position - lag_cycles):position + 1])
-        return tuple(t for _, t in sent)
+        if self._table is None:
+            return ()
+        return self._table.targets_at(self._slot, timestamp, lag_cycles,
+                                      self.targets_after_sync)
 
     def velocity(self) -> Optional[float]:
         """Latest velocity actual value [m/s], None before the first TPDO2."""

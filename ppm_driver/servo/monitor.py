@@ -9,9 +9,11 @@ its heartbeat, so the drives stop themselves, 0x1016), checks heartbeat and PDO 
 and reopens a bus whose receive thread died.  It never waits for a listener.
 
 Another CANopen master on the bus gives itself away by a SYNC (COB-ID 0x080) or a heartbeat
-from our master node ID: python-can never hands us our own frames, so any such frame is
-another master's.  Before :meth:`DriveSystem.configure` starts our SYNC and heartbeat it
-refuses to start; while we run it is a latched fault.
+from our master node ID.  python-can never hands us our own frames; the SYNCs of our cycle
+process do reach us (another sender), so with it a SYNC is another master's when more of them
+arrived than the cycle process has sent (it counts each before sending it); without it any
+SYNC is.  Before :meth:`DriveSystem.configure` starts our SYNC and heartbeat it refuses to
+start; while we run it is a latched fault.
 """
 
 import functools
@@ -68,9 +70,13 @@ class BusListener(can.Listener):
         """Look at every frame: error frames, and frames only a master sends."""
         if msg.is_error_frame:
             self._monitor.on_error_frame(msg)
-        elif msg.is_rx and not msg.is_extended_id and msg.arbitration_id in (
-                COB_SYNC, self._master_heartbeat):
-            self._monitor.on_foreign_master(msg.arbitration_id)
+        elif not msg.is_extended_id:
+            # Not msg.is_rx: SocketCAN marks every frame of this host (MSG_DONTROUTE) as not
+            # received, also another process's; our own never come back (no loopback to us).
+            if msg.arbitration_id == COB_SYNC:
+                self._monitor.on_sync(msg)
+            elif msg.arbitration_id == self._master_heartbeat:
+                self._monitor.on_foreign_master(msg.arbitration_id)
 
     def on_error(self, exc: Exception) -> None:
         """Receiving failed: report it; the receive thread then stops, the supervisor reopens."""
@@ -85,14 +91,15 @@ class Monitor:
     """Callbacks and supervisor thread of one drive system.
 
     :param core: the shared state.
+    :param cycle: the SYNC cycle (a CycleThread or CycleProcess): whether it runs (TPDOs are
+        then due), how many SYNCs it sent, whether ours come back to us.
     :param reconnect: whether a lost bus is reopened (only a bus the system opened itself).
-    :param sync_running: tells whether the SYNC cycle runs (TPDOs are then due).
     """
 
-    def __init__(self, core: SystemCore, reconnect: bool,
-                 sync_running: Callable[[], bool]) -> None:
+    def __init__(self, core: SystemCore, cycle, reconnect: bool) -> None:
         self.core = core
-        self._sync_running = sync_running
+        self._cycle = cycle
+        self._syncs_received = 0
         self.listener = BusListener(self)
         self._reconnect_allowed = reconnect
         self._next_heartbeat = 0.0
@@ -234,6 +241,20 @@ class Monitor:
         core.report_fault(BusError(f'CAN receive failed: {exc}'), ('bus-receive',),
                           FaultCause.BUS_LOST)
 
+    @guarded('SYNC handler')
+    def on_sync(self, msg: can.Message) -> None:
+        """Count a SYNC of our cycle process, or report another master's."""
+        cycle = self._cycle
+        self._syncs_received += 1
+        if not cycle.echoes_sync or self._syncs_received > cycle.table.syncs_sent:
+            self._syncs_received = cycle.table.syncs_sent if cycle.echoes_sync else 0
+            self.on_foreign_master(COB_SYNC)
+            return
+        core = self.core
+        with core.lock:
+            core.cycle_count = cycle.table.syncs_sent
+            core.changed.notify_all()
+
     @guarded('second master check')
     def on_foreign_master(self, cob_id: int) -> None:
         """Note another master: a SYNC, or a heartbeat of our node ID, that we did not send."""
@@ -276,6 +297,7 @@ class Monitor:
         with self.core.lock:
             self.core.foreign_master = None
             self._foreign_reported = False
+            self._syncs_received = self._cycle.table.syncs_sent
 
     # Supervisor thread ----------------------------------------------------------------
 
@@ -292,6 +314,7 @@ class Monitor:
                 self._send_master_heartbeat(now)
                 self._check_timeouts(now)
                 next_reconnect = self._watch_receiver(now, next_reconnect)
+                self._cycle.supervise()
             except Exception as exc:   # noqa: B902 - supervision must go on
                 core.internal_error('supervisor', exc)
 
@@ -312,7 +335,7 @@ class Monitor:
         core = self.core
         config = core.config
         timeout = config.heartbeat_timeout
-        sync_running = self._sync_running()
+        sync_running = self._cycle.running
         with core.lock:
             for drive in core.drives:
                 if drive.phase not in EXCHANGING:

@@ -73,6 +73,8 @@ class SystemStatus:
     cycles: int
     cycle_overruns: int         # SYNC cycles skipped (late thread, or too close to the last)
     fault_causes: Tuple[FaultCause, ...] = ()   # of the latched faults, oldest first
+    cycle_process: bool = False   # the SYNC cycle runs in a process of its own
+    cycle_realtime: bool = False  # ... at SCHED_FIFO
 
 
 @dataclass(frozen=True)

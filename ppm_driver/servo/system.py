@@ -6,7 +6,8 @@
 * :mod:`.bringup` configures each drive (NMT, SDO parameters, PDO mapping, SWITCHED ON), at
   :meth:`DriveSystem.configure` and whenever a drive boots later (worker thread);
 * :mod:`.statemachine` walks drives through the CiA 402 transitions and waits on them;
-* :mod:`.cyclic` sends SYNC and RPDO1 every ``cycle_time`` (cycle thread);
+* :mod:`.cyclic` sends SYNC and RPDO1 every ``cycle_time``: a process of its own
+  (:mod:`.cycle_process`) where the bus allows, else a thread;
 * :mod:`.monitor` runs the CAN callbacks (python-can's receive thread) and the supervisor
   thread (master heartbeat, timeouts, bus reopening, another master on the bus);
 * :mod:`.faults` latches faults and logs / calls the listeners from its own thread;
@@ -22,7 +23,6 @@ actual positions.
 """
 
 import queue
-import sys
 import threading
 import time
 from typing import Iterable, List, Optional, Sequence, Tuple
@@ -36,7 +36,8 @@ from ppm_driver.servo.bus import open_bus
 from ppm_driver.servo.cia402 import Command, OperationMode, State
 from ppm_driver.servo.config import ServoConfig, check_servo_values
 from ppm_driver.servo.core import SystemCore
-from ppm_driver.servo.cyclic import CycleLoop
+from ppm_driver.servo.cycle_process import CycleProcess
+from ppm_driver.servo.cyclic import CycleThread, uses_cycle_process
 from ppm_driver.servo.drive import AxisDrive, Phase
 from ppm_driver.servo.errors import BusError, DriveError, DriveFaultError, ServoError
 from ppm_driver.servo.faults import FaultListener
@@ -61,8 +62,13 @@ class DriveSystem:
 
     :param config: the servo configuration (bus, cycle, timeouts, axes).
     :param bus: an open python-can bus to use (tests: ``virtual``); the system then does not
-        shut it down (nor reopen it when lost).  None: :meth:`open` opens
-        ``config.interface`` / ``config.channel``.
+        shut it down (nor reopen it when lost), and runs the SYNC cycle as a thread.  None:
+        :meth:`open` opens ``config.interface`` / ``config.channel``.
+
+    The SYNC cycle runs in a process of its own for the interfaces two processes can open
+    (``socketcan``, ``ppm_ipc``) unless ``cycle_process`` is false (see :mod:`.cyclic`).
+    Nothing here changes process-wide settings: ``python_switch_interval`` is for the entry
+    points to apply.
     """
 
     def __init__(self, config: ServoConfig, bus: Optional[can.BusABC] = None) -> None:
@@ -71,9 +77,9 @@ class DriveSystem:
         self._core = SystemCore(config)
         self._walker = StateWalker(self._core)
         self._bringup = BringUp(self._core, self._walker)
-        self._cycle = CycleLoop(self._core)
-        self._monitor = Monitor(self._core, reconnect=bus is None,
-                                sync_running=lambda: self._cycle.running)
+        self._cycle = CycleProcess(self._core) if uses_cycle_process(config, bus is not None) \
+            else CycleThread(self._core)
+        self._monitor = Monitor(self._core, self._cycle, reconnect=bus is None)
         self._supervisor: Optional[threading.Thread] = None
         self._opened_at = 0.0
 
@@ -89,20 +95,17 @@ class DriveSystem:
         if core.network is not None:
             return
         eds = str(self.config.eds_path())
-        if self.config.python_switch_interval > 0:
-            # Process-wide: how long a thread may hold the GIL while another (the SYNC
-            # thread) waits for it; Python's 5 ms default shows up as SYNC jitter.
-            sys.setswitchinterval(self.config.python_switch_interval)
         bus = self._given_bus or open_bus(self.config.interface, self.config.channel,
                                           self.config.bitrate)
         network = canopen.Network(bus)
         network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
         network.listeners.append(self._monitor.listener)
         drives = []
-        for axis in self.config.axes:
+        for slot, axis in enumerate(self.config.axes):
             node = canopen.RemoteNode(axis.node_id, eds)
             network.add_node(node)
             drive = AxisDrive(axis, self.config, node, eds)
+            drive.attach_cycle(self._cycle.table, slot)
             self._monitor.attach(drive)
             drives.append(drive)
         self._monitor.forget_foreign_master()
@@ -115,6 +118,11 @@ class DriveSystem:
             core.bus_ok = True
             core.master_active = False
         self._opened_at = time.monotonic()
+        try:
+            self._cycle.launch()       # the cycle process opens its own bus meanwhile
+        except BusError:
+            self.close()
+            raise
         core.events.start()
         self._bringup.start_worker()
         self._supervisor = threading.Thread(target=self._monitor.supervise,
@@ -131,7 +139,7 @@ class DriveSystem:
         if network is None:
             return
         core.closing.set()
-        self._cycle.stop()
+        self._cycle.close()
         self._bringup.stop_worker(THREAD_JOIN_S)
         if self._supervisor is not None:
             self._supervisor.join(THREAD_JOIN_S)
@@ -321,7 +329,7 @@ class DriveSystem:
     # SYNC
 
     def start_sync(self) -> None:
-        """Start the cycle thread (RPDOs + SYNC every ``cycle_time``)."""
+        """Start the cycle (SYNC + RPDOs every ``cycle_time``); BusError if it cannot."""
         core = self._core
         core.require_open()
         with core.lock:
@@ -330,12 +338,12 @@ class DriveSystem:
         self._cycle.start()
 
     def stop_sync(self) -> None:
-        """Stop the cycle thread (the drives then see no SYNC and get no new setpoints)."""
+        """Stop the cycle (the drives then see no SYNC and get no new setpoints)."""
         self._cycle.stop()
 
     @property
     def sync_running(self) -> bool:
-        """Whether the cycle thread (SYNC producer) runs."""
+        """Whether the cycle (SYNC producer) runs."""
         return self._cycle.running
 
     @property
@@ -433,7 +441,8 @@ class DriveSystem:
                 bus_error=core.bus_error, error_frames=core.error_frames,
                 sync_running=self.sync_running, cycles=core.cycle_count,
                 cycle_overruns=self._cycle.overruns,
-                fault_causes=tuple(f.cause for f in latch.faults))
+                fault_causes=tuple(f.cause for f in latch.faults),
+                cycle_process=self._cycle.echoes_sync, cycle_realtime=self._cycle.realtime)
 
     def probe(self) -> Tuple[DriveProbe, ...]:
         """Read device type, statusword, mode, position and error code of each drive by SDO.

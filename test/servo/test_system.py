@@ -1,8 +1,8 @@
 """DriveSystem against fake drives on the virtual bus: bring-up, PDOs, SYNC, limits, boot."""
 
 import dataclasses
+import os
 import struct
-import sys
 import time
 
 import pytest
@@ -29,18 +29,35 @@ def rpdo_targets(capture: Capture, node_id: int) -> list:
 
 @pytest.mark.parametrize('name', sorted(SCENARIOS))
 def test_scenario_on_virtual_bus(name: str) -> None:
-    """The vcan scenarios pass on the in-process virtual bus too."""
+    """The vcan scenarios pass on the in-process virtual bus too (SYNC cycle as a thread)."""
     result = run_scenarios([name], 'virtual', f'ppm-scenario-{name}', TEST_TIME_SCALE)
     scenario = result['scenarios'][name]
     failed = [key for key, value in scenario['checks'].items() if not value]
     assert scenario['ok'] and result['ok'], (failed, scenario['details'])
 
 
+@pytest.fixture(scope='module')
+def ipc_results() -> dict:
+    """Run every scenario once on ppm_ipc: fakes, SYNC cycle and driver in three processes."""
+    return run_scenarios(sorted(SCENARIOS), 'ppm_ipc', f'ppm-scenarios-{os.getpid()}',
+                         TEST_TIME_SCALE)
+
+
+@pytest.mark.parametrize('name', sorted(SCENARIOS))
+def test_scenario_across_processes(ipc_results: dict, name: str) -> None:
+    """The vcan scenarios pass with fakes, SYNC cycle and driver in three processes (ppm_ipc).
+
+    That is what ``bringup --sim`` runs where there is no vcan.
+    """
+    scenario = ipc_results['scenarios'][name]
+    failed = [key for key, value in scenario['checks'].items() if not value]
+    assert scenario['ok'], (failed, scenario['details'])
+
+
 def test_configure_enable_disable(system: DriveSystem, config: ServoConfig) -> None:
     """Configure ends in SWITCHED ON; enable -> OPERATION ENABLED; disable -> SWITCHED ON."""
     assert states(system) == [State.SWITCHED_ON.value] * 3
     assert all(axis.nmt_state == 'OPERATIONAL' for axis in system.status().axes)
-    assert sys.getswitchinterval() == pytest.approx(config.python_switch_interval)
     system.enable()
     assert states(system) == [State.OPERATION_ENABLED.value] * 3
     system.disable()
@@ -253,17 +270,18 @@ def test_shipped_sim_config_works_without_overrides() -> None:
 def test_late_cycles_never_send_two_syncs_within_half_a_period(
         monkeypatch: pytest.MonkeyPatch, enabled: DriveSystem, capture: Capture,
         config: ServoConfig) -> None:
-    """Every 10th cycle overruns by half a period: that SYNC is skipped, not sent at once."""
-    original = cyclic.CycleLoop._send_rpdo1
+    """Every 10th cycle overruns by 0.7 periods: the SYNC after it is skipped, not sent."""
+    original = cyclic.CycleThread._send
     calls = [0]
 
-    def slow_rpdo(drive):
-        calls[0] += 1
-        if calls[0] % 30 == 0:                 # once every 10 cycles (3 drives)
-            time.sleep(1.5 * config.cycle_time)
-        return original(drive)
+    def slow_rpdo(self, cob_id: int, data: bytes) -> None:
+        if cob_id & 0x780 == 0x200:
+            calls[0] += 1
+            if calls[0] % 30 == 0:             # once every 10 cycles (3 drives)
+                time.sleep(1.7 * config.cycle_time)
+        original(self, cob_id, data)
 
-    monkeypatch.setattr(cyclic.CycleLoop, '_send_rpdo1', staticmethod(slow_rpdo))
+    monkeypatch.setattr(cyclic.CycleThread, '_send', slow_rpdo)
     capture.restart()
     overruns = enabled.status().cycle_overruns
     time.sleep(1.0)

@@ -65,9 +65,9 @@ def internal_fault(system: DriveSystem, where: str) -> bool:
 
 
 def test_cycle_thread_survives(monkeypatch: pytest.MonkeyPatch, enabled: DriveSystem) -> None:
-    """An exception while sending RPDOs: latched as internal, SYNC goes on."""
-    monkeypatch.setattr(cyclic.CycleLoop, '_send_rpdo1',
-                        staticmethod(once(cyclic.CycleLoop._send_rpdo1, ZeroDivisionError())))
+    """An exception while sending a cycle's frames: latched as internal, SYNC goes on."""
+    monkeypatch.setattr(cyclic.CycleThread, '_send',
+                        once(cyclic.CycleThread._send, ZeroDivisionError()))
     assert wait_until(lambda: internal_fault(enabled, 'SYNC cycle'), WAIT_S)
     assert enabled.status().fault_causes == (FaultCause.INTERNAL,)
     cycles = enabled.status().cycles

@@ -6,15 +6,18 @@ Run with the venv python where vcan0 exists (natively, or inside the QEMU guest)
                                         [--channel vcan0] [--time-scale 4]
 
 It starts ``ppm-fake-drive`` (``python -m ppm_driver.fake_drives.cli``) as its own process
-on the channel, with the drive profile ``--profile`` (default ``strict``), drives it with a
-:class:`~ppm_driver.servo.DriveSystem` in this process, watches the bus with a third
-endpoint, runs the scenarios one after the other (each starts with an NMT reset of the drives,
-so they share the fake process), and prints one JSON line::
+on the channel (:class:`~ppm_driver.fake_drives.FakeDriveProcess`), with the drive profile
+``--profile`` (default ``strict``), drives it with a :class:`~ppm_driver.servo.DriveSystem`
+in this process, watches the bus with a third endpoint, runs the scenarios one after the
+other (each starts with an NMT reset of the drives, so they share the fake process), and
+prints one JSON line::
 
     {"ok": true, "scenarios": {"bringup": {"ok": true, "checks": {...}, "details": {...}}}}
 
 With ``--interface virtual`` the fake drives run in this process instead (python-can's
-virtual bus does not cross processes): the unit tests run every scenario that way.
+virtual bus does not cross processes; the SYNC cycle is then a thread of the driver); with
+``--interface ppm_ipc`` they run in their own process on the host, and the driver's SYNC
+cycle in a process of its own: the unit tests run every scenario both ways.
 ``--time-scale`` multiplies the cycle time, heartbeat periods and every timeout (the QEMU
 guest runs several times slower than the host).
 """
@@ -24,8 +27,6 @@ import dataclasses
 import json
 import os
 import pathlib
-import queue
-import subprocess
 import sys
 import threading
 import time
@@ -37,8 +38,8 @@ for _path in (REPO, REPO / 'test'):
     if str(_path) not in sys.path:
         sys.path.insert(0, str(_path))
 
-from ppm_driver.fake_drives import (DEFAULT_PROFILE, FakeDriveSet, FaultKind,  # noqa: E402
-                                    PROFILES)
+from ppm_driver.fake_drives import (DEFAULT_PROFILE, FakeDriveError,  # noqa: E402
+                                    FakeDriveProcess, FakeDriveSet, FaultKind, PROFILES)
 from ppm_driver.servo import (DriveFaultError, DriveSystem, ServoConfig,  # noqa: E402
                               ServoConfigError, ServoError, State, load_servo_config)
 from ppm_driver.servo.cli import trapezoid  # noqa: E402
@@ -139,58 +140,22 @@ class InProcessFakes:
 
 
 class ProcessFakes:
-    """``ppm-fake-drive`` as a separate process, controlled through its stdin."""
+    """``ppm-fake-drive`` as a separate process (FakeDriveProcess), controlled through stdin."""
 
     def __init__(self, interface: str, channel: str, scale: float,
                  profile: str = DEFAULT_PROFILE) -> None:
-        argv = [sys.executable, '-m', 'ppm_driver.fake_drives.cli', '--interface', interface,
-                '--channel', channel, '--stdin-control', '--profile', profile]
-        for node_id in NODE_IDS:
-            argv += ['--node-id', str(node_id)]
-        env = dict(os.environ, PYTHONPATH=str(REPO))
-        self._scale = scale
-        self._process = subprocess.Popen(argv, cwd=REPO, env=env, stdin=subprocess.PIPE,
-                                         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                         text=True, bufsize=1)
-        self._lines: 'queue.Queue[str]' = queue.Queue()
-        self._errors: List[str] = []
-        threading.Thread(target=self._read, daemon=True).start()
-        threading.Thread(target=self._drain_stderr, daemon=True).start()
-        ready = self._next_line(FAKE_READY_TIMEOUT_S * scale)
-        if not ready.startswith('ppm-fake-drive ready'):
-            self.close()
-            raise RuntimeError(f'fake drive process not ready: {ready!r}; stderr: '
-                               f'{self.stderr()}')
-
-    def _read(self) -> None:
-        assert self._process.stdout is not None
-        for line in self._process.stdout:
-            self._lines.put(line.strip())
-        self._lines.put('<eof>')
-
-    def _drain_stderr(self) -> None:
-        """Keep reading stderr, so that a chatty process never blocks on a full pipe."""
-        assert self._process.stderr is not None
-        for line in self._process.stderr:
-            self._errors.append(line)
-            del self._errors[:-50]
-
-    def _next_line(self, timeout: float) -> str:
         try:
-            return self._lines.get(timeout=timeout)
-        except queue.Empty:
-            return '<timeout>'
+            self._process = FakeDriveProcess(
+                interface, channel, NODE_IDS, profile=profile,
+                env=dict(os.environ, PYTHONPATH=str(REPO)),
+                ready_timeout=FAKE_READY_TIMEOUT_S * scale)
+        except FakeDriveError as exc:
+            raise RuntimeError(f'fake drive process not ready: {exc}') from exc
+        self._scale = scale
 
     def command(self, text: str) -> dict:
         """Send one control command, return its JSON reply."""
-        assert self._process.stdin is not None
-        self._process.stdin.write(text + '\n')
-        self._process.stdin.flush()
-        line = self._next_line(CONTROL_TIMEOUT_S * self._scale)
-        try:
-            return json.loads(line)
-        except ValueError:
-            return {'ok': False, 'error': f'no reply: {line!r}'}
+        return self._process.command(text, CONTROL_TIMEOUT_S * self._scale)
 
     def inject(self, kind: FaultKind, node_id: int, **options: object) -> None:
         """Inject a fault now."""
@@ -205,26 +170,16 @@ class ProcessFakes:
 
     def positions(self) -> Dict[int, int]:
         """Position actual values of the fake drives [counts]."""
-        reply = self.command('status')
-        drives = reply.get('drives', {})
-        return {int(node): int(info['position']) for node, info in drives.items()}
+        reply = self.command('positions')
+        return {int(node): int(value) for node, value in reply.get('positions', {}).items()}
 
     def stderr(self) -> str:
-        """Return the last lines the process wrote to its standard error."""
-        return ''.join(self._errors)[-2000:]
+        """Return the last line the process wrote to its standard error."""
+        return self._process.last_error()
 
     def close(self) -> None:
-        """Ask the process to quit; terminate it if it does not."""
-        if self._process.poll() is None:
-            try:
-                self.command('quit')
-            except (BrokenPipeError, OSError):
-                pass
-            try:
-                self._process.wait(5.0 * self._scale)
-            except subprocess.TimeoutExpired:
-                self._process.terminate()
-                self._process.wait(5.0)
+        """Stop the process (stdin closed; killed if it does not exit)."""
+        self._process.close()
 
 
 @dataclasses.dataclass

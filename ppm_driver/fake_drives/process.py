@@ -1,0 +1,181 @@
+"""``ppm-fake-drive`` as a child process: started, asked and stopped by its parent.
+
+:class:`FakeDriveProcess` runs ``python -m ppm_driver.fake_drives.cli --stdin-control`` on a
+bus that crosses processes (``ppm_ipc``, or ``socketcan`` on vcan), waits for its ready line
+and talks to it over its stdin and stdout (one command, one JSON reply).  The child has its
+own session (a Ctrl-C meant for the parent does not stop the drives while the parent's
+master shuts down in order) and ends when its stdin closes: on :meth:`close`, and when the
+parent dies, even by SIGKILL.  ``bringup --sim``, the servo benchmark and the tests use it.
+"""
+
+import itertools
+import json
+import queue
+import subprocess
+import sys
+import tempfile
+import threading
+from typing import Dict, Mapping, Optional, Sequence, Tuple
+
+from ppm_driver.fake_drives.errors import FakeDriveError
+from ppm_driver.fake_drives.node import FaultKind
+
+#: How long the child may take to print its ready line [s] (imports, EDS, bus).
+READY_TIMEOUT_S = 30.0
+#: How long one command may wait for its reply [s].
+REPLY_TIMEOUT_S = 5.0
+#: How long close() waits for the child to exit before killing it [s].
+EXIT_TIMEOUT_S = 5.0
+READY_PREFIX = 'ppm-fake-drive ready'
+
+
+class FakeDriveProcess:
+    """Fake CiA 402 drives in a process of their own (see the module docstring).
+
+    :param interface: python-can interface of the bus (``ppm_ipc``, ``socketcan``).
+    :param channel: its channel.
+    :param node_ids: node IDs of the drives.
+    :param profile: drive profile name (default: the CLI's, ``strict``).
+    :param initial_positions: per node ID, physical position at power-on [counts].
+    :param stroke: mechanical end stops (low, high) [counts] of every slider.
+    :param env: environment of the child (default: this process's).
+    :raises FakeDriveError: when the child does not come up (its last error line says why).
+    """
+
+    def __init__(self, interface: str, channel: str, node_ids: Sequence[int],
+                 profile: Optional[str] = None,
+                 initial_positions: Optional[Mapping[int, int]] = None,
+                 stroke: Optional[Tuple[int, int]] = None,
+                 env: Optional[Mapping[str, str]] = None,
+                 ready_timeout: float = READY_TIMEOUT_S) -> None:
+        command = [sys.executable, '-m', 'ppm_driver.fake_drives.cli', '--interface',
+                   interface, '--channel', channel, '--stdin-control']
+        for node_id in node_ids:
+            command += ['--node-id', str(node_id)]
+        if profile is not None:
+            command += ['--profile', profile]
+        for node_id, counts in (initial_positions or {}).items():
+            command += ['--initial-position', f'{node_id}:{int(counts)}']
+        if stroke is not None:
+            command += ['--stroke', f'{int(stroke[0])}:{int(stroke[1])}']
+        self.interface, self.channel = interface, channel
+        self._stderr = tempfile.TemporaryFile(mode='w+')
+        self._lines: 'queue.Queue[str]' = queue.Queue()
+        self._lock = threading.Lock()
+        self._numbers = itertools.count(1)
+        try:
+            self._process = subprocess.Popen(
+                command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr,
+                text=True, bufsize=1, start_new_session=True,
+                env=dict(env) if env is not None else None)
+        except OSError as exc:
+            self._stderr.close()
+            raise FakeDriveError(f'cannot start ppm-fake-drive: {exc}') from exc
+        self._reader = threading.Thread(target=self._read, name='ppm-fake-drive-replies',
+                                        daemon=True)
+        self._reader.start()
+        ready = self._next_line(ready_timeout)
+        if not ready.startswith(READY_PREFIX):
+            reason = self.last_error() or ready
+            self.close()
+            raise FakeDriveError(f'fake drives on {interface}/{channel} did not start: '
+                                 f'{reason}')
+
+    @property
+    def pid(self) -> int:
+        """Process ID of the child."""
+        return self._process.pid
+
+    @property
+    def running(self) -> bool:
+        """Whether the child runs."""
+        return self._process.poll() is None
+
+    def _read(self) -> None:
+        for line in self._process.stdout:
+            self._lines.put(line.strip())
+        self._lines.put('<exited>')
+
+    def _next_line(self, timeout: float) -> str:
+        try:
+            return self._lines.get(timeout=timeout)
+        except queue.Empty:
+            return f'<no answer within {timeout:g} s>'
+
+    def last_error(self) -> str:
+        """Return the last line the child wrote on its standard error ('' if none)."""
+        try:
+            self._stderr.seek(0)
+            lines = [line.strip() for line in self._stderr.read().splitlines()
+                     if line.strip()]
+        except (OSError, ValueError):
+            return ''
+        return lines[-1] if lines else ''
+
+    # ------------------------------------------------------------------------------------
+    # Commands
+
+    def command(self, text: str, timeout: float = REPLY_TIMEOUT_S) -> Dict[str, object]:
+        """Send one control command; return its JSON reply (``ok`` false on any failure)."""
+        with self._lock:
+            number = next(self._numbers)
+            try:
+                self._process.stdin.write(f'#{number} {text}\n')
+                self._process.stdin.flush()
+            except (OSError, ValueError) as exc:
+                return {'ok': False, 'error': f'fake drive process gone ({exc})'}
+            while True:
+                line = self._next_line(timeout)
+                try:
+                    reply = json.loads(line)
+                except ValueError:
+                    return {'ok': False, 'error': f'no reply from the fake drives: {line}'}
+                if reply.get('id') == number:
+                    return reply              # older replies (timed out before) are skipped
+
+    def inject(self, node_id: int, kind: FaultKind, **options: object) -> Dict[str, object]:
+        """Inject a fault into one drive now; return the reply."""
+        extra = ' '.join(f'{key}={value}' for key, value in options.items())
+        return self.command(f'fault {FaultKind(kind).value} {node_id} {extra}'.strip())
+
+    def clear(self, node_id: int, kind: FaultKind) -> Dict[str, object]:
+        """Undo a lasting fault of one drive; return the reply."""
+        return self.command(f'clear {FaultKind(kind).value} {node_id}')
+
+    def positions(self) -> Dict[int, int]:
+        """Return the position actual values [counts] by node ID; FakeDriveError if none."""
+        reply = self.command('positions')
+        if not reply.get('ok'):
+            raise FakeDriveError(str(reply.get('error')))
+        return {int(node): int(value) for node, value in reply['positions'].items()}
+
+    def status(self) -> Dict[str, object]:
+        """Return the ``status`` reply (state, NMT state, position, ... per drive)."""
+        return self.command('status')
+
+    def close(self) -> None:
+        """Stop the child (stdin closed; killed if it does not exit in time)."""
+        process = self._process
+        if process.poll() is None:
+            try:
+                process.stdin.close()
+            except OSError:
+                pass
+            try:
+                process.wait(EXIT_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+        self._reader.join(EXIT_TIMEOUT_S)    # it reads stdout up to the end
+        for stream in (process.stdin, process.stdout):
+            try:
+                stream.close()
+            except (OSError, ValueError):
+                pass
+        self._stderr.close()
+
+    def __enter__(self) -> 'FakeDriveProcess':
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()

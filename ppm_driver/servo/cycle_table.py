@@ -1,0 +1,247 @@
+"""The table the master and its SYNC cycle share: the frames to send, the targets sent.
+
+One fixed layout over a buffer: a ``bytearray`` when the cycle is a thread of the master's
+process, a shared memory file (``memfd``) mapped by both when it is a process of its own
+(:mod:`.cycle_process`).  Each side writes its own fields only, so no lock crosses the
+processes:
+
+* the master writes the **slots**: per drive the RPDO1 frame sent after every SYNC
+  (COB-ID, data, the target position it carries, whether to send it) and the ``run`` flag;
+* the cycle writes the **header** counters (SYNCs sent, cycles skipped) and the **ring** of
+  the last :data:`RING_CYCLES` cycles: SYNC number, its time, and the target each drive got
+  just before it (the one it applies at that SYNC).
+
+A slot is written under a sequence counter (odd while the master writes it; the cycle reads
+again until it sees the same even value twice, and keeps the last good frame if the master
+is preempted mid-write), a ring entry under its SYNC number (0 while it is rewritten).
+CPython executes each ``struct.pack_into`` as one copy; x86 keeps stores in order.
+"""
+
+import struct
+import threading
+import time
+from typing import Callable, Optional, Sequence, Tuple
+
+#: Header: magic, slots, run flag, flags of the cycle, SYNCs sent, cycles skipped, send
+#: errors, the time [s, time.monotonic()] the cycle last ran.
+HEADER = struct.Struct('<4sIII QQQ d')
+MAGIC = b'PPMt'
+#: Slot: sequence, send flag, COB-ID, DLC, data, target [counts].
+SLOT = struct.Struct('<IIII8si4x')
+#: Ring entry: SYNC number (0: being written), SYNC time [s, time.time()], bit mask of the
+#: slots that had a frame sent before it; then one target [counts] per slot.
+ENTRY_HEAD = struct.Struct('<QdI4x')
+TARGET = struct.Struct('<i')
+#: Cycles kept in the ring (the following error check looks back a few).
+RING_CYCLES = 64
+#: Attempts to read a slot consistently before the last good frame is used.
+SLOT_READ_ATTEMPTS = 4
+
+_RUN_OFFSET = 8
+_FLAGS_OFFSET = 12
+_COUNTERS = struct.Struct('<QQQd')
+_COUNTERS_OFFSET = 16
+
+
+def table_size(slots: int) -> int:
+    """Return the bytes a table with ``slots`` drives needs."""
+    return HEADER.size + slots * SLOT.size + RING_CYCLES * _entry_size(slots)
+
+
+def _entry_size(slots: int) -> int:
+    return ENTRY_HEAD.size + slots * TARGET.size
+
+
+class CycleTable:
+    """The shared table over ``buffer`` (see the module docstring).
+
+    :param buffer: a writable buffer of :func:`table_size` bytes (``bytearray`` or mmap).
+    :param slots: number of drives.
+    :param create: write a fresh header (the master); False: check it (the cycle process).
+    """
+
+    def __init__(self, buffer, slots: int, create: bool = True) -> None:
+        if len(buffer) < table_size(slots):
+            raise ValueError(f'cycle table needs {table_size(slots)} bytes, got {len(buffer)}')
+        self.buffer = buffer
+        self.slots = slots
+        self._slots_offset = HEADER.size
+        self._ring_offset = HEADER.size + slots * SLOT.size
+        self._entry_size = _entry_size(slots)
+        self._targets = struct.Struct(f'<{slots}i')
+        self._write_lock = threading.Lock()          # the master's threads, one at a time
+        self._good_frames = [None] * slots           # cycle side: last consistent read
+        if create:
+            buffer[:table_size(slots)] = bytes(table_size(slots))
+            HEADER.pack_into(buffer, 0, MAGIC, slots, 0, 0, 0, 0, 0, 0.0)
+        else:
+            magic, count = HEADER.unpack_from(buffer, 0)[:2]
+            if magic != MAGIC or count != slots:
+                raise ValueError(f'not a cycle table for {slots} slots')
+
+    # ------------------------------------------------------------------------------------
+    # Master side
+
+    def set_running(self, running: bool) -> None:
+        """Let the cycle send SYNC and the frames (True) or stay silent (False)."""
+        struct.pack_into('<I', self.buffer, _RUN_OFFSET, 1 if running else 0)
+
+    def write_slot(self, slot: int, cob_id: int, data: bytes, target: int,
+                   send: bool) -> None:
+        """Set the frame sent after every SYNC for ``slot`` (``send`` False: none)."""
+        offset = self._slots_offset + slot * SLOT.size
+        with self._write_lock:
+            sequence = struct.unpack_from('<I', self.buffer, offset)[0]
+            struct.pack_into('<I', self.buffer, offset, (sequence + 1) & 0xFFFFFFFF)
+            SLOT.pack_into(self.buffer, offset, (sequence + 1) & 0xFFFFFFFF, int(send),
+                           cob_id, len(data), bytes(data), target)
+            struct.pack_into('<I', self.buffer, offset, (sequence + 2) & 0xFFFFFFFF)
+
+    def flags(self) -> int:
+        """Return the flags the cycle published (e.g. that it runs at SCHED_FIFO)."""
+        return struct.unpack_from('<I', self.buffer, _FLAGS_OFFSET)[0]
+
+    def counters(self) -> Tuple[int, int, int, float]:
+        """Return (SYNCs sent, cycles skipped, send errors, monotonic time of the last cycle)."""
+        return _COUNTERS.unpack_from(self.buffer, _COUNTERS_OFFSET)
+
+    @property
+    def syncs_sent(self) -> int:
+        """Number of SYNCs the cycle has sent (or is about to send: counted first)."""
+        return struct.unpack_from('<Q', self.buffer, _COUNTERS_OFFSET)[0]
+
+    def targets_at(self, slot: int, timestamp: Optional[float], lag_cycles: int,
+                   after_sync: int = 0) -> Tuple[int, ...]:
+        """Return the targets [counts] a TPDO received at ``timestamp`` may answer.
+
+        The target of the last SYNC sent at or before ``timestamp`` (time.time()) and those
+        of the ``lag_cycles`` SYNCs before it, only from SYNCs numbered above
+        ``after_sync``; every such target when no SYNC fits (e.g. a timestamp of another
+        clock or none).
+        """
+        entries = self._entries(slot, after_sync)        # oldest first
+        if timestamp is not None:
+            for position in range(len(entries) - 1, -1, -1):
+                if entries[position][0] <= timestamp:
+                    return tuple(t for _, t in entries[max(0, position - lag_cycles):
+                                                       position + 1])
+        return tuple(t for _, t in entries)
+
+    def _entries(self, slot: int, after_sync: int) -> list:
+        """Return (SYNC time, target) of the ring's entries for ``slot``, oldest first."""
+        mask = 1 << slot
+        newest = self.syncs_sent
+        found = []
+        for number in range(max(after_sync + 1, newest - RING_CYCLES + 1), newest + 1):
+            offset = self._ring_offset + (number % RING_CYCLES) * self._entry_size
+            seen, sync_time, sent = ENTRY_HEAD.unpack_from(self.buffer, offset)
+            if seen != number or not sent & mask:
+                continue
+            target = TARGET.unpack_from(self.buffer, offset + ENTRY_HEAD.size
+                                        + slot * TARGET.size)[0]
+            if ENTRY_HEAD.unpack_from(self.buffer, offset)[0] == number:
+                found.append((sync_time, target))
+        return found
+
+    # ------------------------------------------------------------------------------------
+    # Cycle side
+
+    @property
+    def running(self) -> bool:
+        """Whether the master lets the cycle send."""
+        return bool(struct.unpack_from('<I', self.buffer, _RUN_OFFSET)[0])
+
+    def read_slot(self, slot: int) -> Optional[Tuple[int, bytes, int]]:
+        """Return (COB-ID, data, target) to send for ``slot``, or None (nothing to send)."""
+        offset = self._slots_offset + slot * SLOT.size
+        for _ in range(SLOT_READ_ATTEMPTS):
+            first = struct.unpack_from('<I', self.buffer, offset)[0]
+            if first & 1:
+                continue
+            _, send, cob_id, length, data, target = SLOT.unpack_from(self.buffer, offset)
+            if struct.unpack_from('<I', self.buffer, offset)[0] == first:
+                frame = (cob_id, data[:length], target) if send else None
+                self._good_frames[slot] = frame
+                return frame
+        return self._good_frames[slot]      # the master was preempted mid-write
+
+    def record_sync(self, number: int, sync_time: float, targets: Sequence[Optional[int]]
+                    ) -> None:
+        """Record SYNC ``number`` (before it is sent) with the targets sent before it."""
+        offset = self._ring_offset + (number % RING_CYCLES) * self._entry_size
+        mask = sum(1 << slot for slot, target in enumerate(targets) if target is not None)
+        ENTRY_HEAD.pack_into(self.buffer, offset, 0, sync_time, mask)
+        self._targets.pack_into(self.buffer, offset + ENTRY_HEAD.size,
+                                *(target or 0 for target in targets))
+        ENTRY_HEAD.pack_into(self.buffer, offset, number, sync_time, mask)
+
+    def set_flags(self, flags: int) -> None:
+        """Publish the cycle's flags."""
+        struct.pack_into('<I', self.buffer, _FLAGS_OFFSET, flags)
+
+    def set_counters(self, syncs: int, skipped: int, errors: int, now: float) -> None:
+        """Publish the cycle's counters."""
+        _COUNTERS.pack_into(self.buffer, _COUNTERS_OFFSET, syncs, skipped, errors, now)
+
+
+Sender = Callable[[int, bytes], None]
+
+
+class SyncCycle:
+    """One cycle step over a table, the same in a thread and in the cycle process.
+
+    :param table: the shared table.
+    :param send: ``send(cob_id, data)`` puts one frame on the bus (raises on failure).
+    :param period: SYNC period [s]; a SYNC less than half of it after the last is skipped.
+    """
+
+    #: Shortest interval between two SYNCs, in periods.
+    MIN_SPACING_PERIODS = 0.5
+
+    def __init__(self, table: CycleTable, send: Sender, period: float) -> None:
+        self.table = table
+        self._send = send
+        self._min_spacing = self.MIN_SPACING_PERIODS * period
+        self._last_sync: Optional[float] = None
+        self._pending: list = [None] * table.slots       # targets sent after the last SYNC
+        syncs, self.skipped, self.errors, _ = table.counters()
+        self.syncs = syncs
+
+    def step(self, overruns: int = 0) -> bool:
+        """Run one cycle if the master lets it; return whether a SYNC was sent.
+
+        ``overruns``: deadlines the periodic thread skipped so far (added to the count).
+        Raises what ``send`` raises (after counting it).
+        """
+        table = self.table
+        now = time.monotonic()
+        if not table.running:
+            self._last_sync = None
+            self._pending = [None] * table.slots
+            table.set_counters(self.syncs, self.skipped + overruns, self.errors, now)
+            return False
+        if self._last_sync is not None and now - self._last_sync < self._min_spacing:
+            self.skipped += 1
+            table.set_counters(self.syncs, self.skipped + overruns, self.errors, now)
+            return False
+        number = self.syncs + 1
+        # Recorded before SYNC leaves, so that a TPDO answering it (stamped later) always
+        # finds its target, even if this thread is preempted right after sending.
+        table.record_sync(number, time.time(), self._pending)
+        self.syncs = number
+        table.set_counters(number, self.skipped + overruns, self.errors, now)
+        self._pending = [None] * table.slots
+        try:
+            self._send(0x080, b'')
+            self._last_sync = time.monotonic()
+            for slot in range(table.slots):
+                frame = table.read_slot(slot)
+                if frame is not None:
+                    cob_id, data, target = frame
+                    self._send(cob_id, data)
+                    self._pending[slot] = target
+        except Exception:   # noqa: B902 - counted, then the caller reports it
+            self.errors += 1
+            table.set_counters(self.syncs, self.skipped + overruns, self.errors, now)
+            raise
+        return True
