@@ -14,8 +14,9 @@ drive_consumer_timeout: 0.35   # s, drives stop when the driver's heartbeat is m
 pdo_timeout: 0.1            # s without a TPDO while SYNC runs => fault (0 = off)
 velocity_pdo: true          # TPDO2 with velocity actual value (adds 3 frames per cycle)
 homing_required: true       # enable() refuses axes that are not homed
+cycle_process: true         # SYNC + RPDOs from a process of their own (socketcan, ppm_ipc)
 cycle_thread_priority: 0    # 1..99: SCHED_FIFO for the SYNC thread (needs CAP_SYS_NICE)
-python_switch_interval: 0.0005  # s, sys.setswitchinterval of the process (0: Python's 5 ms)
+python_switch_interval: 0.0005  # s, sys.setswitchinterval set by ppm-servo and the cycle process
 eds: ppm_fake_drive.eds     # object dictionary with the standard CiA 402 objects used
 latched_emcy_codes: []      # EMCY codes that stop the cell even while the drive stays operational
 timeouts:                   # s

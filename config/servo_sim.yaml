@@ -1,73 +1,84 @@
-# Servo configuration for simulation: the fake drives (ppm-fake-drive / FakeDriveSet).
-# interface: virtual is python-can's in-process bus (tests, `bringup --sim`); use
-# `--interface socketcan --channel vcan0` (or edit here) to talk to a ppm-fake-drive process
-# over a virtual SocketCAN interface.  Units: metres, seconds.
-interface: virtual
+# Servo configuration for simulation: the fake drives (ppm-fake-drive, FakeDriveSet) with the
+# cell's timing.  It differs from servo.yaml only in the bus and in what the fakes model:
+#   - the bus: ppm_ipc (a CAN bus between the processes of this machine, servo/ipc_bus.py) on
+#     channel ppm_sim; `bringup --sim` takes a free vcan interface or a ppm_ipc channel of its
+#     own instead, ppm-servo/ppm-fake-drive take --interface/--channel;
+#   - homing on the current position (method 35) and no homing required: a fake drive knows
+#     its absolute position at power-on (it starts at the joints of sim.initial_pose).
+# Units: metres, seconds.  Loaded by ppm_driver.servo.load_servo_config('servo_sim').
+interface: ppm_ipc          # python-can interface: the simulation's bus between processes
 channel: ppm_sim
-bitrate: 1000000
-cycle_time: 0.002
-master_node_id: 127
-heartbeat_period: 0.2     # generous: a loaded simulation machine stalls at times
-heartbeat_loss_periods: 2.5
-master_heartbeat_period: 0.1
-drive_consumer_timeout: 1.0
-pdo_timeout: 0.5
-velocity_pdo: true
-homing_required: false     # the fake drives start at known positions
-cycle_thread_priority: 0
-python_switch_interval: 0.0005  # s, sys.setswitchinterval of the process (0: Python's 5 ms)
-eds: ppm_fake_drive.eds
+bitrate: 1000000            # bit/s (not modelled by ppm_ipc)
+cycle_time: 0.002           # s, SYNC period (500 Hz)
+master_node_id: 127         # node ID of this driver's heartbeat (0x77F)
+heartbeat_period: 0.1       # s, drives' heartbeat producer time (0x1017)
+heartbeat_loss_periods: 2.5 # silent for this many periods => heartbeat lost (<= 3)
+master_heartbeat_period: 0.1   # s, the driver's own heartbeat
+drive_consumer_timeout: 0.35   # s, drives stop when the driver's heartbeat is missing (0x1016)
+pdo_timeout: 0.1            # s without a TPDO while SYNC runs => fault (0 = off)
+velocity_pdo: true          # TPDO2 with velocity actual value (adds 3 frames per cycle)
+homing_required: false      # the fakes know their position at power-on (cell: true)
+cycle_process: true         # SYNC + RPDOs from a process of their own (socketcan, ppm_ipc)
+cycle_thread_priority: 0    # 1..99: SCHED_FIFO for the SYNC thread (needs CAP_SYS_NICE)
+python_switch_interval: 0.0005  # s, sys.setswitchinterval set by ppm-servo and the cycle process
+eds: ppm_fake_drive.eds     # object dictionary with the standard CiA 402 objects used
 latched_emcy_codes: []      # EMCY codes that stop the cell even while the drive stays operational
-timeouts:
-  boot: 2.0
-  sdo: 0.5
-  state: 1.0
-  enable: 2.0
-  homing: 10.0
+timeouts:                   # s
+  boot: 10.0                # NMT reset -> boot-up message
+  sdo: 0.5                  # one SDO request
+  state: 1.0                # one CiA 402 state change
+  enable: 2.0               # switched on -> operation enabled, all axes
+  homing: 60.0              # homing start -> homing attained
   master_listen: 0.25       # listen for another CANopen master before starting
 axes:
-  - name: y1
+  - name: y1                # slider of chain A (joint y1)
     node_id: 1
+    counts_per_metre: 1000000     # encoder counts per metre of slider travel (1 um)
+    direction: 1                  # +1: counts grow towards +y
+    lower_limit: -1.45            # m, software limits (also written to 0x607D), 50 mm inside
+    upper_limit: 1.45             # the +-1.5 m strokes of the sorting_cell geometry
+    homing_offset: -0.160       # m, axis position once homed (0x607C): the joints of sorting_cell's home pose
+    homing_method: 35             # CiA 402: current position (cell: 17, limit switch)
+    homing_speed: 0.01            # m/s
+    homing_acceleration: 0.1      # m/s^2
+    max_velocity: 2.5             # m/s (0x607F): the ceiling of config/motion.yaml (2.0)
+    max_acceleration: 6.0         # m/s^2 (0x60C5): the ceiling of config/motion.yaml (5.0)
+    quick_stop_deceleration: 10.0 # m/s^2 (0x6085)
+    following_error_limit: 0.005  # m (0x6065 and the driver's own check)
+    following_error_timeout: 0.01 # s (0x6066)
+    velocity_unit: counts/s       # unit of 0x606C/0x607F/0x6099 (rpm, 0.1 counts/s, ...: see docs)
+    acceleration_unit: counts/s^2 # unit of 0x609A/0x60C5/0x6085
+  - name: y2                # slider of chain B (joint y2)
+    node_id: 2
     counts_per_metre: 1000000
     direction: 1
     lower_limit: -1.45
     upper_limit: 1.45
-    homing_offset: 0.0
-    homing_method: 35          # current position: instant in the fake
-    max_velocity: 2.5
-    max_acceleration: 6.0
-    quick_stop_deceleration: 10.0
-    following_error_limit: 0.02   # wider than the cell: the fakes share a loaded CPU
-    following_error_timeout: 0.05
-    velocity_unit: counts/s       # unit of 0x606C/0x607F/0x6099 (rpm, 0.1 counts/s, ...: see docs)
-    acceleration_unit: counts/s^2 # unit of 0x609A/0x60C5/0x6085
-  - name: y2
-    node_id: 2
-    counts_per_metre: 1000000
-    direction: -1              # one reversed axis, so the sign handling is exercised
-    lower_limit: -1.45
-    upper_limit: 1.45
-    homing_offset: 0.0
+    homing_offset: 0.670435
     homing_method: 35
+    homing_speed: 0.01
+    homing_acceleration: 0.1
     max_velocity: 2.5
     max_acceleration: 6.0
     quick_stop_deceleration: 10.0
-    following_error_limit: 0.02   # wider than the cell: the fakes share a loaded CPU
-    following_error_timeout: 0.05
+    following_error_limit: 0.005
+    following_error_timeout: 0.01
     velocity_unit: counts/s
     acceleration_unit: counts/s^2
-  - name: y3
+  - name: y3                # slider of loop II (joint y3)
     node_id: 3
     counts_per_metre: 1000000
     direction: 1
     lower_limit: -1.45
     upper_limit: 1.45
-    homing_offset: 0.0
+    homing_offset: -0.231862
     homing_method: 35
+    homing_speed: 0.01
+    homing_acceleration: 0.1
     max_velocity: 2.5
     max_acceleration: 6.0
     quick_stop_deceleration: 10.0
-    following_error_limit: 0.02   # wider than the cell: the fakes share a loaded CPU
-    following_error_timeout: 0.05
+    following_error_limit: 0.005
+    following_error_timeout: 0.01
     velocity_unit: counts/s
     acceleration_unit: counts/s^2

@@ -57,7 +57,7 @@ class FakeDriveProcess:
         for node_id, counts in (initial_positions or {}).items():
             command += ['--initial-position', f'{node_id}:{int(counts)}']
         if stroke is not None:
-            command += ['--stroke', f'{int(stroke[0])}:{int(stroke[1])}']
+            command.append(f'--stroke={int(stroke[0])}:{int(stroke[1])}')   # may start with -
         self.interface, self.channel = interface, channel
         self._stderr = tempfile.TemporaryFile(mode='w+')
         self._lines: 'queue.Queue[str]' = queue.Queue()

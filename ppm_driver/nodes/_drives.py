@@ -74,6 +74,7 @@ class DriveHub:
         self._motion_allowed = False
         self._fault_listeners: List[Callable] = []
         self._stop_listeners: List[Callable[[str], None]] = []
+        self._clock: Optional['SyncClock'] = None
 
     @property
     def system(self):
@@ -101,6 +102,14 @@ class DriveHub:
             self._system = None
             self._motion_allowed = False
 
+    def set_clock(self, clock: 'SyncClock') -> None:
+        """Let the streaming clock tag setpoints and align the positions handed out."""
+        self._clock = clock
+
+    def _tag(self, system) -> Optional[int]:
+        clock = self._clock
+        return None if clock is None else clock.tag_for(system)
+
     def set_motion_allowed(self, allowed: bool) -> None:
         """Allow motion (servo_interface active) or not (any other lifecycle state)."""
         self._motion_allowed = bool(allowed)
@@ -125,11 +134,20 @@ class DriveHub:
                 self._system.add_fault_listener(listener)
 
     def actual_positions(self) -> Vector3:
-        """Return the actual slider positions [m]."""
-        return self.system.actual_positions()
+        """Return the slider positions [m] the drives reported for the streamer's feedback.
+
+        While the SyncClock streams ahead: those answering the SYNC ``lead_cycles + 1`` before
+        the current setpoint's (the latest when the streamer is on time, older ones while it
+        catches up), so that they line up with the setpoint ``lead_cycles + 2`` back.
+        """
+        system = self.system
+        tag = self._tag(system)
+        if tag is None:
+            return system.actual_positions()
+        return system.actual_positions(sync=tag - self._clock.lead_cycles - 1)
 
     def send_setpoints(self, positions: Sequence[float]) -> None:
-        """Send three position setpoints [m].
+        """Send three position setpoints [m] (queued for the SYNC of the streaming clock).
 
         Raises DrivesUnavailableError while servo_interface is not active (no torque),
         motion.SetpointRefusedError when the drives' limits refuse one (the streamer then stops
@@ -141,7 +159,7 @@ class DriveHub:
             raise DrivesUnavailableError(f'drive fault: {faults[0]}' if faults else
                                          'drives not enabled: servo_interface is not active')
         try:
-            system.send_setpoints(positions)
+            system.send_setpoints(positions, sync=self._tag(system))
         except LimitError as error:
             raise SetpointRefusedError(str(error)) from error
 
@@ -226,48 +244,90 @@ class TopicDrives:
 
 
 class SyncClock:
-    """The streamer's clock: time counted in SYNC cycles of the hub's DriveSystem.
+    """The streamer's clock: time counted in SYNC cycles of the hub's DriveSystem, ahead.
 
-    The drives apply a setpoint per SYNC, so streaming against the SYNC count keeps the
-    trajectory in step with them even when the SYNC thread falls behind on a loaded machine
-    (with wall time the setpoints would run ahead and trip the following error). While no
-    system is attached or SYNC is not running it falls back to the monotonic clock; the time
-    never goes backwards.
+    The drives apply a setpoint per SYNC, so the streamer computes each setpoint for the SYNC
+    that will apply it (its *tag*) and the hub queues it for that SYNC
+    (``DriveSystem.send_setpoints(..., sync=tag)``).  It plans :attr:`lead_cycles` SYNCs
+    ahead of the bus: the cycle (a process of its own) sends the queued setpoints on time
+    while this process is late by up to that many cycles (a busy executor, the planner, the
+    machine), and after such a delay the streamer catches up at once (the clock does not wait
+    while it is behind).  Later than that, it skips to the next SYNC it can still reach.  The
+    hub hands the streamer the positions the drives reported for the setpoint
+    ``lead_cycles + 2`` tags back: the streamer's path tolerance compares with that one
+    (:func:`feedback_delay_cycles`).  While no system is attached or SYNC is not running
+    it falls back to the monotonic clock (setpoints go with the next SYNC); the time never goes
+    backwards.
     """
 
     #: Longest wait for one SYNC cycle before falling back to the monotonic clock [s].
     SYNC_TIMEOUT = 0.1
+    #: SYNC cycles the setpoints are planned ahead of the bus (40 ms at 500 Hz).
+    LEAD_CYCLES = 20
 
     def __init__(self, hub: DriveHub) -> None:
         self._hub = hub
+        self.lead_cycles = self.LEAD_CYCLES
         self._now = time.monotonic()
         self._system = None
-        self._count = 0
+        self._tag: Optional[int] = None
+        hub.set_clock(self)
 
     def now(self) -> float:
         """Return the current time [s] (advanced by :meth:`sleep_until`)."""
         return self._now
+
+    def tag_for(self, system) -> Optional[int]:
+        """Return the SYNC the current setpoint is for, if the clock runs on ``system``."""
+        return self._tag if system is self._system else None
 
     def sleep_until(self, deadline: float) -> None:
         """Wait until ``deadline`` [s]: whole SYNC cycles when synchronised, else sleep."""
         system = self._hub.attached_system()
         if system is not None and system.sync_running:
             try:
-                self._advance(system, 0)
-                if self._now < deadline:
-                    cycles = math.ceil((deadline - self._now) / system.sync_period - 1e-9)
-                    self._advance(system, cycles)
+                self._advance(system, deadline)
                 return
             except BusError:   # no SYNC within SYNC_TIMEOUT: fall back for this period
-                self._system = None
+                self._system, self._tag = None, None
+        self._system, self._tag = None, None
         remaining = deadline - self._now
         if remaining > 0.0:
             time.sleep(remaining)
             self._now = deadline
 
-    def _advance(self, system, cycles: int) -> None:
-        count = system.wait_for_cycle(self.SYNC_TIMEOUT, cycles)
-        if system is not self._system:
-            self._system, self._count = system, count
-        self._now += (count - self._count) * system.sync_period
-        self._count = count
+    def _advance(self, system, deadline: float) -> None:
+        period = system.sync_period
+        count = system.wait_for_cycle(self.SYNC_TIMEOUT, 0)
+        earliest = count + 2                      # the first SYNC whose frames are not taken
+        if system is not self._system or self._tag is None:
+            self._system, self._tag = system, earliest
+            self._now = max(self._now, deadline)
+            return
+        cycles = max(0, math.ceil((deadline - self._now) / period - 1e-9))
+        tag = self._tag + cycles
+        if tag < earliest:                        # later than the lead: skip ahead
+            cycles += earliest - tag
+            tag = earliest
+        ahead = tag - (count + 1 + self.lead_cycles)
+        if ahead > 0:
+            count = system.wait_for_cycle(self.SYNC_TIMEOUT + ahead * period, ahead)
+        self._tag = tag
+        self._now += cycles * period
+
+
+#: SYNC cycles from a setpoint's SYNC to the TPDO that reports it: applied at its SYNC,
+#: sampled at the next one (CiA 402 drives answer with the position before the new target).
+FEEDBACK_PIPELINE_CYCLES = 2
+
+
+def feedback_delay_cycles(drives, tolerances) -> int:
+    """Return the streamer's ``feedback_delay_cycles`` for ``drives``.
+
+    With the in-process hub (bringup) the SyncClock streams ahead and the hub aligns the
+    positions: ``LEAD_CYCLES + FEEDBACK_PIPELINE_CYCLES``; otherwise the motion
+    configuration's own value (``tolerances``: a motion.Tolerances).
+    """
+    if isinstance(drives, DriveHub):
+        return SyncClock.LEAD_CYCLES + FEEDBACK_PIPELINE_CYCLES
+    return tolerances.feedback_delay_cycles

@@ -1,19 +1,30 @@
-"""The simulated cell of servo_interface (``sim.enabled``): fake drives next to the master.
+"""The simulated cell of servo_interface (``sim.enabled``): fake drives in a process of their own.
 
-The fake CiA 402 drives start at the joints of the named pose ``sim.initial_pose``; their
-homing (method 35: the current position becomes the home offset) therefore ends where they
-started, a configuration of the configured modes. ``sim/inject_fault`` (ppm_interfaces/
-InjectFault) makes one misbehave; ``sim/drive_positions`` (sensor_msgs/JointState) publishes
-their own positions [m] read from their model, not over CAN.
+The fake CiA 402 drives (``ppm-fake-drive``, :class:`~ppm_driver.fake_drives.FakeDriveProcess`)
+run in a child process, joined to the driver by a CAN bus that crosses processes: a free
+SocketCAN ``vcan`` interface where the kernel has one (a real Linux box; it is claimed with a
+lock file, so two simulations never share it), else the ``ppm_ipc`` bus of
+:mod:`ppm_driver.servo.ipc_bus` on a channel of this process alone
+(``ppm_sim_<namespace>_<pid>``).  The driver's SYNC cycle runs in a process of its own too
+(:mod:`ppm_driver.servo.cycle_process`), so the simulation runs the cell's servo
+configuration unchanged: ``servo_sim.yaml`` differs from ``servo.yaml`` only in the bus and in
+what the fakes model.  Nothing listens on a network port; the children end with this process.
 
-The fakes share this interpreter with the driver, so the simulation relaxes the timing it
-needs from the CPU (SYNC rate, following-error window, supervision periods); see the
-constants below. Everything else is the servo configuration the cell uses.
+The fakes start at the joints of the named pose ``sim.initial_pose``; their homing (method 35:
+the current position becomes the home offset) therefore ends where they started, a
+configuration of the configured modes.  ``sim/inject_fault`` (ppm_interfaces/InjectFault)
+makes one misbehave; ``sim/drive_positions`` (sensor_msgs/JointState) publishes the positions
+[m] the fakes report on their control channel, not over CAN.
 """
 
 import dataclasses
+import fcntl
+import os
+import pathlib
 import re
-from typing import Any, Dict
+import socket
+import tempfile
+from typing import Any, Dict, Optional, Tuple
 
 from ppm_interfaces.srv import InjectFault
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -22,51 +33,101 @@ from sensor_msgs.msg import JointState
 
 from ppm_driver import fake_drives, kinematics, servo
 from ppm_driver.nodes._params import ParamSpec
-from ppm_driver.nodes.errors import ParameterError
+from ppm_driver.nodes.errors import ParameterError, StartupError
 
 JOINT_NAMES = ('slider_1', 'slider_2', 'slider_3')
 
-#: SYNC and streaming rate in simulation unless rates.sync_hz says otherwise [Hz]: half the
-#: cell's 500 Hz, since the fake drives' CAN traffic shares this process's interpreter.
-SIM_SYNC_HZ = 250.0
-#: Following error window of the fakes unless drives.following_error_limit says otherwise [m]:
-#: on a loaded machine the last position received is several cycles old when the fakes'
-#: threads wait for the interpreter (the cell: 5 mm).
-SIM_FOLLOWING_ERROR = 0.02
-#: Supervision timing in simulation: all the fakes' threads can stall together for half a
-#: second on a loaded machine; a real drive does not. Silence is still detected, within 1.5 s.
-SIM_SUPERVISION = {
-    'heartbeat_period': 0.5,         # s, drives' heartbeat producer time (x 3 = lost)
-    'heartbeat_loss_periods': 3.0,
-    'pdo_timeout': 1.5,              # s without a TPDO while SYNC runs
-    'drive_consumer_timeout': 1.5,   # s, drives stop without the driver's heartbeat
-}
-
 #: The fakes' mechanical end stops lie this far beyond the widest software limit [m].
 END_STOP_MARGIN_M = 0.05
+#: python-can interface of the simulation where no vcan interface is free.
+IPC_INTERFACE = 'ppm_ipc'
+#: Set to ``ppm_ipc`` to keep the simulation off vcan interfaces that exist.
+BUS_ENVIRONMENT = 'PPM_SIM_BUS'
+#: Linux ARPHRD_CAN: the type of a CAN network interface in /sys/class/net/<name>/type.
+ARPHRD_CAN = 280
 
 SIM_PARAMETERS = (
     ParamSpec('sim.enabled', False,
-              'Simulation: host fake CiA 402 drives on a virtual bus in this process, with the '
-              'servo_sim configuration unless servo_config names another.'),
+              'Simulation: fake CiA 402 drives in a child process, on a free vcan interface '
+              'or the ppm_ipc bus, with the servo_sim configuration unless servo_config names '
+              'another.'),
     ParamSpec('sim.initial_pose', 'home',
               'Simulation: named pose of the geometry at whose joints the fake drives start '
               '(and where their homing ends).'),
 )
 
+#: vcan interfaces this process has claimed (name -> open lock file descriptor).
+_CLAIMED: Dict[str, int] = {}
+
 
 def simulation_config(config: 'servo.ServoConfig', values: Dict[str, Any],
                       namespace: str) -> 'servo.ServoConfig':
-    """Return ``config`` on a virtual bus of its own, with the simulation's timing."""
+    """Return ``config`` on the simulation's bus (bus.* parameters, a free vcan, or ppm_ipc)."""
+    interface, channel = values['bus.interface'], values['bus.channel']
+    if not interface:
+        interface, channel = simulation_bus(namespace, channel)
+    elif not channel:
+        channel = ipc_channel(namespace) if interface == IPC_INTERFACE else config.channel
+    return config.with_bus(interface, channel)
+
+
+def ipc_channel(namespace: str) -> str:
+    """Return the ppm_ipc channel of this process's simulation in ``namespace``."""
     slug = re.sub(r'[^A-Za-z0-9_]', '_', namespace.strip('/')) or 'root'
-    window = values['drives.following_error_limit'] or SIM_FOLLOWING_ERROR
-    return dataclasses.replace(
-        config.with_bus(values['bus.interface'] or 'virtual',
-                        values['bus.channel'] or f'ppm_sim_{slug}'),
-        cycle_time=config.cycle_time if values['rates.sync_hz'] else 1.0 / SIM_SYNC_HZ,
-        axes=tuple(dataclasses.replace(axis, following_error_limit=window)
-                   for axis in config.axes),
-        **SIM_SUPERVISION)
+    return f'ppm_sim_{slug[:40]}_{os.getpid()}'
+
+
+def simulation_bus(namespace: str, channel: str = '') -> Tuple[str, str]:
+    """Return (interface, channel): a vcan interface this process claims, else ppm_ipc."""
+    if os.environ.get(BUS_ENVIRONMENT, '') != IPC_INTERFACE:
+        for name in vcan_interfaces():
+            if (not channel or name == channel) and claim_vcan(name):
+                return 'socketcan', name
+    return IPC_INTERFACE, channel or ipc_channel(namespace)
+
+
+def vcan_interfaces(sys_net: pathlib.Path = pathlib.Path('/sys/class/net')) -> list:
+    """Return the names of the vcan interfaces of this host that are up, if AF_CAN works."""
+    try:
+        socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW).close()
+    except (AttributeError, OSError):
+        return []                        # no kernel CAN (this project's CI machines)
+    names = []
+    for path in sorted(sys_net.glob('vcan*')):
+        try:
+            is_can = int((path / 'type').read_text()) == ARPHRD_CAN
+            up = int((path / 'flags').read_text(), 16) & 0x1
+        except (OSError, ValueError):
+            continue
+        if is_can and up:
+            names.append(path.name)
+    return names
+
+
+def claim_vcan(name: str, lock_dir: Optional[pathlib.Path] = None) -> bool:
+    """Claim vcan interface ``name`` for this process (a lock file); False if taken."""
+    if name in _CLAIMED:
+        return False
+    path = (lock_dir or pathlib.Path(tempfile.gettempdir())) / \
+        f'ppm-sim-{os.getuid()}-{name}.lock'
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return False
+    _CLAIMED[name] = fd
+    return True
+
+
+def release_vcan(name: str) -> None:
+    """Give a claimed vcan interface back (no-op if this process does not hold it)."""
+    fd = _CLAIMED.pop(name, None)
+    if fd is not None:
+        os.close(fd)
 
 
 class SimulatedDrives:
@@ -81,8 +142,8 @@ class SimulatedDrives:
                                  f"of {geometry.name!r} ({', '.join(geometry.named_poses)})")
         self.initial_joints = kinematics.solve_inverse(geometry,
                                                        geometry.named_poses[name]).as_array()
-        self.drives = None
-        self._config = None
+        self.drives: Optional[fake_drives.FakeDriveProcess] = None
+        self._config: Optional['servo.ServoConfig'] = None
 
     def adapt(self, config: 'servo.ServoConfig') -> 'servo.ServoConfig':
         """Return ``config`` with each axis homing where its fake drive starts."""
@@ -91,28 +152,44 @@ class SimulatedDrives:
             for axis, joint in zip(config.axes, self.initial_joints)))
 
     def start(self, config: 'servo.ServoConfig', period: float) -> None:
-        """Start the fake drives on ``config``'s bus; offer the simulation's interfaces."""
+        """Start the fake drives on ``config``'s bus; offer the simulation's interfaces.
+
+        Raises StartupError when the fake drive process does not come up.
+        """
         self._config = config
         reach = max(abs(limit) for axis in config.axes
                     for limit in (axis.lower_limit, axis.upper_limit)) + END_STOP_MARGIN_M
         end_stop = max(round(reach * axis.counts_per_metre) for axis in config.axes)
-        self.drives = fake_drives.FakeDriveSet(
-            config.channel, [axis.node_id for axis in config.axes],
-            interface=config.interface, eds=str(config.eds_path()),
-            initial_positions={axis.node_id: axis.scaling.position_to_counts(float(value))
-                               for axis, value in zip(config.axes, self.initial_joints)},
-            stroke=(-end_stop, end_stop))
+        try:
+            self.drives = fake_drives.FakeDriveProcess(
+                config.interface, config.channel, [axis.node_id for axis in config.axes],
+                initial_positions={axis.node_id: axis.scaling.position_to_counts(float(value))
+                                   for axis, value in zip(config.axes, self.initial_joints)},
+                stroke=(-end_stop, end_stop))
+        except fake_drives.FakeDriveError as error:
+            release_vcan(config.channel)
+            raise StartupError(f'simulation: {error}') from error
         group = MutuallyExclusiveCallbackGroup()
         self._node.create_service(InjectFault, 'sim/inject_fault', self._inject_fault,
                                   callback_group=group)
         self._publisher = self._node.create_publisher(JointState, 'sim/drive_positions', 10)
         self._node.create_timer(period, self._publish_positions, callback_group=group)
 
+    @property
+    def description(self) -> str:
+        """Say where the fake drives run (for the node's ready message)."""
+        drives = self.drives
+        return 'no simulated drives' if drives is None else (
+            f'simulated drives in process {drives.pid} on {drives.interface}:'
+            f'{drives.channel}')
+
     def close(self) -> None:
-        """Stop the fake drives (idempotent)."""
+        """Stop the fake drives and give the bus back (idempotent)."""
         drives, self.drives = self.drives, None
         if drives is not None:
             drives.close()
+        if self._config is not None:
+            release_vcan(self._config.channel)
 
     def _inject_fault(self, request: InjectFault.Request,
                       response: InjectFault.Response) -> InjectFault.Response:
@@ -122,16 +199,17 @@ class SimulatedDrives:
             known = ', '.join(k.value for k in fake_drives.FaultKind)
             response.message = f'unknown fault kind {request.kind!r}; one of {known}'
             return response
-        drives = self.drives
-        drive = None if drives is None else drives.drives.get(request.node_id)
-        if drive is None:
-            known = '' if drives is None else ', '.join(map(str, drives.drives))
+        drives, config = self.drives, self._config
+        node_ids = [] if config is None else [axis.node_id for axis in config.axes]
+        if drives is None or request.node_id not in node_ids:
+            known = ', '.join(map(str, node_ids))
             response.message = f'no fake drive with node id {request.node_id} (ids {known})'
             return response
-        if request.clear:
-            drive.clear_fault(kind)
-        else:
-            drive.inject_fault(kind)
+        reply = drives.clear(request.node_id, kind) if request.clear else \
+            drives.inject(request.node_id, kind)
+        if not reply.get('ok'):
+            response.message = f'fake drives refused: {reply.get("error")}'
+            return response
         response.success = True
         response.message = (f'{"cleared" if request.clear else "injected"} {kind.value} on '
                             f'node {request.node_id}')
@@ -139,11 +217,17 @@ class SimulatedDrives:
         return response
 
     def _publish_positions(self) -> None:
-        drives = self.drives
-        if drives is None or not self._node.context.ok():
+        drives, config = self.drives, self._config
+        if drives is None or config is None or not self._node.context.ok():
+            return
+        try:
+            counts = drives.positions()
+        except fake_drives.FakeDriveError as error:
+            self._node.get_logger().error(f'simulation: no positions from the fake drives: '
+                                          f'{error}', throttle_duration_sec=1.0)
             return
         message = JointState(name=list(JOINT_NAMES))
         message.header.stamp = self._node.get_clock().now().to_msg()
-        message.position = [axis.scaling.counts_to_position(drives[axis.node_id].position)
-                            for axis in self._config.axes]
+        message.position = [axis.scaling.counts_to_position(counts[axis.node_id])
+                            for axis in config.axes]
         self._publisher.publish(message)

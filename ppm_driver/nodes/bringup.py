@@ -12,9 +12,11 @@ pose the geometry does not have, a streaming rate other than the SYNC rate or li
 drives' own stop it at start. servo_interface has an executor (and threads) of its own, so its
 ``stop`` is served whatever the other nodes do; so does trajectory_streamer.
 
-``--sim`` hosts fake drives on a virtual bus in this process (servo_interface ``sim.enabled``),
-implies ``--autostart`` (configure and enable at start) and runs the demo sorting cycle (pick,
-then each destination) unless ``--no-demo-cycle``. On a real cell nothing moves unless asked:
+``--sim`` runs fake drives in a child process (servo_interface ``sim.enabled``: a free vcan
+interface or the ``ppm_ipc`` bus, see ``_sim``) at the cell's timing (500 Hz SYNC, 5 mm
+windows, the cell's supervision, full speed), implies ``--autostart`` (configure and enable at
+start) and runs the demo sorting cycle (pick, then each destination) unless
+``--no-demo-cycle``. On a real cell nothing moves unless asked:
 ``--autostart`` only enables, ``--demo-cycle`` runs the demo. Then the nodes serve until
 SIGINT or SIGTERM.
 """
@@ -35,7 +37,6 @@ from ppm_driver.nodes._drives import DriveHub
 from ppm_driver.nodes._params import (check_overrides, check_parameter_file,
                                       shipped_parameter_file)
 from ppm_driver.nodes._runner import ExecutorSpec, Launch, run_nodes
-from ppm_driver.nodes._sim import SIM_FOLLOWING_ERROR, SIM_SYNC_HZ
 from ppm_driver.nodes.errors import ParameterError
 
 DEFAULT_NAMESPACE = 'ppm'
@@ -44,13 +45,10 @@ DEFAULT_NAMESPACE = 'ppm'
 SERVO_THREADS = 5
 STREAMER_THREADS = 6
 OTHER_THREADS = 3
-#: Python's thread switch interval in bringup [s] (default 5 ms): the SYNC, CAN and streaming
-#: threads must not wait several milliseconds for the interpreter lock.
+#: Python's thread switch interval in bringup [s] (default 5 ms): the CAN receive and
+#: streaming threads must not wait several milliseconds for the interpreter lock (the SYNC
+#: cycle itself runs in a process of its own).
 SWITCH_INTERVAL = 0.0005
-#: Default speed scaling with --sim: the fake drives share this process's interpreter with the
-#: CAN traffic of three CiA 402 drives at the SYNC rate; on a loaded machine they fall behind
-#: full-speed setpoints (following error); at a quarter of the cell's 2 m/s they keep up.
-SIM_SPEED_SCALING = 0.25
 #: Named pose the demo picks parcels at.
 PICK_POSE = 'pick'
 
@@ -59,8 +57,9 @@ def parse_arguments(argv: Sequence[str]) -> argparse.Namespace:
     """Parse bringup's own flags (ROS arguments removed)."""
     parser = argparse.ArgumentParser(prog='bringup', description=__doc__.split('\n')[0])
     parser.add_argument('--sim', action='store_true',
-                        help='simulate the drives in-process (fake CiA 402 drives on a '
-                             'python-can virtual bus); implies --autostart and the demo cycle')
+                        help='simulate the drives (fake CiA 402 drives in a child process, on '
+                             'a free vcan or the ppm_ipc bus) at the cell\'s timing; implies '
+                             '--autostart and the demo cycle')
     parser.add_argument('--geometry', help='geometry name or YAML path (overrides the '
                                            'parameter file; default sorting_cell)')
     parser.add_argument('--namespace', default=DEFAULT_NAMESPACE,
@@ -77,7 +76,7 @@ def parse_arguments(argv: Sequence[str]) -> argparse.Namespace:
                       help='do not run the demo sorting cycle')
     parser.add_argument('--speed-scaling', type=float,
                         help='default velocity scaling in (0, 1] of move_to goals (default: the '
-                             f'parameter file; {SIM_SPEED_SCALING} with --sim)')
+                             'parameter file)')
     options = parser.parse_args(list(argv))
     if options.demo_cycle is None:
         options.demo_cycle = options.sim
@@ -90,14 +89,9 @@ def node_overrides(options: argparse.Namespace) -> Dict[str, List[Parameter]]:
     servo: List[Parameter] = list(geometry)
     streamer: List[Parameter] = list(geometry)
     if options.sim:
-        servo.append(Parameter('sim.enabled', value=True))
-        streamer += [Parameter('rates.stream_hz', value=SIM_SYNC_HZ),
-                     Parameter('tolerances.path', value=[SIM_FOLLOWING_ERROR] * 3)]
-    scaling = options.speed_scaling
-    if scaling is None and options.sim:
-        scaling = SIM_SPEED_SCALING
-    if scaling is not None:
-        streamer.append(Parameter('speed_scaling', value=float(scaling)))
+        servo.append(Parameter('sim.enabled', value=True))   # the cell's timing, full speed
+    if options.speed_scaling is not None:
+        streamer.append(Parameter('speed_scaling', value=float(options.speed_scaling)))
     return {'kinematics': geometry, 'servo_interface': servo, 'state_publisher': geometry,
             'trajectory_streamer': streamer}
 

@@ -37,7 +37,7 @@ from ppm_driver.motion import (MonotonicClock, MotionResult, MotionSpace, Planne
                                StreamerRunner, TrajectoryStreamer)
 from ppm_driver.motion.config import MAX_CONTROL_RATE_HZ
 from ppm_driver.nodes import _goals
-from ppm_driver.nodes._drives import DriveHub, SyncClock, TopicDrives
+from ppm_driver.nodes._drives import DriveHub, feedback_delay_cycles, SyncClock, TopicDrives
 from ppm_driver.nodes._catalog import known_parameter_names
 from ppm_driver.nodes._params import (check_overrides, GEOMETRY, NODE_OPTIONS, ParamSpec,
                                       STATE_RATE, declare_parameters)
@@ -158,7 +158,8 @@ class TrajectoryStreamerNode(Node):
             speed_scaling=values['speed_scaling'], min_speed_scaling=self.min_speed_scaling,
             max_plan_duration=values['goals.max_duration'],
             tolerances=motion.Tolerances(values['tolerances.path'], values['tolerances.goal'],
-                                         values['tolerances.goal_time']),
+                                         values['tolerances.goal_time'],
+                                         feedback_delay_cycles(drives, config.tolerances)),
             joint_limits=motion.Limits(values['limits.max_velocity'],
                                        values['limits.max_acceleration'],
                                        values['limits.max_jerk']))

@@ -5,16 +5,24 @@ process, a shared memory file (``memfd``) mapped by both when it is a process of
 (:mod:`.cycle_process`).  Each side writes its own fields only, so no lock crosses the
 processes:
 
-* the master writes the **slots**: per drive the RPDO1 frame sent after every SYNC
-  (COB-ID, data, the target position it carries, whether to send it) and the ``run`` flag;
+* the master writes the **slots**: per drive the RPDO1 frame sent after every SYNC (COB-ID,
+  data, whether to send it), its target [counts] with a *generation* (a new immediate target,
+  e.g. hold the actual position, starts a new one), where the target sits in the data, and
+  the ``run`` flag;
+* the master writes the **queue**: per drive the targets of coming SYNCs (number, generation,
+  target), planned ahead so that a master that is late by fewer cycles than it planned ahead
+  costs the drives nothing (as Klipper's host queues moves for its MCU);
 * the cycle writes the **header** counters (SYNCs sent, cycles skipped) and the **ring** of
   the last :data:`RING_CYCLES` cycles: SYNC number, its time, and the target each drive got
   just before it (the one it applies at that SYNC).
 
-A slot is written under a sequence counter (odd while the master writes it; the cycle reads
-again until it sees the same even value twice, and keeps the last good frame if the master
-is preempted mid-write), a ring entry under its SYNC number (0 while it is rewritten).
-CPython executes each ``struct.pack_into`` as one copy; x86 keeps stores in order.
+Each cycle the frames to send after SYNC n are taken *before* SYNC n leaves; the target in
+them is the queued one for SYNC n + 1 of the slot's generation, else the slot's new immediate
+target, else the last one sent (hold).  A slot is written under a sequence counter (odd while
+the master writes it; the cycle reads again until it sees the same even value twice, and keeps
+the last good frame if the master is preempted mid-write), a queue or ring entry under its
+SYNC number (0 while it is rewritten).  CPython executes each ``struct.pack_into`` as one
+copy; x86 keeps stores in order.
 """
 
 import struct
@@ -26,8 +34,13 @@ from typing import Callable, Optional, Sequence, Tuple
 #: errors, the time [s, time.monotonic()] the cycle last ran.
 HEADER = struct.Struct('<4sIII QQQ d')
 MAGIC = b'PPMt'
-#: Slot: sequence, send flag, COB-ID, DLC, data, target [counts].
-SLOT = struct.Struct('<IIII8si4x')
+#: Slot: sequence, send flag, COB-ID, DLC, data, target [counts], target generation, byte
+#: offset of the 32-bit target in the data (-1: not known, no queued targets).
+SLOT = struct.Struct('<IIII8siIi4x')
+#: Queue entry: SYNC number (0: being written), generation, target [counts].
+QUEUE_ENTRY = struct.Struct('<QIi')
+#: Coming SYNCs the queue holds per drive.
+QUEUE_CYCLES = 64
 #: Ring entry: SYNC number (0: being written), SYNC time [s, time.time()], bit mask of the
 #: slots that had a frame sent before it; then one target [counts] per slot.
 ENTRY_HEAD = struct.Struct('<QdI4x')
@@ -45,7 +58,8 @@ _COUNTERS_OFFSET = 16
 
 def table_size(slots: int) -> int:
     """Return the bytes a table with ``slots`` drives needs."""
-    return HEADER.size + slots * SLOT.size + RING_CYCLES * _entry_size(slots)
+    return HEADER.size + slots * (SLOT.size + QUEUE_CYCLES * QUEUE_ENTRY.size) \
+        + RING_CYCLES * _entry_size(slots)
 
 
 def _entry_size(slots: int) -> int:
@@ -66,7 +80,8 @@ class CycleTable:
         self.buffer = buffer
         self.slots = slots
         self._slots_offset = HEADER.size
-        self._ring_offset = HEADER.size + slots * SLOT.size
+        self._queue_offset = HEADER.size + slots * SLOT.size
+        self._ring_offset = self._queue_offset + slots * QUEUE_CYCLES * QUEUE_ENTRY.size
         self._entry_size = _entry_size(slots)
         self._targets = struct.Struct(f'<{slots}i')
         self._write_lock = threading.Lock()          # the master's threads, one at a time
@@ -86,16 +101,32 @@ class CycleTable:
         """Let the cycle send SYNC and the frames (True) or stay silent (False)."""
         struct.pack_into('<I', self.buffer, _RUN_OFFSET, 1 if running else 0)
 
-    def write_slot(self, slot: int, cob_id: int, data: bytes, target: int,
-                   send: bool) -> None:
-        """Set the frame sent after every SYNC for ``slot`` (``send`` False: none)."""
+    def write_slot(self, slot: int, cob_id: int, data: bytes, target: int, generation: int,
+                   target_offset: int, send: bool) -> None:
+        """Set the frame sent after every SYNC for ``slot`` (``send`` False: none).
+
+        ``target`` [counts] is the immediate target of ``generation``: the cycle sends it from
+        the first cycle that sees the generation, until a queued target of that generation
+        replaces it; ``target_offset`` is where the 32-bit target sits in ``data`` (-1: not
+        known; queued targets are then not used).
+        """
         offset = self._slots_offset + slot * SLOT.size
         with self._write_lock:
             sequence = struct.unpack_from('<I', self.buffer, offset)[0]
             struct.pack_into('<I', self.buffer, offset, (sequence + 1) & 0xFFFFFFFF)
             SLOT.pack_into(self.buffer, offset, (sequence + 1) & 0xFFFFFFFF, int(send),
-                           cob_id, len(data), bytes(data), target)
+                           cob_id, len(data), bytes(data), target, generation & 0xFFFFFFFF,
+                           target_offset)
             struct.pack_into('<I', self.buffer, offset, (sequence + 2) & 0xFFFFFFFF)
+
+    def queue_target(self, slot: int, number: int, target: int, generation: int) -> None:
+        """Queue ``target`` [counts] for SYNC ``number`` (applied at it) in ``generation``."""
+        offset = self._queue_offset + (slot * QUEUE_CYCLES + number % QUEUE_CYCLES) \
+            * QUEUE_ENTRY.size
+        with self._write_lock:
+            QUEUE_ENTRY.pack_into(self.buffer, offset, 0, generation & 0xFFFFFFFF, target)
+            QUEUE_ENTRY.pack_into(self.buffer, offset, number, generation & 0xFFFFFFFF,
+                                  target)
 
     def flags(self) -> int:
         """Return the flags the cycle published (e.g. that it runs at SCHED_FIFO)."""
@@ -110,37 +141,60 @@ class CycleTable:
         """Number of SYNCs the cycle has sent (or is about to send: counted first)."""
         return struct.unpack_from('<Q', self.buffer, _COUNTERS_OFFSET)[0]
 
+    def sync_at(self, timestamp: Optional[float]) -> Optional[int]:
+        """Return the number of the last SYNC sent at or before ``timestamp`` (time.time()).
+
+        None when no SYNC of the ring fits (a timestamp of another clock, or none).
+        """
+        if timestamp is None:
+            return None
+        newest = self.syncs_sent
+        for number in range(newest, max(0, newest - RING_CYCLES), -1):
+            offset = self._ring_offset + (number % RING_CYCLES) * self._entry_size
+            seen, sync_time, _ = ENTRY_HEAD.unpack_from(self.buffer, offset)
+            if seen == number and sync_time <= timestamp:
+                return number
+        return None
+
     def targets_at(self, slot: int, timestamp: Optional[float], lag_cycles: int,
                    after_sync: int = 0) -> Tuple[int, ...]:
         """Return the targets [counts] a TPDO received at ``timestamp`` may answer.
 
-        The target of the last SYNC sent at or before ``timestamp`` (time.time()) and those
-        of the ``lag_cycles`` SYNCs before it, only from SYNCs numbered above
+        The target applied at the last SYNC sent at or before ``timestamp`` (time.time()) and
+        those of the ``lag_cycles`` SYNCs before it, only from SYNCs numbered above
         ``after_sync``; every such target when no SYNC fits (e.g. a timestamp of another
         clock or none).
         """
         entries = self._entries(slot, after_sync)        # oldest first
-        if timestamp is not None:
-            for position in range(len(entries) - 1, -1, -1):
-                if entries[position][0] <= timestamp:
-                    return tuple(t for _, t in entries[max(0, position - lag_cycles):
-                                                       position + 1])
+        number = self.sync_at(timestamp)
+        if number is not None:
+            return tuple(t for n, t in entries if number - lag_cycles <= n <= number)
         return tuple(t for _, t in entries)
 
+    def target_change(self, slot: int, since: int, until: int) -> int:
+        """Return the target applied at SYNC ``until`` minus that at ``since`` [counts].
+
+        0 when either is no longer (or not yet) in the ring.
+        """
+        known = dict(self._entries(slot, since - 1))
+        if since in known and until in known:
+            return known[until] - known[since]
+        return 0
+
     def _entries(self, slot: int, after_sync: int) -> list:
-        """Return (SYNC time, target) of the ring's entries for ``slot``, oldest first."""
+        """Return (SYNC number, target) of the ring's entries for ``slot``, oldest first."""
         mask = 1 << slot
         newest = self.syncs_sent
         found = []
         for number in range(max(after_sync + 1, newest - RING_CYCLES + 1), newest + 1):
             offset = self._ring_offset + (number % RING_CYCLES) * self._entry_size
-            seen, sync_time, sent = ENTRY_HEAD.unpack_from(self.buffer, offset)
+            seen, _, sent = ENTRY_HEAD.unpack_from(self.buffer, offset)
             if seen != number or not sent & mask:
                 continue
             target = TARGET.unpack_from(self.buffer, offset + ENTRY_HEAD.size
                                         + slot * TARGET.size)[0]
             if ENTRY_HEAD.unpack_from(self.buffer, offset)[0] == number:
-                found.append((sync_time, target))
+                found.append((number, target))
         return found
 
     # ------------------------------------------------------------------------------------
@@ -151,19 +205,32 @@ class CycleTable:
         """Whether the master lets the cycle send."""
         return bool(struct.unpack_from('<I', self.buffer, _RUN_OFFSET)[0])
 
-    def read_slot(self, slot: int) -> Optional[Tuple[int, bytes, int]]:
-        """Return (COB-ID, data, target) to send for ``slot``, or None (nothing to send)."""
+    def read_slot(self, slot: int) -> Optional[Tuple[int, bytes, int, int, int]]:
+        """Return (COB-ID, data, target, generation, target offset) of ``slot``, or None."""
         offset = self._slots_offset + slot * SLOT.size
         for _ in range(SLOT_READ_ATTEMPTS):
             first = struct.unpack_from('<I', self.buffer, offset)[0]
             if first & 1:
                 continue
-            _, send, cob_id, length, data, target = SLOT.unpack_from(self.buffer, offset)
+            _, send, cob_id, length, data, target, generation, target_offset = \
+                SLOT.unpack_from(self.buffer, offset)
             if struct.unpack_from('<I', self.buffer, offset)[0] == first:
-                frame = (cob_id, data[:length], target) if send else None
+                frame = (cob_id, data[:length], target, generation, target_offset) \
+                    if send else None
                 self._good_frames[slot] = frame
                 return frame
         return self._good_frames[slot]      # the master was preempted mid-write
+
+    def queued_target(self, slot: int, number: int, generation: int) -> Optional[int]:
+        """Return the target queued for SYNC ``number`` in ``generation``, or None."""
+        offset = self._queue_offset + (slot * QUEUE_CYCLES + number % QUEUE_CYCLES) \
+            * QUEUE_ENTRY.size
+        seen, entry_generation, target = QUEUE_ENTRY.unpack_from(self.buffer, offset)
+        if seen != number or entry_generation != generation & 0xFFFFFFFF:
+            return None
+        if QUEUE_ENTRY.unpack_from(self.buffer, offset)[:2] != (number, entry_generation):
+            return None                      # rewritten while read
+        return target
 
     def record_sync(self, number: int, sync_time: float, targets: Sequence[Optional[int]]
                     ) -> None:
@@ -204,6 +271,8 @@ class SyncCycle:
         self._min_spacing = self.MIN_SPACING_PERIODS * period
         self._last_sync: Optional[float] = None
         self._pending: list = [None] * table.slots       # targets sent after the last SYNC
+        self._current: list = [None] * table.slots       # target each drive holds
+        self._generations: list = [None] * table.slots   # generation of each slot seen
         syncs, self.skipped, self.errors, _ = table.counters()
         self.syncs = syncs
 
@@ -225,6 +294,9 @@ class SyncCycle:
             table.set_counters(self.syncs, self.skipped + overruns, self.errors, now)
             return False
         number = self.syncs + 1
+        # The frames sent after this SYNC are taken before it leaves: a master woken by this
+        # SYNC writes the next ones, always for the next cycle (never raced mid-cycle).
+        frames = [self._frame(slot, number + 1) for slot in range(table.slots)]
         # Recorded before SYNC leaves, so that a TPDO answering it (stamped later) always
         # finds its target, even if this thread is preempted right after sending.
         table.record_sync(number, time.time(), self._pending)
@@ -234,8 +306,7 @@ class SyncCycle:
         try:
             self._send(0x080, b'')
             self._last_sync = time.monotonic()
-            for slot in range(table.slots):
-                frame = table.read_slot(slot)
+            for slot, frame in enumerate(frames):
                 if frame is not None:
                     cob_id, data, target = frame
                     self._send(cob_id, data)
@@ -245,3 +316,23 @@ class SyncCycle:
             table.set_counters(self.syncs, self.skipped + overruns, self.errors, now)
             raise
         return True
+
+    def _frame(self, slot: int, applied_at: int) -> Optional[Tuple[int, bytes, int]]:
+        """Return (COB-ID, data, target) of the RPDO a drive applies at SYNC ``applied_at``."""
+        entry = self.table.read_slot(slot)
+        if entry is None:
+            self._current[slot] = None
+            return None
+        cob_id, data, immediate, generation, target_offset = entry
+        if generation != self._generations[slot] or self._current[slot] is None:
+            self._generations[slot] = generation       # a new immediate target
+            self._current[slot] = immediate
+        if target_offset < 0:
+            return cob_id, data, immediate
+        queued = self.table.queued_target(slot, applied_at, generation)
+        if queued is not None:
+            self._current[slot] = queued
+        target = self._current[slot]
+        if target != immediate:
+            data = data[:target_offset] + TARGET.pack(target) + data[target_offset + 4:]
+        return cob_id, data, target

@@ -8,11 +8,12 @@ Every SDO failure becomes a :class:`~ppm_driver.servo.errors.DriveError` that na
 and the object (and the EDS file, when the object is missing there or a value does not fit).
 """
 
+import collections
 import enum
 import struct
 import threading
 from dataclasses import dataclass
-from typing import Dict, Optional, Tuple
+from typing import Deque, Dict, Optional, Tuple
 
 import can
 import canopen
@@ -38,6 +39,9 @@ COB_TPDO2 = 0x280
 COB_SDO_TX = 0x580      # server -> client (drive answers)
 COB_SDO_RX = 0x600      # client -> server (master asks)
 COB_HEARTBEAT = 0x700
+
+#: TPDO1 positions kept per drive with the SYNC they answer (for cycle-aligned feedback).
+FEEDBACK_HISTORY = 64
 
 #: NMT states as canopen reports them.
 NMT_OPERATIONAL = 'OPERATIONAL'
@@ -105,6 +109,7 @@ class AxisDrive:
         self._slot = 0
         self._controlword = cia402.Command.DISABLE_VOLTAGE.controlword
         self._target_counts = 0
+        self._generation = 0              # of the immediate target (see cycle_table)
         self.rpdo1_packer: Optional[PdoPacker] = None   # set when the PDOs are mapped
         # Bring-up.
         self._phase = Phase.ABSENT
@@ -118,6 +123,9 @@ class AxisDrive:
         self.statusword: Optional[int] = None
         self.state = State.UNKNOWN
         self.position_counts: Optional[int] = None
+        # (number of the SYNC a TPDO1 answered, its position [counts]) of the last cycles.
+        self.positions_by_sync: Deque[Tuple[int, int]] = collections.deque(
+            maxlen=FEEDBACK_HISTORY)
         self.velocity_counts: Optional[float] = None   # counts/s
         self.last_tpdo: Optional[float] = None         # time.monotonic() [s]
         self.pdo_ok = True
@@ -134,6 +142,7 @@ class AxisDrive:
         # Setpoint bookkeeping for the step check [m], [s].
         self.last_setpoint: Optional[float] = None
         self.last_setpoint_time: Optional[float] = None
+        self.last_setpoint_sync: Optional[int] = None   # SYNC it was queued for (or None)
 
     @property
     def name(self) -> str:
@@ -174,8 +183,21 @@ class AxisDrive:
 
     @target_counts.setter
     def target_counts(self, value: int) -> None:
+        """Set an immediate target: sent from the next cycle on; queued targets are dropped."""
         self._target_counts = value
+        self._generation += 1
         self._publish()
+
+    def queue_target(self, sync_number: int, value: int) -> bool:
+        """Queue target ``value`` [counts] for SYNC ``sync_number``; False if it cannot be.
+
+        Queued targets need the position of the target in RPDO1 (a byte-aligned mapping).
+        """
+        table = self._table
+        if table is None or self._target_offset() < 0:
+            return False
+        table.queue_target(self._slot, sync_number, value, self._generation)
+        return True
 
     @property
     def phase(self) -> Phase:
@@ -194,7 +216,21 @@ class AxisDrive:
             return
         send = self._phase in EXCHANGING
         cob_id, data = (self._rpdo1_frame() if send else (0, b''))
-        table.write_slot(self._slot, cob_id, data, self._target_counts, send)
+        table.write_slot(self._slot, cob_id, data, self._target_counts, self._generation,
+                         self._target_offset(), send)
+
+    def _target_offset(self) -> int:
+        """Return the byte offset of the target position in RPDO1's data (-1: unknown)."""
+        if self.rpdo1_packer is None:
+            return -1
+        layout, indices = self.rpdo1_packer
+        if cia402.OD_TARGET_POSITION not in indices:
+            return -1
+        fields = layout.format.lstrip('<')
+        position = indices.index(cia402.OD_TARGET_POSITION)
+        if fields[position] not in 'iIlL' or struct.calcsize('<' + fields[position]) != 4:
+            return -1
+        return struct.calcsize('<' + fields[:position])
 
     def _rpdo1_frame(self) -> Tuple[int, bytes]:
         """Return COB-ID and data of RPDO1: controlword + target position."""
@@ -338,6 +374,28 @@ class AxisDrive:
         self.following_error_count = 0
         self.last_setpoint = self.position()
         self.last_setpoint_time = None
+        self.last_setpoint_sync = None
+
+    def record_position(self, timestamp: Optional[float]) -> None:
+        """Keep the position of a TPDO1 received at ``timestamp`` with the SYNC it answers."""
+        table = self._table
+        number = None if table is None else table.sync_at(timestamp)
+        if number is not None and self.position_counts is not None:
+            self.positions_by_sync.append((number, self.position_counts))
+
+    def position_at(self, sync_number: int) -> Optional[float]:
+        """Position [m] of the TPDO1 answering SYNC ``sync_number``.
+
+        When that TPDO has not come yet, the last one before it, moved on by the targets
+        applied since (as if the drive kept its following error); the latest position when
+        none is that old (or none is matched to its SYNC).
+        """
+        for number, counts in reversed(self.positions_by_sync):
+            if number <= sync_number:
+                if number < sync_number and self._table is not None:
+                    counts += self._table.target_change(self._slot, number, sync_number)
+                return self.scaling.counts_to_position(counts)
+        return self.position()
 
     def targets_at(self, timestamp: Optional[float], lag_cycles: int) -> Tuple[int, ...]:
         """Return the targets [counts] a TPDO received at ``timestamp`` (time.time()) answers.

@@ -133,6 +133,7 @@ class Monitor:
             drive.state = cia402.state_from_statusword(statusword)
             drive.position_counts = position
             drive.last_tpdo = now
+            drive.record_position(received)
             if drive.phase in EXCHANGING:
                 self._check(drive, previous_state, received)
             core.changed.notify_all()

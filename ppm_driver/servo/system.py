@@ -37,6 +37,7 @@ from ppm_driver.servo.cia402 import Command, OperationMode, State
 from ppm_driver.servo.config import ServoConfig, check_servo_values
 from ppm_driver.servo.core import SystemCore
 from ppm_driver.servo.cycle_process import CycleProcess
+from ppm_driver.servo.cycle_table import QUEUE_CYCLES
 from ppm_driver.servo.cyclic import CycleThread, uses_cycle_process
 from ppm_driver.servo.drive import AxisDrive, Phase
 from ppm_driver.servo.errors import BusError, DriveError, DriveFaultError, ServoError
@@ -354,13 +355,20 @@ class DriveSystem:
     # ------------------------------------------------------------------------------------
     # Cyclic interface (what motion's AxisInterface needs)
 
-    def send_setpoints(self, positions: Sequence[float]) -> None:
-        """Set the target positions [m] of the three axes, sent with the next SYNC.
+    def send_setpoints(self, positions: Sequence[float], sync: Optional[int] = None) -> None:
+        """Set the target positions [m] of the three axes.
+
+        :param sync: None: sent with the next SYNC.  A SYNC number (see
+            :meth:`wait_for_cycle`): the targets the drives apply at that SYNC, queued ahead
+            (up to :data:`~ppm_driver.servo.cycle_table.QUEUE_CYCLES` cycles), so that the
+            cycle sends them on time however late this process runs; a SYNC whose frames are
+            already taken gets them with the next SYNC.  Queued setpoints end with any
+            immediate target (enable, fault reset, ``sync=None``).
 
         Raises :class:`LimitError` (nothing changes) for a value outside the software limits
-        or a jump larger than the axis can move since the previous setpoint; the latched
-        fault (:class:`DriveFaultError` / :class:`BusError`) while faulted; and
-        :class:`DriveError` when the axes are not enabled.
+        or a jump larger than the axis can move since the previous setpoint (in SYNC cycles
+        when queued); the latched fault (:class:`DriveFaultError` / :class:`BusError`) while
+        faulted; and :class:`DriveError` when the axes are not enabled.
         """
         core = self._core
         values = check_setpoints(self.config.axes, positions)
@@ -373,19 +381,36 @@ class DriveSystem:
                     raise DriveError(f'{drive.label()} is not enabled in cyclic synchronous '
                                      f'position mode (state {drive.state.value}); enable the '
                                      f'drives first', node_id=drive.node_id, axis=drive.name)
+            queue = sync is not None and sync > self._cycle.table.syncs_sent + 1
+            if queue and sync - self._cycle.table.syncs_sent >= QUEUE_CYCLES:
+                raise DriveError(f'setpoints for SYNC {sync} are more than {QUEUE_CYCLES} '
+                                 f'cycles ahead of the bus (SYNC {self._cycle.table.syncs_sent})')
+            period = self.config.cycle_time
             for drive, value in zip(core.drives, values):
-                check_step(drive.axis, self.config.cycle_time, drive.last_setpoint,
-                           drive.last_setpoint_time, value, now)
+                previous = drive.last_setpoint_time
+                if queue and drive.last_setpoint_sync is not None and previous is not None:
+                    check_step(drive.axis, period, drive.last_setpoint, 0.0, value,
+                               (sync - drive.last_setpoint_sync) * period)
+                else:
+                    check_step(drive.axis, period, drive.last_setpoint, previous, value, now)
             for drive, value in zip(core.drives, values):
-                drive.target_counts = drive.scaling.position_to_counts(value)
+                counts = drive.scaling.position_to_counts(value)
+                if not (queue and drive.queue_target(sync, counts)):
+                    drive.target_counts = counts
                 drive.last_setpoint = value
                 drive.last_setpoint_time = now
+                drive.last_setpoint_sync = sync if queue else None
 
-    def actual_positions(self) -> Tuple[float, float, float]:
-        """Latest position actual values [m] (TPDO1); DriveError before the first one."""
+    def actual_positions(self, sync: Optional[int] = None) -> Tuple[float, float, float]:
+        """Latest position actual values [m] (TPDO1); DriveError before the first one.
+
+        :param sync: a SYNC number: the positions the drives reported answering that SYNC
+            (or the last one before it that is kept; the latest when none is that old).
+        """
         with self._core.lock:
-            first, second, third = (_feedback(d, d.position(), 'position')
-                                    for d in self._core.drives)
+            first, second, third = (
+                _feedback(d, d.position() if sync is None else d.position_at(sync),
+                          'position') for d in self._core.drives)
         return first, second, third
 
     def actual_velocities(self) -> Tuple[float, float, float]:

@@ -36,11 +36,11 @@ def test_status_reads_and_changes_nothing(capsys: pytest.CaptureFixture, channel
 
 def test_move_one_axis(capsys: pytest.CaptureFixture, channel: str, capture: Capture,
                        fakes: FakeDriveSet) -> None:
-    """Moving y2 by 10 mm: the reversed drive ends 10000 counts down, the others stay."""
+    """Moving y2 to 10 mm: its drive ends at 10000 counts, the others stay where they are."""
     code, out, err = run_cli(capsys, channel, ['--units', 'mm', 'move', 'y2', '10',
                                                '--speed', '0.05'])
     assert code == 0, err
-    assert abs(fakes[2].position + 10_000) <= 20
+    assert abs(fakes[2].position - 10_000) <= 20
     assert fakes[1].position == 0 and fakes[3].position == 0
     assert 'y2' in out and '10.0' in out
 

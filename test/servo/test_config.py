@@ -29,10 +29,27 @@ def test_shipped_configs_load(name: str) -> None:
 
 
 def test_cell_config_is_for_socketcan() -> None:
-    """The cell config talks to can0 and requires homing; sim uses the virtual bus."""
+    """The cell config talks to can0 and requires homing; sim uses the ppm_ipc bus."""
     cell, sim = load_servo_config('servo'), load_servo_config('servo_sim')
     assert (cell.interface, cell.channel, cell.homing_required) == ('socketcan', 'can0', True)
-    assert sim.interface == 'virtual'
+    assert (sim.interface, sim.channel) == ('ppm_ipc', 'ppm_sim')
+
+
+def test_sim_differs_from_the_cell_only_in_the_bus_and_the_fakes_model() -> None:
+    """servo_sim runs the cell's timing: only bus, homing method and homing_required differ."""
+    cell = yaml.safe_load(SIM.with_name('servo.yaml').read_text())
+    sim = sim_mapping()
+    differing = {key for key in cell.keys() | sim.keys()
+                 if key != 'axes' and cell.get(key) != sim.get(key)}
+    assert differing == {'interface', 'channel', 'homing_required'}
+    for cell_axis, sim_axis in zip(cell['axes'], sim['axes']):
+        axis_differs = {key for key in cell_axis.keys() | sim_axis.keys()
+                        if cell_axis.get(key) != sim_axis.get(key)}
+        assert axis_differs == {'homing_method'}
+        assert sim_axis['homing_method'] == 35      # the current position: a fake knows it
+    timing = load_servo_config('servo_sim')
+    assert timing.cycle_time == 0.002 and timing.cycle_process
+    assert [axis.following_error_limit for axis in timing.axes] == [0.005] * 3
 
 
 def test_millimetre_lengths() -> None:

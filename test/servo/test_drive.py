@@ -72,8 +72,8 @@ def test_rpdo1_is_in_the_slot_only_while_exchanging(packed: bool) -> None:
     axis.controlword, axis.target_counts = 0x0F, -1234
     assert table.read_slot(0) is None                    # absent: nothing sent
     axis.phase = Phase.READY
-    cob_id, data, target = table.read_slot(0)
-    assert (cob_id, target) == (0x201, -1234)
+    cob_id, data, target, _, offset = table.read_slot(0)
+    assert (cob_id, target, offset) == (0x201, -1234, 2 if packed else -1)
     assert data == (0x0F).to_bytes(2, 'little') + (-1234).to_bytes(4, 'little', signed=True)
     axis.target_counts = 55
     assert table.read_slot(0)[2] == 55

@@ -4,12 +4,13 @@ import dataclasses
 
 import pytest
 
-from ppm_driver.servo import FaultCause, load_servo_config, State
+from ppm_driver.servo import FaultCause, State
 from ppm_driver.servo.cia402 import OperationMode, StatusBit
 from ppm_driver.servo.supervision import (check_feedback, classify_emcy, EmcyClass,
                                           FeedbackSample, silent_too_long)
+from servo_values import fixed_servo_config
 
-AXIS = load_servo_config('servo_sim').axes[0]       # window 20 mm, time 50 ms, 1 count/um
+AXIS = fixed_servo_config().axes[0]       # window 20 mm, time 50 ms, 1 count/um
 SCALING = AXIS.scaling
 CYCLE_S = 0.002
 ENABLED = 0x0027 | StatusBit.VOLTAGE_ENABLED | StatusBit.REMOTE \

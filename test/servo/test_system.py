@@ -251,9 +251,13 @@ def test_homing_on_the_current_position_ends_at_the_home_offsets(
         assert states(system) == [State.OPERATION_ENABLED.value] * 3
 
 
-def test_shipped_sim_config_works_without_overrides() -> None:
-    """servo_sim as shipped (virtual bus, its own channel and timing) brings up the fakes."""
-    config = load_servo_config('servo_sim')
+def test_shipped_sim_config_works_with_only_its_channel_changed(channel: str) -> None:
+    """servo_sim as shipped (ppm_ipc, the cell's timing, the cycle process) drives the fakes.
+
+    On a channel of this test's own: the shipped ``ppm_sim`` may be in use by another run.
+    """
+    config = load_servo_config('servo_sim').with_bus(channel=channel)
+    assert config.interface == 'ppm_ipc'
     with FakeDriveSet(config.channel, NODE_IDS, interface=config.interface) as fakes, \
             DriveSystem(config) as system:
         system.configure()
@@ -263,6 +267,7 @@ def test_shipped_sim_config_works_without_overrides() -> None:
             system.wait_for_cycle(1.0)
             system.send_setpoints([p + 0.0001 * step for p in start])
         assert wait_until(lambda: abs(fakes[1].position - 5000) <= 5, 2.0)
+        assert system.status().cycle_process
         system.disable()
         assert not system.faulted
 

@@ -41,9 +41,10 @@ for _path in (REPO, REPO / 'test'):
 from ppm_driver.fake_drives import (DEFAULT_PROFILE, FakeDriveError,  # noqa: E402
                                     FakeDriveProcess, FakeDriveSet, FaultKind, PROFILES)
 from ppm_driver.servo import (DriveFaultError, DriveSystem, ServoConfig,  # noqa: E402
-                              ServoConfigError, ServoError, State, load_servo_config)
+                              ServoConfigError, ServoError, State)
 from ppm_driver.servo.cli import trapezoid  # noqa: E402
 from ppm_driver.servo.scaling import parse_drive_unit  # noqa: E402
+from servo_values import fixed_servo_config  # noqa: E402
 from support.can_capture import Capture, wait_until  # noqa: E402
 
 NODE_IDS = (1, 2, 3)
@@ -406,7 +407,7 @@ def run_scenarios(names: List[str], interface: str = 'virtual', channel: str = '
     unknown = [name for name in names if name not in SCENARIOS]
     if unknown:
         raise ValueError(f'unknown scenarios {unknown}; known: {sorted(SCENARIOS)}')
-    config = scaled_config(load_servo_config('servo_sim').with_bus(interface, channel), scale)
+    config = scaled_config(fixed_servo_config().with_bus(interface, channel), scale)
     config = profile_config(config, profile)
     if cycle_time is not None:
         config = dataclasses.replace(config, cycle_time=cycle_time)
