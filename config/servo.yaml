@@ -15,7 +15,7 @@ pdo_timeout: 0.1            # s without a TPDO while SYNC runs => fault (0 = off
 velocity_pdo: true          # TPDO2 with velocity actual value (adds 3 frames per cycle)
 homing_required: true       # enable() refuses axes that are not homed
 cycle_process: true         # SYNC + RPDOs from a process of their own (socketcan, ppm_ipc)
-cycle_thread_priority: 0    # 1..99: SCHED_FIFO for the SYNC thread (needs CAP_SYS_NICE)
+cycle_thread_priority: 50   # 1..99: SCHED_FIFO of the SYNC cycle (CAP_SYS_NICE; else normal)
 python_switch_interval: 0.0005  # s, sys.setswitchinterval set by ppm-servo and the cycle process
 eds: ppm_fake_drive.eds     # object dictionary with the standard CiA 402 objects used
 latched_emcy_codes: []      # EMCY codes that stop the cell even while the drive stays operational

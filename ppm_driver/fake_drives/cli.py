@@ -29,6 +29,7 @@ Fault injection into the running process:
 
 import argparse
 import json
+import os
 import signal
 import sys
 import threading
@@ -122,6 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
                         metavar='SECONDS:KIND:NODE[:KEY=VALUE,...]', help='inject a fault')
     parser.add_argument('--stdin-control', action='store_true',
                         help='read fault/clear/status/quit commands from stdin')
+    parser.add_argument('--priority', type=int, default=0, choices=range(0, 100),
+                        metavar='0..99', help='SCHED_FIFO priority of the drives\' threads '
+                        '(0: the normal scheduler; needs CAP_SYS_NICE, else a warning)')
     parser.add_argument('--duration', type=float, default=None,
                         help='exit after this many seconds (default: run until signalled)')
     return parser
@@ -141,6 +145,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if not 1 <= node_id <= 127:
             print(f'ppm-fake-drive: node ID {node_id} outside 1..127', file=sys.stderr)
             return 2
+    if args.priority:
+        try:   # before any thread starts: they inherit it (the firmware of a drive is real time)
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.priority))
+        except (AttributeError, OSError) as exc:
+            print(f'ppm-fake-drive: warning: no SCHED_FIFO priority {args.priority} ({exc}); '
+                  f'normal scheduler', file=sys.stderr)
     stop = threading.Event()
     if threading.current_thread() is threading.main_thread():
         for signum in (signal.SIGTERM, signal.SIGINT):

@@ -39,6 +39,8 @@ class FakeDriveProcess:
     :param initial_positions: per node ID, physical position at power-on [counts].
     :param stroke: mechanical end stops (low, high) [counts] of every slider.
     :param env: environment of the child (default: this process's).
+    :param ready_timeout: how long to wait for its ready line [s].
+    :param priority: SCHED_FIFO priority of its threads (0: the normal scheduler).
     :raises FakeDriveError: when the child does not come up (its last error line says why).
     """
 
@@ -47,7 +49,7 @@ class FakeDriveProcess:
                  initial_positions: Optional[Mapping[int, int]] = None,
                  stroke: Optional[Tuple[int, int]] = None,
                  env: Optional[Mapping[str, str]] = None,
-                 ready_timeout: float = READY_TIMEOUT_S) -> None:
+                 ready_timeout: float = READY_TIMEOUT_S, priority: int = 0) -> None:
         command = [sys.executable, '-m', 'ppm_driver.fake_drives.cli', '--interface',
                    interface, '--channel', channel, '--stdin-control']
         for node_id in node_ids:
@@ -56,6 +58,8 @@ class FakeDriveProcess:
             command += ['--profile', profile]
         for node_id, counts in (initial_positions or {}).items():
             command += ['--initial-position', f'{node_id}:{int(counts)}']
+        if priority:
+            command += ['--priority', str(int(priority))]
         if stroke is not None:
             command.append(f'--stroke={int(stroke[0])}:{int(stroke[1])}')   # may start with -
         self.interface, self.channel = interface, channel

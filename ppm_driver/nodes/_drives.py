@@ -271,6 +271,7 @@ class SyncClock:
         self._now = time.monotonic()
         self._system = None
         self._tag: Optional[int] = None
+        self.skipped_cycles = 0       # SYNCs no setpoint was made for (later than the lead)
         hub.set_clock(self)
 
     def now(self) -> float:
@@ -299,7 +300,8 @@ class SyncClock:
     def _advance(self, system, deadline: float) -> None:
         period = system.sync_period
         count = system.wait_for_cycle(self.SYNC_TIMEOUT, 0)
-        earliest = count + 2                      # the first SYNC whose frames are not taken
+        earliest = system.first_open_sync         # the first SYNC whose frames are not taken
+        count = max(count, earliest - 2)
         if system is not self._system or self._tag is None:
             self._system, self._tag = system, earliest
             self._now = max(self._now, deadline)
@@ -307,6 +309,7 @@ class SyncClock:
         cycles = max(0, math.ceil((deadline - self._now) / period - 1e-9))
         tag = self._tag + cycles
         if tag < earliest:                        # later than the lead: skip ahead
+            self.skipped_cycles += earliest - tag
             cycles += earliest - tag
             tag = earliest
         ahead = tag - (count + 1 + self.lead_cycles)

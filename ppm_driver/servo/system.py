@@ -343,6 +343,14 @@ class DriveSystem:
         self._cycle.stop()
 
     @property
+    def first_open_sync(self) -> int:
+        """Return the number of the first SYNC whose RPDOs are not taken yet.
+
+        Setpoints queued for it or a later SYNC reach the drives (see :meth:`send_setpoints`).
+        """
+        return self._cycle.table.syncs_sent + 2
+
+    @property
     def sync_running(self) -> bool:
         """Whether the cycle (SYNC producer) runs."""
         return self._cycle.running
@@ -381,10 +389,13 @@ class DriveSystem:
                     raise DriveError(f'{drive.label()} is not enabled in cyclic synchronous '
                                      f'position mode (state {drive.state.value}); enable the '
                                      f'drives first', node_id=drive.node_id, axis=drive.name)
-            queue = sync is not None and sync > self._cycle.table.syncs_sent + 1
-            if queue and sync - self._cycle.table.syncs_sent >= QUEUE_CYCLES:
-                raise DriveError(f'setpoints for SYNC {sync} are more than {QUEUE_CYCLES} '
-                                 f'cycles ahead of the bus (SYNC {self._cycle.table.syncs_sent})')
+            queue = sync is not None
+            if queue:
+                first = self.first_open_sync
+                if sync - first >= QUEUE_CYCLES - 1:
+                    raise DriveError(f'setpoints for SYNC {sync} are more than {QUEUE_CYCLES} '
+                                     f'cycles ahead of the bus (next SYNC {first - 1})')
+                sync = max(sync, first)          # late: with the next SYNC that can take it
             period = self.config.cycle_time
             for drive, value in zip(core.drives, values):
                 previous = drive.last_setpoint_time
