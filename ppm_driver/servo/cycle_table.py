@@ -141,6 +141,12 @@ class CycleTable:
         """Number of SYNCs the cycle has sent (or is about to send: counted first)."""
         return struct.unpack_from('<Q', self.buffer, _COUNTERS_OFFSET)[0]
 
+    def sync_time(self, number: int) -> Optional[float]:
+        """Return the time [s, time.time()] SYNC ``number`` was sent, None if not in the ring."""
+        offset = self._ring_offset + (number % RING_CYCLES) * self._entry_size
+        seen, sync_time, _ = ENTRY_HEAD.unpack_from(self.buffer, offset)
+        return sync_time if seen == number else None
+
     def sync_at(self, timestamp: Optional[float]) -> Optional[int]:
         """Return the number of the last SYNC sent at or before ``timestamp`` (time.time()).
 

@@ -247,9 +247,8 @@ class IpcBus(can.BusABC):
         """Send ``msg`` to every other endpoint of the channel (never blocks)."""
         if self._is_shutdown:
             raise can.CanOperationError('ppm_ipc bus is shut down')
-        if not self._receive:        # nobody reads this endpoint: take newcomers here
-            with self._lock:
-                self._accept()
+        with self._lock:             # newcomers, also while no thread receives here
+            self._accept()
         packet = encode(msg, time.time())
         for peer in self._peers:
             if not peer.receives:

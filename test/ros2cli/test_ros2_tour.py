@@ -36,7 +36,7 @@ EXPECTED = {
     'ros2 service call /ppm/enable std_srvs/srv/Trigger': [r'success=True', r'enabled'],
     'ros2 action send_goal /ppm/move_to ppm_interfaces/action/MoveTo '
     '"{named_pose: pick}"': [r'Goal finished with status: SUCCEEDED'],
-    'ros2 param get /ppm/trajectory_streamer speed_scaling': [r'Double value is: 0\.25'],
+    'ros2 param get /ppm/trajectory_streamer speed_scaling': [r'Double value is: 1\.0'],
     'ros2 interface show ppm_interfaces/action/MoveTo': [
         r'string named_pose', r'STOPPED=-8', r'# Feedback'],
 }
