@@ -51,10 +51,14 @@ SIGNAL_POLL_S = 0.1
 #: Longest wait for the running callbacks at each step of the shutdown [s].
 SHUTDOWN_TIMEOUT_S = 10.0
 #: How long a node waits for DDS discovery before deciding that no other process already
-#: serves its name [s]. Loopback discovery of a running process takes a few 100 ms here.
-DUPLICATE_CHECK_S = 1.5
+#: serves its name [s]. Loopback discovery of a running process takes a few 100 ms on a quiet
+#: machine and over 1.5 s on a loaded one.
+DUPLICATE_CHECK_S = 3.0
 #: Exit status of a process that could not start or whose executor broke.
 EXIT_FAILURE = 1
+#: Appended to a node's ``--help``.
+HELP_FOOTER = ('\n\nusage: <node> [--ros-args -r __ns:=/NS -p NAME:=VALUE --params-file FILE ...]'
+               '\nParameters: docs/parameters.md. Stop with SIGINT or SIGTERM.')
 
 LOGGER = logging.getLogger('ppm_driver.nodes')
 
@@ -228,17 +232,22 @@ def check_parameter_files(args: Sequence[str]) -> None:
 
 
 def run_nodes(build: Callable[[], 'Launch | Sequence[Node]'], args: Optional[List[str]] = None,
-              threads: int = 1) -> int:
+              threads: int = 1, usage: Optional[str] = None) -> int:
     """Initialise rclpy, build the nodes, spin until a signal, shut down in order.
 
     ``build`` (called after ``rclpy.init``) returns a :class:`Launch`, or a list of nodes that
-    share one executor of ``threads`` threads. Returns the exit status.
+    share one executor of ``threads`` threads. ``-h``/``--help`` outside the ROS arguments
+    prints ``usage`` instead and starts nothing. Returns the exit status.
     """
+    argv = sys.argv if args is None else args
+    if usage is not None and {'-h', '--help'} & set(_own_arguments(argv)):
+        print(usage.strip() + HELP_FOOTER)
+        return 0
     logging.basicConfig(level=logging.WARNING, format='[%(levelname)s] [%(name)s]: %(message)s')
     latch = _SignalLatch()
     latch.install()
     try:
-        check_parameter_files(sys.argv if args is None else args)
+        check_parameter_files(argv)
     except NodeError as error:
         print(f'error: {_one_line(error)}', file=sys.stderr)
         return EXIT_FAILURE
@@ -257,7 +266,7 @@ def run_nodes(build: Callable[[], 'Launch | Sequence[Node]'], args: Optional[Lis
             launch = built if isinstance(built, Launch) else Launch(
                 [ExecutorSpec(list(built), threads)])
             undo_logging = install_library_logging(launch.nodes)
-            check_command_line_parameters(launch.nodes, sys.argv if args is None else args)
+            check_command_line_parameters(launch.nodes, argv)
             check_not_running_elsewhere(launch.nodes)
             spinners = [SpinThread(spec) for spec in launch.executors]
             for spinner in spinners:
@@ -313,6 +322,19 @@ def _shut_down(launch: Optional[Launch], spinners: Sequence[SpinThread],
         except Exception as error:   # noqa: B902 - destroy the others all the same
             LOGGER.error(f'destroying {node.get_name()} failed: {error}')
     rclpy.try_shutdown()
+
+
+def _own_arguments(argv: Sequence[str]) -> List[str]:
+    """Return the arguments outside ``--ros-args ... [--]`` (without parsing those)."""
+    own, inside = [], False
+    for arg in list(argv)[1:]:
+        if arg == '--ros-args':
+            inside = True
+        elif arg == '--' and inside:
+            inside = False
+        elif not inside:
+            own.append(arg)
+    return own
 
 
 def _one_line(error: BaseException) -> str:

@@ -45,6 +45,11 @@ IPC_INTERFACE = 'ppm_ipc'
 BUS_ENVIRONMENT = 'PPM_SIM_BUS'
 #: Linux ARPHRD_CAN: the type of a CAN network interface in /sys/class/net/<name>/type.
 ARPHRD_CAN = 280
+#: An injected slow boot delays the boot-up by this many boot timeouts, SLOW_BOOT_MIN_S [s]
+#: at least: late beyond doubt, however loaded the machine (a delay equal to the timeout
+#: raced it).
+SLOW_BOOT_FACTOR = 2.5
+SLOW_BOOT_MIN_S = 5.0
 
 SIM_PARAMETERS = (
     ParamSpec('sim.enabled', False,
@@ -205,8 +210,12 @@ class SimulatedDrives:
             known = ', '.join(map(str, node_ids))
             response.message = f'no fake drive with node id {request.node_id} (ids {known})'
             return response
-        reply = drives.clear(request.node_id, kind) if request.clear else \
-            drives.inject(request.node_id, kind)
+        if request.clear:
+            reply = drives.clear(request.node_id, kind)
+        elif kind is fake_drives.FaultKind.SLOW_BOOT:
+            reply = drives.inject(request.node_id, kind, delay=self.slow_boot_delay())
+        else:
+            reply = drives.inject(request.node_id, kind)
         if not reply.get('ok'):
             response.message = f'fake drives refused: {reply.get("error")}'
             return response
@@ -215,6 +224,11 @@ class SimulatedDrives:
                             f'node {request.node_id}')
         self._node.get_logger().warning(f'simulation: {response.message}')
         return response
+
+    def slow_boot_delay(self) -> float:
+        """Return the boot delay [s] of an injected slow boot: well beyond the boot timeout."""
+        timeout = self._config.timeouts.boot if self._config is not None else 0.0
+        return max(SLOW_BOOT_MIN_S, SLOW_BOOT_FACTOR * timeout)
 
     def _publish_positions(self) -> None:
         drives, config = self.drives, self._config

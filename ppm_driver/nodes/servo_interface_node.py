@@ -320,6 +320,7 @@ class ServoInterfaceNode(GuardedLifecycleNode):
     def _enable(self) -> str:
         if self.lifecycle_state == 'active':
             return 'drives already enabled (lifecycle active)'
+        self.get_logger().info('enabling the drives')
         success, message = self.request_transition('activate')
         if not success:
             raise _Refused(message)
@@ -341,6 +342,7 @@ class ServoInterfaceNode(GuardedLifecycleNode):
                 raise _Refused(f'homing needs lifecycle state inactive (no torque), not '
                                f'{self.lifecycle_state!r}: call {self.service_name("disable")} '
                                'first')
+            self.get_logger().info('homing started')
             self.system.home()
         return f'drives homed (no torque; call {self.service_name("enable")} to move)'
 
@@ -377,11 +379,15 @@ class _Refused(Exception):
     """A Trigger service refused by this node (not by the servo layer)."""
 
 
+#: Bring-up phases of a drive that is late but on its way (the servo layer picks it up).
+LATE_PHASES = ('absent', 'booting', 'configuring', 'starting')
+
+
 def _only_not_booted(system: 'servo.DriveSystem') -> bool:
-    """Whether every drive is configured or still waiting for its boot-up message."""
+    """Whether every drive is configured or late and still on its way (booting, configuring)."""
     axes = system.status().axes
-    return any(axis.phase == 'absent' for axis in axes) and all(
-        axis.phase in ('ready', 'absent') for axis in axes)
+    return any(axis.phase in LATE_PHASES for axis in axes) and all(
+        axis.phase in ('ready',) + LATE_PHASES for axis in axes)
 
 
 def main(args: Optional[List[str]] = None) -> int:
@@ -391,7 +397,7 @@ def main(args: Optional[List[str]] = None) -> int:
             [node], known_parameter_names(), ('named_poses.',)))
         return Launch([ExecutorSpec([node], threads=4)],
                       start=node.start if node.autostart else None)
-    return run_nodes(build, args)
+    return run_nodes(build, args, usage=__doc__)
 
 
 if __name__ == '__main__':
