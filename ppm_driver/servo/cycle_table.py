@@ -45,8 +45,12 @@ QUEUE_CYCLES = 64
 #: slots that had a frame sent before it; then one target [counts] per slot.
 ENTRY_HEAD = struct.Struct('<QdI4x')
 TARGET = struct.Struct('<i')
-#: Cycles kept in the ring (the following error check looks back a few).
-RING_CYCLES = 64
+#: Cycles kept in the ring: the following error check matches a TPDO processed up to this
+#: late (0.5 s at 500 Hz: servo.monitor.MAX_RECEIVE_LAG_S).
+RING_CYCLES = 256
+#: A TPDO stamp older than the ring by up to this much [s] is a late TPDO (not judged); older
+#: still, another clock (judged against every target of the ring).
+STALE_STAMP_S = 10.0
 #: Attempts to read a slot consistently before the last good frame is used.
 SLOT_READ_ATTEMPTS = 4
 
@@ -150,17 +154,24 @@ class CycleTable:
     def sync_at(self, timestamp: Optional[float]) -> Optional[int]:
         """Return the number of the last SYNC sent at or before ``timestamp`` (time.time()).
 
-        None when no SYNC of the ring fits (a timestamp of another clock, or none).
+        None when no SYNC of the ring fits (a timestamp of another clock, older than the ring,
+        or none).  A binary search: SYNC times grow with their numbers.
         """
         if timestamp is None:
             return None
         newest = self.syncs_sent
-        for number in range(newest, max(0, newest - RING_CYCLES), -1):
-            offset = self._ring_offset + (number % RING_CYCLES) * self._entry_size
-            seen, sync_time, _ = ENTRY_HEAD.unpack_from(self.buffer, offset)
-            if seen == number and sync_time <= timestamp:
-                return number
-        return None
+        low, high = max(1, newest - RING_CYCLES + 1), newest
+        found = None
+        while low <= high:
+            middle = (low + high) // 2
+            sync_time = self.sync_time(middle)
+            if sync_time is None:            # being rewritten: only newer ones are valid
+                low = middle + 1
+            elif sync_time <= timestamp:
+                found, low = middle, middle + 1
+            else:
+                high = middle - 1
+        return found
 
     def targets_at(self, slot: int, timestamp: Optional[float], lag_cycles: int,
                    after_sync: int = 0) -> Tuple[int, ...]:
@@ -168,24 +179,37 @@ class CycleTable:
 
         The target applied at the last SYNC sent at or before ``timestamp`` (time.time()) and
         those of the ``lag_cycles`` SYNCs before it, only from SYNCs numbered above
-        ``after_sync``; every such target when no SYNC fits (e.g. a timestamp of another
-        clock or none).
+        ``after_sync``; none for a TPDO answering a SYNC the ring no longer holds (processed
+        that late: nothing to judge it by); every such target when the timestamp fits no SYNC
+        otherwise (before the first SYNC, another clock, none).
         """
-        entries = self._entries(slot, after_sync)        # oldest first
         number = self.sync_at(timestamp)
         if number is not None:
-            return tuple(t for n, t in entries if number - lag_cycles <= n <= number)
-        return tuple(t for _, t in entries)
+            targets = (self._target(slot, n)
+                       for n in range(max(after_sync + 1, number - lag_cycles), number + 1))
+            return tuple(t for t in targets if t is not None)
+        newest = self.syncs_sent
+        oldest = self.sync_time(newest - RING_CYCLES + 1) if newest > RING_CYCLES else None
+        if timestamp and oldest is not None and oldest - STALE_STAMP_S < timestamp < oldest:
+            return ()                        # answers a SYNC the ring no longer holds
+        return tuple(t for _, t in self._entries(slot, after_sync))
+
+    def _target(self, slot: int, number: int) -> Optional[int]:
+        """Return the target ``slot`` applied at SYNC ``number``, None if not in the ring."""
+        offset = self._ring_offset + (number % RING_CYCLES) * self._entry_size
+        seen, _, sent = ENTRY_HEAD.unpack_from(self.buffer, offset)
+        if seen != number or not sent & (1 << slot):
+            return None
+        target = TARGET.unpack_from(self.buffer, offset + ENTRY_HEAD.size + slot * TARGET.size)[0]
+        return target if ENTRY_HEAD.unpack_from(self.buffer, offset)[0] == number else None
 
     def target_change(self, slot: int, since: int, until: int) -> int:
         """Return the target applied at SYNC ``until`` minus that at ``since`` [counts].
 
         0 when either is no longer (or not yet) in the ring.
         """
-        known = dict(self._entries(slot, since - 1))
-        if since in known and until in known:
-            return known[until] - known[since]
-        return 0
+        first, last = self._target(slot, since), self._target(slot, until)
+        return 0 if first is None or last is None else last - first
 
     def _entries(self, slot: int, after_sync: int) -> list:
         """Return (SYNC number, target) of the ring's entries for ``slot``, oldest first."""

@@ -44,6 +44,9 @@ MASTER_HEARTBEAT_STATE = 0x05
 SUPERVISION_PERIOD_MAX_S = 0.02
 #: Pause between attempts to reopen a lost bus [s].
 RECONNECT_INTERVAL_S = 1.0
+#: Longest lag [s] of this process's receive thread behind the bus that the silence checks
+#: allow for (see Monitor.note_frame); beyond it, silence counts from now minus this.
+MAX_RECEIVE_LAG_S = 0.5
 
 
 def guarded(where: str) -> Callable:
@@ -68,6 +71,7 @@ class BusListener(can.Listener):
 
     def on_message_received(self, msg: can.Message) -> None:
         """Look at every frame: error frames, and frames only a master sends."""
+        self._monitor.note_frame(msg.timestamp)
         if msg.is_error_frame:
             self._monitor.on_error_frame(msg)
         elif not msg.is_extended_id:
@@ -101,6 +105,8 @@ class Monitor:
         self._cycle = cycle
         self._syncs_received = 0
         self.listener = BusListener(self)
+        self.receive_lag = 0.0            # s, how far the receive thread runs behind the bus
+        self._bus_time: Optional[float] = None    # time.monotonic() of the newest frame's stamp
         self._reconnect_allowed = reconnect
         self._next_heartbeat = 0.0
         self._foreign_reported = False
@@ -132,7 +138,7 @@ class Monitor:
             drive.statusword = statusword
             drive.state = cia402.state_from_statusword(statusword)
             drive.position_counts = position
-            drive.last_tpdo = now
+            drive.last_tpdo = now - self.receive_lag
             drive.record_position(received)
             if drive.phase in EXCHANGING:
                 self._check(drive, previous_state, received)
@@ -166,7 +172,7 @@ class Monitor:
         """Record a heartbeat (or the boot-up message, state 0) of a drive."""
         core = self.core
         with core.lock:
-            drive.last_heartbeat = time.monotonic()
+            drive.last_heartbeat = time.monotonic() - self.receive_lag
             drive.heartbeat_ok = True
             drive.heartbeats += 1
             if nmt_state == 0:
@@ -332,9 +338,23 @@ class Monitor:
         except (can.CanError, OSError, RuntimeError) as exc:
             core.notice(logging.WARNING, f'master heartbeat not sent: {exc}')
 
+    def note_frame(self, stamp: float) -> None:
+        """Note a frame's time stamp [s, time.time()]: how late the receive thread runs.
+
+        Stamps are the time a frame was on the bus (SocketCAN: the kernel's reception time;
+        ``ppm_ipc``: its sender's, a TPDO's being the SYNC it answers).  Heard times and the
+        silence checks use bus time, so a receive thread that runs late (a loaded process)
+        does not make drives look silent; a drive silent while others talk is found as fast.
+        """
+        if stamp:
+            self.receive_lag = min(max(time.time() - stamp, 0.0), MAX_RECEIVE_LAG_S)
+            self._bus_time = time.monotonic() - self.receive_lag
+
     def _check_timeouts(self, now: float) -> None:
         core = self.core
         config = core.config
+        if self._bus_time is not None:     # bus time (see note_frame), at most MAX lag behind
+            now = max(self._bus_time, now - MAX_RECEIVE_LAG_S)
         timeout = config.heartbeat_timeout
         sync_running = self._cycle.running
         with core.lock:

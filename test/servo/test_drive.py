@@ -52,6 +52,9 @@ def test_target_history_is_bounded_and_forgotten_on_hold() -> None:
         record(table, cycle, float(cycle), cycle)
     kept = axis.targets_at(None, lag_cycles=1)
     assert kept == tuple(range(2 * RING_CYCLES + 1, 3 * RING_CYCLES + 1))
+    # A TPDO answering a SYNC the ring has dropped (processed that late) is not judged.
+    assert axis.targets_at(float(2 * RING_CYCLES), lag_cycles=1) == ()
+    assert axis.targets_at(float(2 * RING_CYCLES + 1), lag_cycles=1) == (2 * RING_CYCLES + 1,)
     axis.hold_position()
     assert axis.targets_at(None, lag_cycles=1) == ()
     record(table, 3 * RING_CYCLES + 1, 1e6, 7)
