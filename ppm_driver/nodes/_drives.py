@@ -262,8 +262,8 @@ class SyncClock:
 
     #: Longest wait for one SYNC cycle before falling back to the monotonic clock [s].
     SYNC_TIMEOUT = 0.1
-    #: SYNC cycles the setpoints are planned ahead of the bus (40 ms at 500 Hz).
-    LEAD_CYCLES = 20
+    #: SYNC cycles the setpoints are planned ahead of the bus (100 ms at 500 Hz).
+    LEAD_CYCLES = 50
 
     def __init__(self, hub: DriveHub) -> None:
         self._hub = hub

@@ -45,6 +45,10 @@ IPC_INTERFACE = 'ppm_ipc'
 BUS_ENVIRONMENT = 'PPM_SIM_BUS'
 #: Linux ARPHRD_CAN: the type of a CAN network interface in /sys/class/net/<name>/type.
 ARPHRD_CAN = 280
+#: SCHED_FIFO priority of the fake drives' process, under the SYNC cycle's (servo_sim: 50):
+#: they stand for drives, which answer every SYNC in time whatever the PC does (where the
+#: priority is not permitted they run at the normal scheduler; ppm-fake-drive warns).
+FAKE_DRIVE_PRIORITY = 40
 #: An injected slow boot delays the boot-up by this many boot timeouts, SLOW_BOOT_MIN_S [s]
 #: at least: late beyond doubt, however loaded the machine (a delay equal to the timeout
 #: raced it).
@@ -170,7 +174,7 @@ class SimulatedDrives:
                 config.interface, config.channel, [axis.node_id for axis in config.axes],
                 initial_positions={axis.node_id: axis.scaling.position_to_counts(float(value))
                                    for axis, value in zip(config.axes, self.initial_joints)},
-                stroke=(-end_stop, end_stop))
+                stroke=(-end_stop, end_stop), priority=FAKE_DRIVE_PRIORITY)
         except fake_drives.FakeDriveError as error:
             release_vcan(config.channel)
             raise StartupError(f'simulation: {error}') from error

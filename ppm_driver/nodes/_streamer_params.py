@@ -30,12 +30,17 @@ BASE_PARAMETERS = (
 )
 
 
+#: Default streaming rate [Hz]: the SYNC rate of the shipped servo configurations (cycle_time
+#: 2 ms in servo.yaml and servo_sim.yaml), which bringup requires the streamer to match.
+DEFAULT_STREAM_HZ = 500.0
+
+
 def motion_parameters(config: 'motion.MotionConfig') -> Tuple[ParamSpec, ...]:
     """Return the parameters whose defaults come from the motion config."""
     limits = config.joint_limits
     return (
-        ParamSpec('rates.stream_hz', float(config.control_rate),
-                  'Rate [Hz] of the setpoints streamed to the drives.',
+        ParamSpec('rates.stream_hz', DEFAULT_STREAM_HZ,
+                  'Rate [Hz] of the setpoints streamed to the drives (the drives\' SYNC rate).',
                   value_range=(10.0, MAX_CONTROL_RATE_HZ)),
         ParamSpec('limits.max_velocity', [float(v) for v in limits.max_velocity],
                   'Slider velocity limits y1, y2, y3 [m/s] (at most the drives\' own).',

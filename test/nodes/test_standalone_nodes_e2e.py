@@ -7,6 +7,8 @@ and feedback cross DDS here, so the motion is slow and the path tolerance wide (
 this mode is for commissioning and simulation, bringup for production).
 """
 
+import os
+
 import pytest
 from action_msgs.msg import GoalStatus
 from lifecycle_msgs.msg import Transition
@@ -19,7 +21,7 @@ from ppm_driver import kinematics
 from ppm_driver.nodes._params import shipped_parameter_file
 
 NAMESPACE = '/solo'
-SIM_RATE = '250.0'
+SIM_RATE = '500.0'
 
 
 @pytest.fixture(scope='module')
@@ -28,8 +30,9 @@ def solo(start_node_process, make_supervisor):
     common = ['--ros-args', '-r', f'__ns:={NAMESPACE}', '--params-file',
               str(shipped_parameter_file())]
     start_node_process('servo_interface_node', *common, '-p', 'sim.enabled:=true',
-                       '-p', 'servo_config:=servo_sim', '-p', 'bus.interface:=virtual',
-                       '-p', 'bus.channel:=solo', '-p', f'rates.sync_hz:={SIM_RATE}',
+                       '-p', 'servo_config:=servo_sim', '-p', 'bus.interface:=ppm_ipc',
+                       '-p', f'bus.channel:=solo_{os.getpid()}',
+                       '-p', f'rates.sync_hz:={SIM_RATE}',
                        '-p', 'drives.following_error_limit:=0.02')
     start_node_process('state_publisher_node', *common)
     start_node_process('trajectory_streamer_node', *common, '-p', f'rates.stream_hz:={SIM_RATE}',

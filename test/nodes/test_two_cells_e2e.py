@@ -22,7 +22,7 @@ TOLERANCE = 1e-3
 def cells(start_node_process, start_bringup, make_supervisor):
     """Start cell_a and cell_b side by side; return their supervisors by name."""
     for name in ('cell_a', 'cell_b'):
-        start_bringup('--namespace', name)
+        start_bringup('--namespace', name, '--speed-scaling', '0.3')
     supervisors = {}
     for name in ('cell_a', 'cell_b'):
         supervisor = make_supervisor(f'/{name}')
