@@ -148,7 +148,7 @@ class ServoInterfaceNode(GuardedLifecycleNode):
         self.ready_message = (
             f'drives {", ".join(f"{a.name}=node {a.node_id}" for a in self.config.axes)} on '
             f'{self.config.interface}:{self.config.channel} ({self.config.source})'
-            + (' with simulated drives in this process' if self.sim else ''))
+            + (f' with {self.sim.description}' if self.sim else ''))
 
     def service_name(self, name: str) -> str:
         """Return the fully qualified name of one of this node's services."""
