@@ -6,7 +6,9 @@ joined by the ``ppm_ipc`` bus between processes; a recorder process takes every 
 the time its sender stamped on it. The drives are enabled and a thread
 streams setpoints every cycle.
 
-* SYNC: achieved rate, missed cycles (an interval over 1.5 periods) and the jitter of the
+* SYNC: achieved rate, missed cycles (an interval over 1.5 periods as the recorder saw it; a
+  recorder stalled beyond its socket buffers loses frames, so the cycle's own overrun count is
+  printed beside it) and the jitter of the
   SYNC intervals (p50, p99, max), at 500 Hz and 1 kHz, with the cycle at the normal scheduler
   and at SCHED_FIFO, each with this process idle and loaded like the node side of bringup
   (an rclpy executor serving a 1 kHz JointState publisher and its subscriber, plus two
@@ -201,7 +203,9 @@ def run_cycle(config: ServoConfig, seconds: float, loaded: bool,
         streamer.start()
         load = RclpyLoad() if loaded else None
         time.sleep(1.0)                        # settle
+        overruns_before = system.status().cycle_overruns
         recording = recorder.record(seconds)
+        overruns = system.status().cycle_overruns - overruns_before
         stop.set()
         streamer.join(2.0)
         status = system.status()
@@ -212,7 +216,9 @@ def run_cycle(config: ServoConfig, seconds: float, loaded: bool,
         system.close()
         recorder.close()
         fakes.close()
-    return figures(recording, config.cycle_time, faults, status.cycle_realtime)
+    result = figures(recording, config.cycle_time, faults, status.cycle_realtime)
+    result['overruns'] = overruns
+    return result
 
 
 def figures(recording: Dict[str, object], period: float, faults: List[str],
@@ -261,6 +267,11 @@ def heartbeat_detection(seconds_budget: float = 5.0) -> Optional[float]:
         fakes.close()
 
 
+def fakes_priority(cycle_priority: int) -> int:
+    """Return the fakes' SCHED_FIFO priority: below the cycle's, as bringup --sim does."""
+    return max(cycle_priority - 10, 0)
+
+
 def can_use_fifo() -> bool:
     """Return whether this process may use SCHED_FIFO."""
     try:
@@ -276,7 +287,8 @@ def report_cycle(label: str, result: Dict[str, float], nominal_hz: float,
     """Print one cycle measurement with its ratios to the targets."""
     print(f'{label}{"" if result["realtime"] else " [cycle not at SCHED_FIFO]"}:')
     print(f'  rate {result["rate_hz"]:7.1f} Hz (ratio to {nominal_hz:g} Hz: '
-          f'{result["rate_hz"] / nominal_hz:.4f}), missed cycles {result["missed"]}; jitter '
+          f'{result["rate_hz"] / nominal_hz:.4f}), missed {result["missed"]} (cycle\'s own '
+          f'overruns {result["overruns"]}); jitter '
           f'p50 {result["jitter_p50_s"] * 1e3:.3f} ms, p99 {result["jitter_p99_s"] * 1e3:.3f} '
           f'ms (ratio to {target_p99_s * 1e3:g} ms: {result["jitter_p99_s"] / target_p99_s:.2f})'
           f', max {result["jitter_max_s"] * 1e3:.3f} ms')
@@ -323,7 +335,7 @@ def main(argv: Optional[List[str]] = None) -> int:
                          f', {"rclpy-loaded" if loaded else "idle"} driver process')
                 measure(label, (hz, priority, loaded, True),
                         lambda: run_cycle(sim_config(1.0 / hz, priority), args.seconds,
-                                          loaded, priority), hz, target)
+                                          loaded, fakes_priority(priority)), hz, target)
     for loaded in (False, True):
         label = (f'500 Hz, cycle THREAD in the driver process, normal, '
                  f'{"rclpy-loaded" if loaded else "idle"}')
@@ -334,7 +346,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         priority = priorities[-1]
         measure(f'1 kHz sustained {args.sustain:g} s, cycle process, '
                 f'{"SCHED_FIFO" if priority else "normal"}, rclpy-loaded', ('sustain',),
-                lambda: run_cycle(sim_config(0.001, priority), args.sustain, True, priority),
+                lambda: run_cycle(sim_config(0.001, priority), args.sustain, True,
+                                  fakes_priority(priority)),
                 1000.0, TARGET_P99_FIFO_S if priority else TARGET_P99_NORMAL_S)
     print()
     report_load('bus load, RPDO1 + SYNC + TPDO1 + TPDO2 (velocity)', results[(500.0, 0, False,
