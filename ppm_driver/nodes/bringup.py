@@ -45,10 +45,6 @@ DEFAULT_NAMESPACE = 'ppm'
 SERVO_THREADS = 5
 STREAMER_THREADS = 6
 OTHER_THREADS = 3
-#: Python's thread switch interval in bringup [s] (default 5 ms): the CAN receive and
-#: streaming threads must not wait several milliseconds for the interpreter lock (the SYNC
-#: cycle itself runs in a process of its own).
-SWITCH_INTERVAL = 0.0005
 #: Named pose the demo picks parcels at.
 PICK_POSE = 'pick'
 
@@ -233,7 +229,7 @@ def main(args: Optional[List[str]] = None) -> int:
             return 1
         ros_args += ['--ros-args', '--params-file', str(params_file), '--']
     ros_args += argv[1:]
-    sys.setswitchinterval(SWITCH_INTERVAL)
+    sys.setswitchinterval(servo_interface_node.SWITCH_INTERVAL)
     return run_nodes(lambda: build_launch(options), ros_args)
 
 

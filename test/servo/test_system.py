@@ -3,6 +3,7 @@
 import dataclasses
 import os
 import struct
+import sys
 import time
 
 import pytest
@@ -52,6 +53,21 @@ def test_scenario_across_processes(ipc_results: dict, name: str) -> None:
     scenario = ipc_results['scenarios'][name]
     failed = [key for key, value in scenario['checks'].items() if not value]
     assert scenario['ok'], (failed, scenario['details'])
+
+
+def test_open_leaves_the_process_switch_interval_alone(config: ServoConfig,
+                                                       fakes: FakeDriveSet) -> None:
+    """python_switch_interval is the entry points' to apply, not the library's (issue 12)."""
+    before = sys.getswitchinterval()
+    sys.setswitchinterval(0.0123)
+    drive_system = DriveSystem(dataclasses.replace(config, python_switch_interval=0.0005))
+    try:
+        drive_system.open()
+        drive_system.configure()
+        assert sys.getswitchinterval() == pytest.approx(0.0123)
+    finally:
+        drive_system.close()
+        sys.setswitchinterval(before)
 
 
 def test_configure_enable_disable(system: DriveSystem, config: ServoConfig) -> None:
