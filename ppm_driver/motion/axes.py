@@ -20,6 +20,10 @@ class AxisInterface(Protocol):
         """Return the latest measured slider positions y1, y2, y3 [m]."""
         ...
 
+    # Optional: ``answered_setpoint() -> Optional[Vector3]``, the setpoint [m] the positions
+    # last returned answer (matched by SYNC). Without it (or None) the streamer takes its own
+    # setpoint ``tolerances.feedback_delay_cycles`` sends back.
+
     def send_setpoints(self, positions: Sequence[float]) -> None:
         """Send one cyclic position setpoint per slider [m]; raise on a drive fault.
 

@@ -532,10 +532,19 @@ class TrajectoryStreamer:
             self._finish(ResultCode.GOAL_TOLERANCE_VIOLATED, str(failure), failure)
         return feedback
 
+    def _answered_setpoint(self) -> Optional[np.ndarray]:
+        """Return the setpoint the axes say the latest positions answer (None: not known)."""
+        answered = getattr(self.axes, 'answered_setpoint', None)
+        reference = answered() if answered is not None else None
+        return None if reference is None else np.asarray(reference, dtype=float)
+
     def _path_tolerance_violation(self, actual: np.ndarray) -> Optional[str]:
         tolerance = np.asarray(self._tolerances.path)
-        delay = self._tolerances.feedback_delay_cycles
-        error = np.abs(actual - self._history[-min(delay, len(self._history))])
+        reference = self._answered_setpoint()
+        if reference is None:
+            delay = self._tolerances.feedback_delay_cycles
+            reference = self._history[-min(delay, len(self._history))]
+        error = np.abs(actual - reference)
         over = (tolerance > 0.0) & (error > tolerance)
         if not np.any(over):
             return None

@@ -14,6 +14,7 @@ add ``actual_velocities`` and ``drive_states`` (a ppm_interfaces/DriveStates sna
   simulation and commissioning, while a production cell runs ``bringup``.
 """
 
+import bisect
 import math
 import threading
 import time
@@ -61,6 +62,45 @@ def drive_states_from_status(status, stamp=None) -> DriveStates:
     return message
 
 
+class _SentSetpoints:
+    """The setpoints [m] queued for the latest SYNCs, by SYNC number (thread-safe)."""
+
+    #: SYNCs remembered (a few times SyncClock.LEAD_CYCLES).
+    KEPT = 512
+    #: A setpoint older than this many SYNCs is not taken as still in force: streaming has
+    #: paused since (between goals the drives may have been homed, disabled, re-enabled).
+    MAX_HOLD_SYNCS = 128
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._syncs: List[int] = []
+        self._setpoints: List[Vector3] = []
+
+    def add(self, sync: int, positions: Sequence[float]) -> None:
+        """Remember the setpoint queued for ``sync`` (SYNC numbers only grow; else reset)."""
+        setpoint = (float(positions[0]), float(positions[1]), float(positions[2]))
+        with self._lock:
+            if self._syncs and sync <= self._syncs[-1]:
+                self._syncs, self._setpoints = [], []
+            self._syncs.append(sync)
+            self._setpoints.append(setpoint)
+            if len(self._syncs) > 2 * self.KEPT:
+                del self._syncs[:self.KEPT], self._setpoints[:self.KEPT]
+
+    def for_sync(self, sync: int) -> Optional[Vector3]:
+        """Return the setpoint in force at ``sync``: the last queued for it or before."""
+        with self._lock:
+            index = bisect.bisect_right(self._syncs, sync) - 1
+            if index < 0 or sync - self._syncs[index] > self.MAX_HOLD_SYNCS:
+                return None
+            return self._setpoints[index]
+
+    def clear(self) -> None:
+        """Forget every setpoint (the drives' targets were reset: attach, enable, disable)."""
+        with self._lock:
+            self._syncs, self._setpoints = [], []
+
+
 class DriveHub:
     """The process's one DriveSystem, shared by its nodes (thread-safe attach/detach).
 
@@ -75,6 +115,8 @@ class DriveHub:
         self._fault_listeners: List[Callable] = []
         self._stop_listeners: List[Callable[[str], None]] = []
         self._clock: Optional['SyncClock'] = None
+        self._sent = _SentSetpoints()
+        self._answered: Optional[Vector3] = None
 
     @property
     def system(self):
@@ -93,6 +135,7 @@ class DriveHub:
         """Share ``system`` (configured by servo_interface) and register the fault listeners."""
         with self._lock:
             self._system = system
+            self._sent.clear()
             for listener in self._fault_listeners:
                 system.add_fault_listener(listener)
 
@@ -113,6 +156,7 @@ class DriveHub:
     def set_motion_allowed(self, allowed: bool) -> None:
         """Allow motion (servo_interface active) or not (any other lifecycle state)."""
         self._motion_allowed = bool(allowed)
+        self._sent.clear()
 
     def add_stop_listener(self, listener: Callable[[str], None]) -> None:
         """Call ``listener(reason)`` when servo_interface commands a quick stop."""
@@ -143,8 +187,21 @@ class DriveHub:
         system = self.system
         tag = self._tag(system)
         if tag is None:
+            self._answered = None
             return system.actual_positions()
-        return system.actual_positions(sync=tag - self._clock.lead_cycles - 1)
+        sampled = tag - self._clock.lead_cycles - 1
+        # Sampled at SYNC ``sampled``: the answer to the setpoint applied one SYNC before (or
+        # the last one before it, which the drives held, when the clock skipped SYNCs).
+        self._answered = self._sent.for_sync(sampled - 1)
+        return system.actual_positions(sync=sampled)
+
+    def answered_setpoint(self) -> Optional[Vector3]:
+        """Return the setpoint [m] the positions last returned answer (None: not known).
+
+        The streamer's path tolerance compares with it: matched by SYNC, it stays right when
+        the streaming clock skips SYNCs (counting sends would not).
+        """
+        return self._answered
 
     def send_setpoints(self, positions: Sequence[float]) -> None:
         """Send three position setpoints [m] (queued for the SYNC of the streaming clock).
@@ -158,10 +215,13 @@ class DriveHub:
             faults = system.status().faults
             raise DrivesUnavailableError(f'drive fault: {faults[0]}' if faults else
                                          'drives not enabled: servo_interface is not active')
+        tag = self._tag(system)
         try:
-            system.send_setpoints(positions, sync=self._tag(system))
+            system.send_setpoints(positions, sync=tag)
         except LimitError as error:
             raise SetpointRefusedError(str(error)) from error
+        if tag is not None:
+            self._sent.add(tag, positions)
 
     def actual_velocities(self) -> Vector3:
         """Return the actual slider velocities [m/s]."""

@@ -762,3 +762,32 @@ def test_a_goal_whose_plan_from_a_stopping_state_fails_plans_from_where_the_stop
     assert starts[0] and not starts[-1]       # refused from the stopping state, then from rest
     assert np.allclose(rig.history[-1], joints_of(sorting, 'home'), atol=1e-12)
     _assert_continuous(rig)
+
+
+class AnsweringAxes(SimulatedAxes):
+    """Axes that lag ``lag_cycles`` and say which setpoint their positions answer (by SYNC)."""
+
+    def answered_setpoint(self):
+        """Return the setpoint the latest positions are: the one ``lag_cycles`` sends back."""
+        history = self.history
+        return history[max(0, len(history) - 1 - self._lag)]
+
+
+def test_path_tolerance_uses_the_setpoint_the_axes_say_their_positions_answer(sorting):
+    """A lag far beyond feedback_delay_cycles passes when the axes name the answered setpoint."""
+    motion = config()     # the goal tolerance off: these axes stop moving with the setpoints
+    motion = dataclasses.replace(motion, tolerances=dataclasses.replace(
+        motion.tolerances, goal=(0.0, 0.0, 0.0)))
+    lagging = Rig(sorting, motion, lag_cycles=12)          # 12 cycles: counted sends trip
+    lagging.streamer.start(['chute_left'])
+    assert lagging.finish().code is ResultCode.PATH_TOLERANCE_VIOLATED
+    rig = Rig(sorting, motion)
+    rig.axes = AnsweringAxes(joints_of(sorting, 'pick'), lag_cycles=12)
+    rig.streamer.axes = rig.axes
+    rig.streamer.start(['chute_left'])
+    assert rig.finish().succeeded
+    rig.streamer.start(['chute_right'])
+    rig.cycles(30)
+    rig.axes.offset = (0.0, 0.0, 0.02)                     # now really 20 mm off its setpoint
+    result = rig.finish()
+    assert result.code is ResultCode.PATH_TOLERANCE_VIOLATED and 'y3' in result.error.reason

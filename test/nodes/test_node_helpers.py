@@ -15,7 +15,7 @@ from ppm_driver.servo import FaultCause
 from ppm_driver.nodes import bringup
 from ppm_driver.nodes._catalog import known_parameter_names
 from ppm_driver.nodes._convert import quaternion_about_y
-from ppm_driver.nodes._drives import drive_states_from_status
+from ppm_driver.nodes._drives import _SentSetpoints, drive_states_from_status
 from ppm_driver.nodes.state_publisher_node import drive_diagnosis
 from ppm_driver.nodes._params import (NODE_OPTIONS, ParamSpec, check_overrides,
                                       check_parameter_file, declare_parameters,
@@ -208,3 +208,26 @@ def test_diagnostics_levels_follow_the_fault_causes(axes, bus_ok, levels):
 def test_the_demo_cycle_runs_only_in_simulation_or_when_asked(flags, demo):
     """A real cell (no --sim) never moves by itself: the demo needs --demo-cycle there."""
     assert bringup.parse_arguments(flags).demo_cycle is demo
+
+
+def test_sent_setpoints_give_the_setpoint_in_force_at_a_sync():
+    """By SYNC: the one queued for it, else the last before it (held); none before the first."""
+    sent = _SentSetpoints()
+    assert sent.for_sync(10) is None
+    sent.add(10, [0.1, 0.2, 0.3])
+    sent.add(11, [0.2, 0.3, 0.4])
+    sent.add(15, [0.6, 0.7, 0.8])              # the clock skipped SYNCs 12..14
+    assert sent.for_sync(9) is None
+    assert sent.for_sync(11) == (0.2, 0.3, 0.4)
+    assert sent.for_sync(13) == (0.2, 0.3, 0.4)   # the drives held 11's setpoint
+    assert sent.for_sync(20) == (0.6, 0.7, 0.8)
+    assert sent.for_sync(15 + _SentSetpoints.MAX_HOLD_SYNCS + 1) is None   # streaming paused
+    sent.add(3, [1.0, 1.0, 1.0])               # SYNC numbers restarted: forget the old ones
+    assert sent.for_sync(11) == (1.0, 1.0, 1.0) and sent.for_sync(2) is None
+    last = 100 + 3 * _SentSetpoints.KEPT - 1
+    for sync in range(100, last + 1):
+        sent.add(sync, [sync, 0.0, 0.0])
+    assert sent.for_sync(last)[0] == last
+    assert sent.for_sync(100) is None          # bounded: the oldest are gone
+    sent.clear()
+    assert sent.for_sync(last) is None
