@@ -41,7 +41,10 @@ max_plan_duration: 60.0                  # s
 
 # joint_trajectory_controller semantics, per slider [m]; 0 disables a check.
 tolerances:
-  path: [0.005, 0.005, 0.005]            # |actual - commanded| during motion
+  # |actual - commanded| during motion: a backstop at twice the drives' following-error
+  # window (servo.yaml, 5 mm), which is the primary guard; a CSP drive tracks about one
+  # SYNC behind its target (4 mm at 2 m/s), so 5 mm here tripped full-speed moves.
+  path: [0.01, 0.01, 0.01]
   goal: [0.0005, 0.0005, 0.0005]         # |actual - goal| at the end
   goal_time: 0.1                         # s after the trajectory end to meet `goal`; 0 = no limit
   feedback_delay_cycles: 1               # measured position = setpoint of this many cycles ago

@@ -29,7 +29,7 @@
 
     speed_scaling: 1.0         # default velocity scaling of move_to goals that give 0
     tolerances:                # joint_trajectory_controller's meaning, per slider
-      path: [0.005, 0.005, 0.005]      # m, |actual - commanded| in motion (0: off)
+      path: [0.01, 0.01, 0.01]         # m, |actual - commanded| in motion (0: off): 2 x the drives' window
       goal: [0.0005, 0.0005, 0.0005]   # m, |actual - goal| at the end (0: off)
       goal_time: 0.1                   # s after the trajectory end to meet `goal`
 

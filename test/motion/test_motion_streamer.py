@@ -339,6 +339,8 @@ def test_ruckig_failure_during_the_stop_holds_and_reports(sorting):
 def test_goal_tolerance_and_goal_time(sorting):
     """Lagging axes settle within the goal time; an offset axis fails it after goal_time."""
     motion = config()
+    motion = dataclasses.replace(motion, tolerances=dataclasses.replace(
+        motion.tolerances, path=(0.005, 0.005, 0.005)))    # 2 cycles of lag exceed it
     rig = Rig(sorting, motion, lag_cycles=2)          # measured = setpoint of 3 cycles ago
     rig.streamer.start(['chute_left'])
     assert rig.finish().code is ResultCode.PATH_TOLERANCE_VIOLATED
