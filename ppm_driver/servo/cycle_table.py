@@ -31,8 +31,10 @@ import time
 from typing import Callable, Optional, Sequence, Tuple
 
 #: Header: magic, slots, run flag, flags of the cycle, SYNCs sent, cycles skipped, send
-#: errors, the time [s, time.monotonic()] the cycle last ran.
-HEADER = struct.Struct('<4sIII QQQ d')
+#: errors, the time [s, time.monotonic()] the cycle last ran, the counters' sequence (odd
+#: while the cycle writes them: ``struct`` writes a number byte by byte, so a reader in the
+#: other process could see half of a new count, e.g. 0x100 for 0x1FF -> 0x200).
+HEADER = struct.Struct('<4sIII QQQ d I4x')
 MAGIC = b'PPMt'
 #: Slot: sequence, send flag, COB-ID, DLC, data, target [counts], target generation, byte
 #: offset of the 32-bit target in the data (-1: not known, no queued targets).
@@ -53,11 +55,15 @@ RING_CYCLES = 256
 STALE_STAMP_S = 10.0
 #: Attempts to read a slot consistently before the last good frame is used.
 SLOT_READ_ATTEMPTS = 4
+#: Attempts to read the counters consistently before the last good read is used.
+COUNTER_READ_ATTEMPTS = 8
 
 _RUN_OFFSET = 8
 _FLAGS_OFFSET = 12
 _COUNTERS = struct.Struct('<QQQd')
 _COUNTERS_OFFSET = 16
+_COUNTERS_SEQUENCE_OFFSET = 48
+_SEQUENCE = struct.Struct('<I')
 
 
 def table_size(slots: int) -> int:
@@ -90,9 +96,10 @@ class CycleTable:
         self._targets = struct.Struct(f'<{slots}i')
         self._write_lock = threading.Lock()          # the master's threads, one at a time
         self._good_frames = [None] * slots           # cycle side: last consistent read
+        self._good_counters = (0, 0, 0, 0.0)         # master side: last consistent read
         if create:
             buffer[:table_size(slots)] = bytes(table_size(slots))
-            HEADER.pack_into(buffer, 0, MAGIC, slots, 0, 0, 0, 0, 0, 0.0)
+            HEADER.pack_into(buffer, 0, MAGIC, slots, 0, 0, 0, 0, 0, 0.0, 0)
         else:
             magic, count = HEADER.unpack_from(buffer, 0)[:2]
             if magic != MAGIC or count != slots:
@@ -137,13 +144,25 @@ class CycleTable:
         return struct.unpack_from('<I', self.buffer, _FLAGS_OFFSET)[0]
 
     def counters(self) -> Tuple[int, int, int, float]:
-        """Return (SYNCs sent, cycles skipped, send errors, monotonic time of the last cycle)."""
-        return _COUNTERS.unpack_from(self.buffer, _COUNTERS_OFFSET)
+        """Return (SYNCs sent, cycles skipped, send errors, monotonic time of the last cycle).
+
+        Read under the counters' sequence; the last consistent read if the cycle was
+        preempted while writing them.
+        """
+        for _ in range(COUNTER_READ_ATTEMPTS):
+            first = _SEQUENCE.unpack_from(self.buffer, _COUNTERS_SEQUENCE_OFFSET)[0]
+            if first & 1:
+                continue
+            counters = _COUNTERS.unpack_from(self.buffer, _COUNTERS_OFFSET)
+            if _SEQUENCE.unpack_from(self.buffer, _COUNTERS_SEQUENCE_OFFSET)[0] == first:
+                self._good_counters = counters
+                return counters
+        return self._good_counters
 
     @property
     def syncs_sent(self) -> int:
         """Number of SYNCs the cycle has sent (or is about to send: counted first)."""
-        return struct.unpack_from('<Q', self.buffer, _COUNTERS_OFFSET)[0]
+        return self.counters()[0]
 
     def sync_time(self, number: int) -> Optional[float]:
         """Return the time [s, time.time()] SYNC ``number`` was sent, None if not in the ring."""
@@ -277,8 +296,13 @@ class CycleTable:
         struct.pack_into('<I', self.buffer, _FLAGS_OFFSET, flags)
 
     def set_counters(self, syncs: int, skipped: int, errors: int, now: float) -> None:
-        """Publish the cycle's counters."""
+        """Publish the cycle's counters (under their sequence: see :data:`HEADER`)."""
+        # Odd while writing, even after; also right after a cycle killed mid-write.
+        writing = _SEQUENCE.unpack_from(self.buffer, _COUNTERS_SEQUENCE_OFFSET)[0] | 1
+        _SEQUENCE.pack_into(self.buffer, _COUNTERS_SEQUENCE_OFFSET, writing)
         _COUNTERS.pack_into(self.buffer, _COUNTERS_OFFSET, syncs, skipped, errors, now)
+        _SEQUENCE.pack_into(self.buffer, _COUNTERS_SEQUENCE_OFFSET,
+                            (writing + 1) & 0xFFFFFFFF)
 
 
 Sender = Callable[[int, bytes], None]

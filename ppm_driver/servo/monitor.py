@@ -33,6 +33,7 @@ from ppm_driver.servo.drive import (COB_HEARTBEAT, COB_SYNC, EXCHANGING, NMT_OPE
                                     NMT_PRE_OPERATIONAL, AxisDrive, EmcyRecord, Phase)
 from ppm_driver.servo.emcy import format_emcy
 from ppm_driver.servo.errors import BusError, SecondMasterError
+from ppm_driver.servo.own_syncs import OwnSyncs
 from ppm_driver.servo.status import FaultCause
 from ppm_driver.servo.supervision import (FAULT_STATES, FEEDBACK_LAG_CYCLES, EmcyClass,
                                           FeedbackSample, check_feedback, classify_emcy,
@@ -103,7 +104,8 @@ class Monitor:
     def __init__(self, core: SystemCore, cycle, reconnect: bool) -> None:
         self.core = core
         self._cycle = cycle
-        self._syncs_received = 0
+        # Our SYNCs come back to us only from a cycle process; then they are told apart.
+        self._own_syncs = OwnSyncs(cycle.table) if cycle.echoes_sync else None
         self.listener = BusListener(self)
         self.receive_lag = 0.0            # s, how far the receive thread runs behind the bus
         self._bus_time: Optional[float] = None    # time.monotonic() of the newest frame's stamp
@@ -252,9 +254,7 @@ class Monitor:
     def on_sync(self, msg: can.Message) -> None:
         """Count a SYNC of our cycle process, or report another master's."""
         cycle = self._cycle
-        self._syncs_received += 1
-        if not cycle.echoes_sync or self._syncs_received > cycle.table.syncs_sent:
-            self._syncs_received = cycle.table.syncs_sent if cycle.echoes_sync else 0
+        if self._own_syncs is None or not self._own_syncs.is_ours(msg.timestamp):
             self.on_foreign_master(COB_SYNC)
             return
         core = self.core
@@ -304,7 +304,8 @@ class Monitor:
         with self.core.lock:
             self.core.foreign_master = None
             self._foreign_reported = False
-            self._syncs_received = self._cycle.table.syncs_sent
+        if self._own_syncs is not None:
+            self._own_syncs.restart()
 
     # Supervisor thread ----------------------------------------------------------------
 

@@ -141,3 +141,22 @@ def test_sync_matched_by_time_whenever_processed(table: CycleTable) -> None:
     assert table.sync_at(stamps[3] + 1e-6) == 4
     assert table.sync_at(stamps[0] - 1.0) is None
     assert table.sync_at(None) is None
+
+
+def test_counters_half_written_are_never_read(table: CycleTable) -> None:
+    """A reader never sees a count the cycle is writing (struct writes byte by byte).
+
+    Stands in for the cycle preempted mid-write: the sequence is odd, the count is half of
+    0x1FF -> 0x200 (0x100, fewer than were sent): the last consistent count is returned.
+    """
+    table.set_counters(0x1FF, 0, 0, 1.0)
+    assert table.syncs_sent == 0x1FF
+    buffer = table.buffer
+    sequence = struct.unpack_from('<I', buffer, 48)[0]
+    assert sequence % 2 == 0
+    struct.pack_into('<I', buffer, 48, sequence + 1)            # the cycle starts writing
+    struct.pack_into('<Q', buffer, 16, 0x100)                   # ...and is preempted
+    assert table.syncs_sent == 0x1FF
+    assert table.counters()[0] == 0x1FF
+    table.set_counters(0x200, 0, 0, 2.0)       # a cycle started again after one killed there
+    assert table.syncs_sent == 0x200

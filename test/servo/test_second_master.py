@@ -7,14 +7,16 @@ running, a SYNC it did not send is a latched fault.
 
 import dataclasses
 import threading
+import time
 
 import can
 import pytest
 
 from ppm_driver.fake_drives import FakeDriveSet
-from ppm_driver.servo import DriveSystem, FaultCause, SecondMasterError, ServoConfig, State
+from ppm_driver.servo import (DriveSystem, FaultCause, load_servo_config, SecondMasterError,
+                              ServoConfig, State)
 from support.can_capture import Capture, wait_until
-from vcan_scenarios import TEST_TIME_SCALE
+from vcan_scenarios import NODE_IDS, TEST_TIME_SCALE
 
 WAIT_S = 3.0 * TEST_TIME_SCALE
 
@@ -86,3 +88,23 @@ def test_probe_next_to_a_running_master_is_fine(channel: str, config: ServoConfi
         with DriveSystem(config) as probing:
             assert [p.reachable for p in probing.probe()] == [True] * 3
         assert not running.faulted
+
+
+def test_cycle_process_syncs_are_ours_and_another_masters_are_not(channel: str) -> None:
+    """ppm_ipc, SYNC from our cycle process: a reconfigure is no alarm; a foreign SYNC is."""
+    config = load_servo_config('servo_sim').with_bus(channel=channel)
+    with FakeDriveSet(config.channel, NODE_IDS, interface=config.interface), \
+            DriveSystem(config) as system:
+        system.configure()
+        system.enable()
+        assert system.status().cycle_process
+        for _ in range(3):           # reconfigure while our SYNCs are in flight to us
+            system.disable()
+            system.configure()
+            system.enable()
+            time.sleep(0.2)
+        assert not system.faulted, system.faults()
+        with can.Bus(interface=config.interface, channel=config.channel) as other:
+            other.send(can.Message(arbitration_id=0x080, data=[], is_extended_id=False))
+            assert wait_until(lambda: system.faulted, WAIT_S)
+        assert isinstance(system.faults()[0], SecondMasterError)
