@@ -16,6 +16,14 @@ class Clock(Protocol):
         """Return once :meth:`now` >= ``deadline`` [s] (or at once if it is already)."""
         ...
 
+    def take_missed(self) -> int:
+        """Return the cycles the drives got no setpoint for since the last call (and reset).
+
+        A clock that streams ahead of the drives (the node layer's SyncClock) counts the
+        cycles it could no longer reach; the others never miss one (0).
+        """
+        ...
+
 
 class SimulatedClock:
     """Time that moves only when told to; :meth:`sleep_until` jumps to the deadline."""
@@ -42,6 +50,10 @@ class SimulatedClock:
         with self._lock:
             self._now = max(self._now, float(deadline))
 
+    def take_missed(self) -> int:
+        """Return 0: simulated time misses no cycle."""
+        return 0
+
 
 class MonotonicClock:
     """Wall-clock-independent real time (``time.monotonic``)."""
@@ -55,3 +67,7 @@ class MonotonicClock:
         remaining = deadline - time.monotonic()
         if remaining > 0.0:
             time.sleep(remaining)
+
+    def take_missed(self) -> int:
+        """Return 0: each setpoint goes out when it is made."""
+        return 0

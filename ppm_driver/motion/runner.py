@@ -7,6 +7,10 @@ from ppm_driver.motion.clock import Clock, MonotonicClock
 from ppm_driver.motion.errors import MotionError
 from ppm_driver.motion.results import MotionResult, StreamerState
 
+#: States in which every cycle's setpoint is part of a motion (a missed one is a hold).
+STREAMING_STATES = frozenset({StreamerState.MOVING, StreamerState.PAUSING,
+                              StreamerState.STOPPING})
+
 if TYPE_CHECKING:  # pragma: no cover
     from ppm_driver.motion.streamer import TrajectoryStreamer
 
@@ -34,7 +38,10 @@ class StreamerRunner:
     """Calls :meth:`TrajectoryStreamer.step` at the control rate from a thread (real clock).
 
     ``errors`` collects exceptions raised by the axes (the goal has already ended as
-    ``AXIS_FAULT``); the loop keeps running until :meth:`shutdown`.
+    ``AXIS_FAULT``); the loop keeps running until :meth:`shutdown`.  When the clock reports
+    cycles the drives got no setpoint for (it streams ahead and this thread ran later than
+    that), a goal in motion is aborted: the drives held the last setpoint meanwhile, and
+    resuming the motion from there would ask them to jump to its speed.
     """
 
     def __init__(self, streamer: 'TrajectoryStreamer', clock: Optional[Clock] = None):
@@ -67,3 +74,9 @@ class StreamerRunner:
             if now > due + dt:
                 due = now
             self.clock.sleep_until(due)
+            missed = self.clock.take_missed()
+            if missed and self.streamer.state in STREAMING_STATES:
+                self.streamer.abort(
+                    f'setpoint stream interrupted: {missed} cycle(s) ({missed * dt * 1e3:.0f} '
+                    f'ms) got no setpoint because this process ran late; the drives held the '
+                    f'last setpoint (the goal does not jump ahead)')

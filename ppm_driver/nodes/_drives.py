@@ -312,7 +312,9 @@ class SyncClock:
     ahead of the bus: the cycle (a process of its own) sends the queued setpoints on time
     while this process is late by up to that many cycles (a busy executor, the planner, the
     machine), and after such a delay the streamer catches up at once (the clock does not wait
-    while it is behind).  Later than that, it skips to the next SYNC it can still reach.  The
+    while it is behind).  Later than that, it skips to the next SYNC it can still reach; the
+    drives hold the last setpoint for the SYNCs between (:meth:`take_missed` counts them, and
+    the StreamerRunner aborts a goal in motion rather than resume it at speed).  The
     hub hands the streamer the positions the drives reported for the setpoint
     ``lead_cycles + 2`` tags back: the streamer's path tolerance compares with that one
     (:func:`feedback_delay_cycles`).  While no system is attached or SYNC is not running
@@ -332,11 +334,17 @@ class SyncClock:
         self._system = None
         self._tag: Optional[int] = None
         self.skipped_cycles = 0       # SYNCs no setpoint was made for (later than the lead)
+        self._missed = 0              # of those, not yet taken by take_missed()
         hub.set_clock(self)
 
     def now(self) -> float:
         """Return the current time [s] (advanced by :meth:`sleep_until`)."""
         return self._now
+
+    def take_missed(self) -> int:
+        """Return the SYNCs skipped since the last call (the drives held a setpoint)."""
+        missed, self._missed = self._missed, 0
+        return missed
 
     def tag_for(self, system) -> Optional[int]:
         """Return the SYNC the current setpoint is for, if the clock runs on ``system``."""
@@ -370,6 +378,7 @@ class SyncClock:
         tag = self._tag + cycles
         if tag < earliest:                        # later than the lead: skip ahead
             self.skipped_cycles += earliest - tag
+            self._missed += earliest - tag
             cycles += earliest - tag
             tag = earliest
         ahead = tag - (count + 1 + self.lead_cycles)

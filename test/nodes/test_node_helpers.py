@@ -15,7 +15,7 @@ from ppm_driver.servo import FaultCause
 from ppm_driver.nodes import bringup
 from ppm_driver.nodes._catalog import known_parameter_names
 from ppm_driver.nodes._convert import quaternion_about_y
-from ppm_driver.nodes._drives import _SentSetpoints, drive_states_from_status
+from ppm_driver.nodes._drives import _SentSetpoints, drive_states_from_status, SyncClock
 from ppm_driver.nodes.state_publisher_node import drive_diagnosis
 from ppm_driver.nodes._params import (NODE_OPTIONS, ParamSpec, check_overrides,
                                       check_parameter_file, declare_parameters,
@@ -231,3 +231,55 @@ def test_sent_setpoints_give_the_setpoint_in_force_at_a_sync():
     assert sent.for_sync(100) is None          # bounded: the oldest are gone
     sent.clear()
     assert sent.for_sync(last) is None
+
+
+class BusAhead:
+    """A DriveSystem's SYNC view for the SyncClock: the bus runs at ``sent`` SYNCs."""
+
+    sync_running = True
+    sync_period = 0.002
+
+    def __init__(self) -> None:
+        self.sent = 100
+
+    @property
+    def first_open_sync(self) -> int:
+        """The first SYNC whose frames are not taken."""
+        return self.sent + 2
+
+    def wait_for_cycle(self, timeout: float, cycles: int = 0) -> int:
+        """Return the SYNC count (the bus waits for nobody here)."""
+        return self.sent
+
+
+class HubOf:
+    """The part of DriveHub a SyncClock uses."""
+
+    def __init__(self, system: BusAhead) -> None:
+        self.system = system
+
+    def set_clock(self, clock: SyncClock) -> None:
+        """Nothing to remember."""
+
+    def attached_system(self) -> BusAhead:
+        """Return the system."""
+        return self.system
+
+
+def test_sync_clock_counts_the_syncs_it_could_not_reach_once():
+    """Late by less than the lead: nothing missed; later: the skipped SYNCs, reported once."""
+    bus = BusAhead()
+    clock = SyncClock(HubOf(bus))
+    clock.sleep_until(clock.now())                   # attaches at the first open SYNC
+    while clock.tag_for(bus) < bus.sent + 1 + SyncClock.LEAD_CYCLES:
+        clock.sleep_until(clock.now() + bus.sync_period)     # runs ahead to its lead
+    start = clock.tag_for(bus)
+    bus.sent += SyncClock.LEAD_CYCLES - 10           # late, but within the lead
+    clock.sleep_until(clock.now() + bus.sync_period)
+    assert clock.take_missed() == 0 and clock.tag_for(bus) == start + 1
+    bus.sent += SyncClock.LEAD_CYCLES + 20           # stalled longer than the lead
+    tag = clock.tag_for(bus)
+    clock.sleep_until(clock.now() + bus.sync_period)
+    missed = bus.first_open_sync - (tag + 1)
+    assert missed > 0 and clock.take_missed() == missed and clock.take_missed() == 0
+    assert clock.tag_for(bus) == bus.first_open_sync and clock.skipped_cycles == missed
