@@ -26,7 +26,7 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 
 from ppm_driver.nodes.errors import DrivesUnavailableError
 from ppm_driver.motion import SetpointRefusedError
-from ppm_driver.servo import BusError, LimitError
+from ppm_driver.servo import BusError, LimitError, use_realtime_priority
 
 #: Topic of the drives' snapshot published by servo_interface (relative to the namespace).
 DRIVE_STATES_TOPIC = 'servo/drive_states'
@@ -335,6 +335,7 @@ class SyncClock:
         self._tag: Optional[int] = None
         self.skipped_cycles = 0       # SYNCs no setpoint was made for (later than the lead)
         self._missed = 0              # of those, not yet taken by take_missed()
+        self._realtime_thread: Optional[int] = None
         hub.set_clock(self)
 
     def now(self) -> float:
@@ -371,6 +372,11 @@ class SyncClock:
         earliest = system.first_open_sync         # the first SYNC whose frames are not taken
         count = max(count, earliest - 2)
         if system is not self._system or self._tag is None:
+            if self._realtime_thread != threading.get_ident():
+                # The streamer's thread keeps the drives' queue filled: it runs at the
+                # priority of the master's receive thread, whose SYNCs it waits for.
+                self._realtime_thread = threading.get_ident()
+                use_realtime_priority(system.config.master_thread_priority, 'ppm-streamer')
             self._system, self._tag = system, earliest
             self._now = max(self._now, deadline)
             return

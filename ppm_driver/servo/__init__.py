@@ -7,10 +7,12 @@ No ROS, no kinematics and no simulation here (the simulated drives are
 * :class:`DriveSystem`: the master (bring-up, enable, homing, cyclic setpoints, supervision)
 * :class:`SystemStatus` / :class:`AxisStatus` (with :class:`FaultCause`) / :class:`DriveProbe`
 * the exceptions of :mod:`ppm_driver.servo.errors`
+* :func:`use_realtime_priority` (SCHED_FIFO for a thread that serves the cycle)
 """
 
 from ppm_driver.servo.cia402 import Command, OperationMode, State
 from ppm_driver.servo.config import AxisConfig, ServoConfig, ServoTimeouts, load_servo_config
+from ppm_driver.servo.cycle import use_realtime_priority
 from ppm_driver.servo.errors import (BusError, DriveError, DriveFaultError, DriveObjectError,
                                      DriveTimeoutError, QuickStopInterruptError, LimitError,
                                      SecondMasterError, ServoConfigError, ServoError)
@@ -24,5 +26,5 @@ __all__ = [
     'DriveUnit', 'FaultCause', 'QuickStopInterruptError', 'LimitError', 'OperationMode',
     'SecondMasterError',
     'ServoConfig', 'ServoConfigError', 'ServoError', 'ServoTimeouts', 'State', 'SystemStatus',
-    'load_servo_config',
+    'load_servo_config', 'use_realtime_priority',
 ]

@@ -109,6 +109,8 @@ class ServoConfig:
     velocity_pdo: bool = True                         # TPDO2 with velocity actual value
     homing_required: bool = False                     # enable() refuses unhomed axes
     cycle_thread_priority: int = 0                    # >0: SCHED_FIFO priority of the cycle
+    master_thread_priority: int = 0                   # >0: SCHED_FIFO of the receive and
+    #                                                   supervisor threads (bringup: streamer)
     cycle_process: bool = True                        # SYNC cycle in a process of its own
     python_switch_interval: float = 0.0               # >0: sys.setswitchinterval [s] that
     #                                                   the entry points set (not the library)
@@ -227,7 +229,7 @@ def _parse_servo(data: Any, source: str) -> ServoConfig:
         if kwargs['python_switch_interval'] > 0.1:
             raise ServoConfigError(f'{source}: python_switch_interval must be <= 0.1 s')
     for key, low, high in (('bitrate', 10_000, 1_000_000), ('master_node_id', 1, 127),
-                           ('cycle_thread_priority', 0, 99)):
+                           ('cycle_thread_priority', 0, 99), ('master_thread_priority', 0, 99)):
         if key in data:
             kwargs[key] = _integer(data, key, source, low, high)
     for key in ('velocity_pdo', 'homing_required', 'cycle_process'):

@@ -12,6 +12,23 @@ LOGGER = logging.getLogger(__name__)
 STOP_TIMEOUT_S = 2.0
 
 
+def use_realtime_priority(priority: int, name: str) -> bool:
+    """Run the calling thread at SCHED_FIFO ``priority`` (1..99); return whether it does.
+
+    0 (or less) leaves the thread as it is.  Without CAP_SYS_NICE (or on a system without
+    SCHED_FIFO) a warning naming the thread is logged and it runs with the normal scheduler.
+    """
+    if priority <= 0:
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError) as exc:
+        LOGGER.warning('%s: cannot use SCHED_FIFO priority %d (%s); running with the normal '
+                       'scheduler', name, priority, exc)
+        return False
+    return True
+
+
 class PeriodicThread:
     """Call ``callback()`` every ``period`` seconds, on deadlines ``start + k * period``.
 
@@ -65,18 +82,8 @@ class PeriodicThread:
         if thread is not None and thread is not threading.current_thread():
             thread.join(STOP_TIMEOUT_S)
 
-    def _set_priority(self) -> None:
-        if self._priority <= 0:
-            return
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
-            self.realtime = True
-        except (AttributeError, OSError) as exc:
-            LOGGER.warning('%s: cannot use SCHED_FIFO priority %d (%s); running with the '
-                           'normal scheduler', self._name, self._priority, exc)
-
     def _run(self) -> None:
-        self._set_priority()
+        self.realtime = use_realtime_priority(self._priority, self._name)
         deadline = time.perf_counter()
         while not self._stop.is_set():
             deadline += self.period

@@ -20,9 +20,11 @@ Each cycle the frames to send after SYNC n are taken *before* SYNC n leaves; the
 them is the queued one for SYNC n + 1 of the slot's generation, else the slot's new immediate
 target, else the last one sent (hold).  A slot is written under a sequence counter (odd while
 the master writes it; the cycle reads again until it sees the same even value twice, and keeps
-the last good frame if the master is preempted mid-write), a queue or ring entry under its
-SYNC number (0 while it is rewritten).  CPython executes each ``struct.pack_into`` as one
-copy; x86 keeps stores in order.
+the last good frame if the master is preempted mid-write), the cycle's counters likewise, a
+queue or ring entry under its SYNC number (0 while it is rewritten; read before and after the
+rest).  ``struct.pack_into`` writes a number byte by byte, so the other process can see half of
+one; these sequences make a half-written value look rewritten, never valid.  x86 keeps stores
+(and loads) in order.
 """
 
 import struct
@@ -168,7 +170,12 @@ class CycleTable:
         """Return the time [s, time.time()] SYNC ``number`` was sent, None if not in the ring."""
         offset = self._ring_offset + (number % RING_CYCLES) * self._entry_size
         seen, sync_time, _ = ENTRY_HEAD.unpack_from(self.buffer, offset)
-        return sync_time if seen == number else None
+        if seen != number:
+            return None
+        # Read again: the cycle zeroes the number before it rewrites the time (byte by byte),
+        # so a time read while the entry became another SYNC's would be half of each.
+        return sync_time if struct.unpack_from('<Q', self.buffer, offset)[0] == number \
+            else None
 
     def sync_at(self, timestamp: Optional[float]) -> Optional[int]:
         """Return the number of the last SYNC sent at or before ``timestamp`` (time.time()).

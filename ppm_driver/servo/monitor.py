@@ -18,6 +18,7 @@ start; while we run it is a latched fault.
 
 import functools
 import logging
+import threading
 import time
 from typing import Callable, Optional
 
@@ -29,6 +30,7 @@ from canopen.nmt import NMT_STATES
 from ppm_driver.servo import cia402
 from ppm_driver.servo.bus import describe_error_frame, is_severe_error_frame, open_bus
 from ppm_driver.servo.core import SystemCore
+from ppm_driver.servo.cycle import use_realtime_priority
 from ppm_driver.servo.drive import (COB_HEARTBEAT, COB_SYNC, EXCHANGING, NMT_OPERATIONAL,
                                     NMT_PRE_OPERATIONAL, AxisDrive, EmcyRecord, Phase)
 from ppm_driver.servo.emcy import format_emcy
@@ -69,9 +71,14 @@ class BusListener(can.Listener):
     def __init__(self, monitor: 'Monitor') -> None:
         self._monitor = monitor
         self._master_heartbeat = COB_HEARTBEAT + monitor.core.config.master_node_id
+        self._priority_thread: Optional[int] = None
 
     def on_message_received(self, msg: can.Message) -> None:
         """Look at every frame: error frames, and frames only a master sends."""
+        if self._priority_thread != threading.get_ident():    # a new receive thread
+            self._priority_thread = threading.get_ident()
+            use_realtime_priority(self._monitor.core.config.master_thread_priority,
+                                  'ppm-servo-receive')
         self._monitor.note_frame(msg.timestamp)
         if msg.is_error_frame:
             self._monitor.on_error_frame(msg)
@@ -254,8 +261,9 @@ class Monitor:
     def on_sync(self, msg: can.Message) -> None:
         """Count a SYNC of our cycle process, or report another master's."""
         cycle = self._cycle
-        if self._own_syncs is None or not self._own_syncs.is_ours(msg.timestamp):
-            self.on_foreign_master(COB_SYNC)
+        own = self._own_syncs
+        if own is None or not own.is_ours(msg.timestamp):
+            self.on_foreign_master(COB_SYNC, own.verdict if own is not None else '')
             return
         core = self.core
         with core.lock:
@@ -263,8 +271,11 @@ class Monitor:
             core.changed.notify_all()
 
     @guarded('second master check')
-    def on_foreign_master(self, cob_id: int) -> None:
-        """Note another master: a SYNC, or a heartbeat of our node ID, that we did not send."""
+    def on_foreign_master(self, cob_id: int, detail: str = '') -> None:
+        """Note another master: a SYNC, or a heartbeat of our node ID, that we did not send.
+
+        ``detail``: how the frame was told from ours (for the log).
+        """
         core = self.core
         if self._foreign_reported or (core.foreign_master is not None
                                       and not core.master_active):
@@ -272,7 +283,7 @@ class Monitor:
         what = 'SYNC' if cob_id == COB_SYNC else 'master heartbeat'
         error = SecondMasterError(
             f'another CANopen master is on the bus: a {what} frame (COB-ID 0x{cob_id:03X}) '
-            f'that this driver did not send', cob_id)
+            f'that this driver did not send' + (f' ({detail})' if detail else ''), cob_id)
         with core.lock:
             if core.foreign_master is None:
                 core.foreign_master = error
@@ -313,6 +324,7 @@ class Monitor:
         """Run the supervisor loop until the core's ``closing`` event is set."""
         core = self.core
         config = core.config
+        use_realtime_priority(config.master_thread_priority, 'ppm-servo-supervisor')
         period = min(SUPERVISION_PERIOD_MAX_S, config.heartbeat_period / 5,
                      config.master_heartbeat_period / 5)
         next_reconnect = 0.0

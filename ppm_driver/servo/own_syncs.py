@@ -26,22 +26,28 @@ class OwnSyncs:
         self._table = table
         self._claimed = 0           # highest SYNC number a received frame was matched to
         self._counted = 0           # SYNCs received without a timestamp (counted instead)
+        self.verdict = ''           # why the last frame judged foreign was not ours
 
     def is_ours(self, timestamp: Optional[float]) -> bool:
         """Return whether a SYNC received with ``timestamp`` [s, time.time()] is ours.
 
         True also for a frame older than the ring (processed that late: nothing to judge it
-        by).  A frame without a timestamp is judged by counting.
+        by).  A frame without a timestamp is judged by counting.  :attr:`verdict` says why
+        a frame was not ours.
         """
         table = self._table
         if not timestamp:
             self._counted += 1
+            self.verdict = f'SYNC {self._counted} received, {table.syncs_sent} sent'
             return self._counted <= table.syncs_sent
         number = table.sync_at(timestamp)
         if number is None:
+            self.verdict = f'stamped {timestamp:.6f}, before our first SYNC in the ring'
             return self._older_than_ring(timestamp)
         if number <= self._claimed:
-            return False                     # a second SYNC in one of our cycles
+            self.verdict = (f'stamped {timestamp:.6f}, in the cycle of our SYNC {number} '
+                            f'(sent {table.sync_time(number)}), whose frame came already')
+            return False
         self._claimed = number
         return True
 

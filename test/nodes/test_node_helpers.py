@@ -3,6 +3,7 @@
 import dataclasses
 import math
 import pathlib
+import types
 from types import SimpleNamespace
 
 import pytest
@@ -238,6 +239,7 @@ class BusAhead:
 
     sync_running = True
     sync_period = 0.002
+    config = types.SimpleNamespace(master_thread_priority=0)    # no SCHED_FIFO here
 
     def __init__(self) -> None:
         self.sent = 100

@@ -160,3 +160,14 @@ def test_counters_half_written_are_never_read(table: CycleTable) -> None:
     assert table.counters()[0] == 0x1FF
     table.set_counters(0x200, 0, 0, 2.0)       # a cycle started again after one killed there
     assert table.syncs_sent == 0x200
+
+
+def test_a_ring_entry_being_rewritten_has_no_time(table: CycleTable) -> None:
+    """SYNC 1's entry while the cycle rewrites it for SYNC 1 + RING_CYCLES: no time, not 1's."""
+    table.record_sync(1, 10.0, [100])
+    table.set_counters(1, 0, 0, 0.0)
+    assert table.sync_time(1) == 10.0 and table.sync_at(10.5) == 1
+    offset = table._ring_offset + 1 * table._entry_size
+    struct.pack_into('<Q', table.buffer, offset, 0)           # the cycle starts rewriting
+    struct.pack_into('<d', table.buffer, offset + 8, 99.0)    # ...time half written
+    assert table.sync_time(1) is None and table.sync_at(10.5) is None

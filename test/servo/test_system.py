@@ -4,6 +4,7 @@ import dataclasses
 import os
 import struct
 import sys
+import threading
 import time
 
 import pytest
@@ -311,3 +312,37 @@ def test_late_cycles_never_send_two_syncs_within_half_a_period(
     assert len(stamps) > 50
     assert min(b - a for a, b in zip(stamps, stamps[1:])) >= 0.5 * config.cycle_time
     assert enabled.status().cycle_overruns > overruns
+
+
+def fifo_permitted() -> bool:
+    """Return whether this process may give a thread SCHED_FIFO (CAP_SYS_NICE)."""
+    allowed = []
+
+    def probe() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            allowed.append(True)
+        except (AttributeError, OSError):
+            allowed.append(False)
+    thread = threading.Thread(target=probe)
+    thread.start()
+    thread.join()
+    return allowed[0]
+
+
+def test_receive_and_supervisor_threads_take_the_master_priority(channel: str) -> None:
+    """master_thread_priority: the CAN receive and supervisor threads run at SCHED_FIFO."""
+    if not fifo_permitted():
+        pytest.skip('SCHED_FIFO is not permitted here (no CAP_SYS_NICE)')
+    config = dataclasses.replace(load_servo_config('servo_sim').with_bus(channel=channel),
+                                 master_thread_priority=7)
+    with FakeDriveSet(config.channel, NODE_IDS, interface=config.interface), \
+            DriveSystem(config) as system:
+        system.configure()
+        realtime = {thread.name for thread in threading.enumerate()
+                    if thread.native_id is not None
+                    and os.sched_getscheduler(thread.native_id) == os.SCHED_FIFO
+                    and os.sched_getparam(thread.native_id).sched_priority == 7}
+    assert any('supervis' in name for name in realtime), realtime
+    assert any('notifier' in name.lower() for name in realtime), realtime
+    assert threading.current_thread().name not in realtime
