@@ -549,8 +549,10 @@ class TrajectoryStreamer:
         if not np.any(over):
             return None
         axis = int(np.argmax(np.where(over, error, -1.0)))
+        describe = getattr(self.axes, 'describe_feedback', None)
+        detail = describe() if describe is not None else ''
         return (f'path tolerance: y{axis + 1} is {error[axis]:.6f} m from its setpoint '
-                f'(tolerance {tolerance[axis]:.6f} m)')
+                f'(tolerance {tolerance[axis]:.6f} m)' + (f'; {detail}' if detail else ''))
 
     # ----------------------------------------------------------------- internals
     def _send(self, joints: np.ndarray) -> bool:

@@ -117,6 +117,7 @@ class DriveHub:
         self._clock: Optional['SyncClock'] = None
         self._sent = _SentSetpoints()
         self._answered: Optional[Vector3] = None
+        self._sampled = 0             # SYNC the last positions answered (while streaming ahead)
 
     @property
     def system(self):
@@ -182,7 +183,9 @@ class DriveHub:
 
         While the SyncClock streams ahead: those answering the SYNC ``lead_cycles + 1`` before
         the current setpoint's (the latest when the streamer is on time, older ones while it
-        catches up), so that they line up with the setpoint ``lead_cycles + 2`` back.
+        catches up), or the last SYNC every drive has answered if that is older (their TPDOs
+        are late: positions are never extrapolated), so that :meth:`answered_setpoint` is the
+        setpoint applied one SYNC before them.
         """
         system = self.system
         tag = self._tag(system)
@@ -190,10 +193,26 @@ class DriveHub:
             self._answered = None
             return system.actual_positions()
         sampled = tag - self._clock.lead_cycles - 1
+        # Not beyond the SYNC every drive has answered: positions that have not come yet
+        # (the drives' TPDOs queued in a late process) are not guessed.
+        answered = system.answered_syncs()
+        if None not in answered:
+            sampled = min(sampled, *answered)
         # Sampled at SYNC ``sampled``: the answer to the setpoint applied one SYNC before (or
         # the last one before it, which the drives held, when the clock skipped SYNCs).
         self._answered = self._sent.for_sync(sampled - 1)
+        self._sampled = sampled
         return system.actual_positions(sync=sampled)
+
+    def describe_feedback(self) -> str:
+        """Say which SYNCs the last positions and their setpoint belong to (for error texts)."""
+        system = self.system
+        if self._answered is None or system is None:
+            return ''
+        answered = '/'.join('-' if n is None else str(n) for n in system.answered_syncs())
+        return (f'positions of SYNC {self._sampled} against the setpoint applied at SYNC '
+                f'{self._sampled - 1}; drives last answered SYNC {answered}, '
+                f'{system.first_open_sync - 2} sent')
 
     def answered_setpoint(self) -> Optional[Vector3]:
         """Return the setpoint [m] the positions last returned answer (None: not known).

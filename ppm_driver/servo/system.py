@@ -436,6 +436,12 @@ class DriveSystem:
                           'position') for d in self._core.drives)
         return first, second, third
 
+    def answered_syncs(self) -> Tuple[Optional[int], ...]:
+        """Return per drive the SYNC its newest TPDO1 answered (None: none matched yet)."""
+        with self._core.lock:
+            return tuple(d.positions_by_sync[-1][0] if d.positions_by_sync else None
+                         for d in self._core.drives)
+
     def actual_velocities(self) -> Tuple[float, float, float]:
         """Latest velocity actual values [m/s] (TPDO2, or differences of TPDO1 positions)."""
         with self._core.lock:

@@ -16,7 +16,8 @@ from ppm_driver.servo import FaultCause
 from ppm_driver.nodes import bringup
 from ppm_driver.nodes._catalog import known_parameter_names
 from ppm_driver.nodes._convert import quaternion_about_y
-from ppm_driver.nodes._drives import _SentSetpoints, drive_states_from_status, SyncClock
+from ppm_driver.nodes._drives import (_SentSetpoints, DriveHub, drive_states_from_status,
+                                      SyncClock)
 from ppm_driver.nodes.state_publisher_node import drive_diagnosis
 from ppm_driver.nodes._params import (NODE_OPTIONS, ParamSpec, check_overrides,
                                       check_parameter_file, declare_parameters,
@@ -285,3 +286,50 @@ def test_sync_clock_counts_the_syncs_it_could_not_reach_once():
     missed = bus.first_open_sync - (tag + 1)
     assert missed > 0 and clock.take_missed() == missed and clock.take_missed() == 0
     assert clock.tag_for(bus) == bus.first_open_sync and clock.skipped_cycles == missed
+
+
+class AnsweringSystem(BusAhead):
+    """BusAhead whose drives answered up to ``answered`` and report the SYNC asked for."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.answered = (None, None, None)
+        self.asked: list = []
+
+    def answered_syncs(self) -> tuple:
+        """Per drive the SYNC its newest TPDO answered."""
+        return self.answered
+
+    def actual_positions(self, sync=None) -> tuple:
+        """Positions that name the SYNC they answer (x 1e-3 m)."""
+        self.asked.append(sync)
+        return (sync * 1e-3,) * 3
+
+    def send_setpoints(self, positions, sync=None) -> None:
+        """Accept anything."""
+
+
+def test_hub_hands_out_only_positions_that_came_and_their_setpoint():
+    """TPDOs late by 5 SYNCs: the hub goes back to the last SYNC all drives answered."""
+    system = AnsweringSystem()
+    hub = DriveHub()
+    clock = SyncClock(hub)
+    hub.attach(system)
+    hub.set_motion_allowed(True)
+    clock.sleep_until(clock.now())
+    for cycle in range(2 * SyncClock.LEAD_CYCLES):
+        hub.send_setpoints([clock.tag_for(system) * 1e-3] * 3)    # setpoint names its SYNC
+        if cycle >= SyncClock.LEAD_CYCLES:
+            system.sent += 1                                      # the bus goes on
+        clock.sleep_until(clock.now() + system.sync_period)
+    tag = clock.tag_for(system)
+    on_time = tag - SyncClock.LEAD_CYCLES - 1
+    system.answered = (on_time, on_time + 1, on_time)
+    assert hub.actual_positions()[0] == pytest.approx(on_time * 1e-3)
+    assert hub.answered_setpoint()[0] == pytest.approx((on_time - 1) * 1e-3)
+    system.answered = (on_time - 5, on_time - 4, on_time - 5)     # late drives
+    assert system.asked[-1] == on_time and hub.actual_positions()[0] == pytest.approx(
+        (on_time - 5) * 1e-3)
+    assert system.asked[-1] == on_time - 5
+    assert hub.answered_setpoint()[0] == pytest.approx((on_time - 6) * 1e-3)
+    assert f'positions of SYNC {on_time - 5} ' in hub.describe_feedback()
