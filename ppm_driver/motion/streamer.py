@@ -532,16 +532,27 @@ class TrajectoryStreamer:
             self._finish(ResultCode.GOAL_TOLERANCE_VIOLATED, str(failure), failure)
         return feedback
 
+    def _answered_setpoint(self) -> Optional[np.ndarray]:
+        """Return the setpoint the axes say the latest positions answer (None: not known)."""
+        answered = getattr(self.axes, 'answered_setpoint', None)
+        reference = answered() if answered is not None else None
+        return None if reference is None else np.asarray(reference, dtype=float)
+
     def _path_tolerance_violation(self, actual: np.ndarray) -> Optional[str]:
         tolerance = np.asarray(self._tolerances.path)
-        delay = self._tolerances.feedback_delay_cycles
-        error = np.abs(actual - self._history[-min(delay, len(self._history))])
+        reference = self._answered_setpoint()
+        if reference is None:
+            delay = self._tolerances.feedback_delay_cycles
+            reference = self._history[-min(delay, len(self._history))]
+        error = np.abs(actual - reference)
         over = (tolerance > 0.0) & (error > tolerance)
         if not np.any(over):
             return None
         axis = int(np.argmax(np.where(over, error, -1.0)))
+        describe = getattr(self.axes, 'describe_feedback', None)
+        detail = describe() if describe is not None else ''
         return (f'path tolerance: y{axis + 1} is {error[axis]:.6f} m from its setpoint '
-                f'(tolerance {tolerance[axis]:.6f} m)')
+                f'(tolerance {tolerance[axis]:.6f} m)' + (f'; {detail}' if detail else ''))
 
     # ----------------------------------------------------------------- internals
     def _send(self, joints: np.ndarray) -> bool:

@@ -36,7 +36,7 @@ from ppm_driver import kinematics, motion, servo
 from ppm_driver.motion import (MonotonicClock, MotionResult, MotionSpace, Planner, ResultCode,
                                StreamerRunner, TrajectoryStreamer)
 from ppm_driver.nodes import _goals
-from ppm_driver.nodes._drives import DriveHub, SyncClock, TopicDrives
+from ppm_driver.nodes._drives import DriveHub, feedback_delay_cycles, SyncClock, TopicDrives
 from ppm_driver.nodes._catalog import known_parameter_names
 from ppm_driver.nodes._params import check_overrides, declare_parameters, NODE_OPTIONS
 from ppm_driver.nodes._streamer_params import (BASE_PARAMETERS, motion_parameters,  # noqa: F401
@@ -96,7 +96,8 @@ class TrajectoryStreamerNode(Node):
             speed_scaling=values['speed_scaling'], min_speed_scaling=self.min_speed_scaling,
             max_plan_duration=values['goals.max_duration'],
             tolerances=motion.Tolerances(values['tolerances.path'], values['tolerances.goal'],
-                                         values['tolerances.goal_time']),
+                                         values['tolerances.goal_time'],
+                                         feedback_delay_cycles(drives, config.tolerances)),
             joint_limits=motion.Limits(values['limits.max_velocity'],
                                        values['limits.max_acceleration'],
                                        values['limits.max_jerk']))

@@ -8,11 +8,12 @@ Every SDO failure becomes a :class:`~ppm_driver.servo.errors.DriveError` that na
 and the object (and the EDS file, when the object is missing there or a value does not fit).
 """
 
+import collections
 import enum
 import struct
 import threading
 from dataclasses import dataclass
-from typing import Dict, Optional, Tuple
+from typing import Deque, Dict, Optional, Tuple
 
 import can
 import canopen
@@ -21,6 +22,7 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 from ppm_driver.servo import cia402
 from ppm_driver.servo.cia402 import OperationMode, State
 from ppm_driver.servo.config import AxisConfig, ServoConfig
+from ppm_driver.servo.cycle_table import CycleTable
 from ppm_driver.servo.errors import (BusError, DriveError, DriveObjectError, DriveTimeoutError,
                                      ServoError)
 from ppm_driver.servo.emcy import format_emcy
@@ -38,8 +40,8 @@ COB_SDO_TX = 0x580      # server -> client (drive answers)
 COB_SDO_RX = 0x600      # client -> server (master asks)
 COB_HEARTBEAT = 0x700
 
-#: Cycles of RPDO targets kept for the following error check.
-SENT_TARGET_HISTORY = 32
+#: TPDO1 positions kept per drive with the SYNC they answer (for cycle-aligned feedback).
+FEEDBACK_HISTORY = 64
 
 #: NMT states as canopen reports them.
 NMT_OPERATIONAL = 'OPERATIONAL'
@@ -101,8 +103,16 @@ class AxisDrive:
         self.sdo_lock = threading.Lock()
         node.sdo.RESPONSE_TIMEOUT = config.timeouts.sdo
         self._sdo_timeout = config.timeouts.sdo
+        # The cycle's table: this drive's RPDO1 frame is written into its slot on every
+        # change of controlword, target or phase (see attach_cycle).
+        self._table: Optional[CycleTable] = None
+        self._slot = 0
+        self._controlword = cia402.Command.DISABLE_VOLTAGE.controlword
+        self._target_counts = 0
+        self._generation = 0              # of the immediate target (see cycle_table)
+        self.rpdo1_packer: Optional[PdoPacker] = None   # set when the PDOs are mapped
         # Bring-up.
-        self.phase = Phase.ABSENT
+        self._phase = Phase.ABSENT
         self.booted = False               # boot-up message seen since the last NMT reset
         self.nmt_state: Optional[str] = None
         self.last_heartbeat: Optional[float] = None    # time.monotonic() [s]
@@ -113,19 +123,16 @@ class AxisDrive:
         self.statusword: Optional[int] = None
         self.state = State.UNKNOWN
         self.position_counts: Optional[int] = None
+        # (number of the SYNC a TPDO1 answered, its position [counts]) of the last cycles.
+        self.positions_by_sync: Deque[Tuple[int, int]] = collections.deque(
+            maxlen=FEEDBACK_HISTORY)
         self.velocity_counts: Optional[float] = None   # counts/s
         self.last_tpdo: Optional[float] = None         # time.monotonic() [s]
         self.pdo_ok = True
         self.last_emcy: Optional[EmcyRecord] = None
         self.warning: Optional[str] = None   # active EMCY that is not a fault
-        # Command (sent in RPDO1 every cycle while the phase is in EXCHANGING).
-        self.controlword = cia402.Command.DISABLE_VOLTAGE.controlword
-        self.target_counts = 0
-        # (time.time() of the SYNC, target [counts] sent just before it) of the last cycles,
-        # newest last: a TPDO is compared with the target of the SYNC it answers.  A tuple,
-        # rebound by the cycle thread: readers on other threads take it whole, lock-free.
-        self.sent_targets: Tuple[Tuple[float, int], ...] = ()
-        self.rpdo1_packer: Optional[PdoPacker] = None   # set when the PDOs are mapped
+        # A TPDO is compared with the targets of the SYNCs after this one only (enable).
+        self.targets_after_sync = 0
         self.following_error_count = 0    # consecutive TPDOs beyond the master's limit
         self.mode = OperationMode.CYCLIC_SYNCHRONOUS_POSITION
         self.expect_enabled = False       # a drop out of OPERATION ENABLED is then a fault
@@ -135,6 +142,7 @@ class AxisDrive:
         # Setpoint bookkeeping for the step check [m], [s].
         self.last_setpoint: Optional[float] = None
         self.last_setpoint_time: Optional[float] = None
+        self.last_setpoint_sync: Optional[int] = None   # SYNC it was queued for (or None)
 
     @property
     def name(self) -> str:
@@ -149,6 +157,92 @@ class AxisDrive:
     def label(self) -> str:
         """``'y1 (node 1)'`` for messages."""
         return f'{self.axis.name} (node {self.axis.node_id})'
+
+    # ------------------------------------------------------------------------------------
+    # Command: sent in RPDO1 after every SYNC while the phase is in EXCHANGING
+
+    def attach_cycle(self, table: CycleTable, slot: int) -> None:
+        """Write this drive's RPDO1 into ``slot`` of the cycle's table from now on."""
+        self._table, self._slot = table, slot
+        self._publish()
+
+    @property
+    def controlword(self) -> int:
+        """Controlword 0x6040 sent in RPDO1."""
+        return self._controlword
+
+    @controlword.setter
+    def controlword(self, value: int) -> None:
+        self._controlword = value
+        self._publish()
+
+    @property
+    def target_counts(self) -> int:
+        """Target position 0x607A [counts] sent in RPDO1."""
+        return self._target_counts
+
+    @target_counts.setter
+    def target_counts(self, value: int) -> None:
+        """Set an immediate target: sent from the next cycle on; queued targets are dropped."""
+        self._target_counts = value
+        self._generation += 1
+        self._publish()
+
+    def queue_target(self, sync_number: int, value: int) -> bool:
+        """Queue target ``value`` [counts] for SYNC ``sync_number``; False if it cannot be.
+
+        Queued targets need the position of the target in RPDO1 (a byte-aligned mapping).
+        """
+        table = self._table
+        if table is None or self._target_offset() < 0:
+            return False
+        table.queue_target(self._slot, sync_number, value, self._generation)
+        return True
+
+    @property
+    def phase(self) -> Phase:
+        """Where the master is with this drive's bring-up (RPDO1 only in EXCHANGING)."""
+        return self._phase
+
+    @phase.setter
+    def phase(self, value: Phase) -> None:
+        self._phase = value
+        self._publish()
+
+    def _publish(self) -> None:
+        """Write the RPDO1 frame into the cycle's table (called with the system lock held)."""
+        table = self._table
+        if table is None:
+            return
+        send = self._phase in EXCHANGING
+        cob_id, data = (self._rpdo1_frame() if send else (0, b''))
+        table.write_slot(self._slot, cob_id, data, self._target_counts, self._generation,
+                         self._target_offset(), send)
+
+    def _target_offset(self) -> int:
+        """Return the byte offset of the target position in RPDO1's data (-1: unknown)."""
+        if self.rpdo1_packer is None:
+            return -1
+        layout, indices = self.rpdo1_packer
+        if cia402.OD_TARGET_POSITION not in indices:
+            return -1
+        fields = layout.format.lstrip('<')
+        position = indices.index(cia402.OD_TARGET_POSITION)
+        if fields[position] not in 'iIlL' or struct.calcsize('<' + fields[position]) != 4:
+            return -1
+        return struct.calcsize('<' + fields[:position])
+
+    def _rpdo1_frame(self) -> Tuple[int, bytes]:
+        """Return COB-ID and data of RPDO1: controlword + target position."""
+        rpdo = self.node.rpdo[1]
+        values = {cia402.OD_CONTROLWORD: self._controlword,
+                  cia402.OD_TARGET_POSITION: self._target_counts}
+        if self.rpdo1_packer is not None:
+            layout, indices = self.rpdo1_packer
+            return rpdo.cob_id, layout.pack(*(values[i] for i in indices))
+        for index, value in values.items():   # bit-packed mapping: canopen encodes it
+            rpdo[index].raw = value
+        return rpdo.cob_id, bytes(rpdo.data)
 
     # ------------------------------------------------------------------------------------
     # SDO access with clear errors
@@ -269,31 +363,51 @@ class AxisDrive:
         return self.scaling.counts_to_position(self.position_counts)
 
     def hold_position(self) -> None:
-        """Make the commanded target the actual position (called with the lock held)."""
+        """Make the commanded target the actual position (called with the lock held).
+
+        The following error check then forgets the targets of the SYNCs sent so far.
+        """
         if self.position_counts is not None:
             self.target_counts = self.position_counts
-        self.sent_targets = ()
+        if self._table is not None:
+            self.targets_after_sync = self._table.syncs_sent
         self.following_error_count = 0
         self.last_setpoint = self.position()
         self.last_setpoint_time = None
+        self.last_setpoint_sync = None
 
-    def record_target(self, sync_time: float, target: int) -> None:
-        """Remember the target sent before the SYNC at ``sync_time`` (cycle thread)."""
-        self.sent_targets = self.sent_targets[1 - SENT_TARGET_HISTORY:] + ((sync_time, target),)
+    def record_position(self, timestamp: Optional[float]) -> None:
+        """Keep the position of a TPDO1 received at ``timestamp`` with the SYNC it answers."""
+        table = self._table
+        number = None if table is None else table.sync_at(timestamp)
+        if number is not None and self.position_counts is not None:
+            self.positions_by_sync.append((number, self.position_counts))
+
+    def position_at(self, sync_number: int) -> Optional[float]:
+        """Position [m] of the TPDO1 answering SYNC ``sync_number``.
+
+        When that TPDO has not come yet, the last one before it, moved on by the targets
+        applied since (as if the drive kept its following error); the latest position when
+        none is that old (or none is matched to its SYNC).
+        """
+        for number, counts in reversed(self.positions_by_sync):
+            if number <= sync_number:
+                if number < sync_number and self._table is not None:
+                    counts += self._table.target_change(self._slot, number, sync_number)
+                return self.scaling.counts_to_position(counts)
+        return self.position()
 
     def targets_at(self, timestamp: Optional[float], lag_cycles: int) -> Tuple[int, ...]:
         """Return the targets [counts] a TPDO received at ``timestamp`` (time.time()) answers.
 
-        The target of the last SYNC sent before ``timestamp`` and those of the ``lag_cycles``
-        SYNCs before it; every recent target when no SYNC fits (e.g. a timestamp on another
-        clock).
+        The target applied at the last SYNC sent at or before ``timestamp`` (matched by its
+        SYNC, whenever the TPDO is processed) and those of the ``lag_cycles`` SYNCs before
+        it; every recent target when no SYNC fits (e.g. a timestamp on another clock).
         """
-        sent = self.sent_targets
-        if timestamp is not None:
-            for position in range(len(sent) - 1, -1, -1):
-                if sent[position][0] <= timestamp:
-                    return tuple(t for _, t in sent[max(0, position - lag_cycles):position + 1])
-        return tuple(t for _, t in sent)
+        if self._table is None:
+            return ()
+        return self._table.targets_at(self._slot, timestamp, lag_cycles,
+                                      self.targets_after_sync)
 
     def velocity(self) -> Optional[float]:
         """Latest velocity actual value [m/s], None before the first TPDO2."""

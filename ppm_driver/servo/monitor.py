@@ -9,13 +9,16 @@ its heartbeat, so the drives stop themselves, 0x1016), checks heartbeat and PDO 
 and reopens a bus whose receive thread died.  It never waits for a listener.
 
 Another CANopen master on the bus gives itself away by a SYNC (COB-ID 0x080) or a heartbeat
-from our master node ID: python-can never hands us our own frames, so any such frame is
-another master's.  Before :meth:`DriveSystem.configure` starts our SYNC and heartbeat it
-refuses to start; while we run it is a latched fault.
+from our master node ID.  python-can never hands us our own frames; the SYNCs of our cycle
+process do reach us (another sender), so with it a SYNC is another master's when more of them
+arrived than the cycle process has sent (it counts each before sending it); without it any
+SYNC is.  Before :meth:`DriveSystem.configure` starts our SYNC and heartbeat it refuses to
+start; while we run it is a latched fault.
 """
 
 import functools
 import logging
+import threading
 import time
 from typing import Callable, Optional
 
@@ -27,10 +30,12 @@ from canopen.nmt import NMT_STATES
 from ppm_driver.servo import cia402
 from ppm_driver.servo.bus import describe_error_frame, is_severe_error_frame, open_bus
 from ppm_driver.servo.core import SystemCore
+from ppm_driver.servo.cycle import use_realtime_priority
 from ppm_driver.servo.drive import (COB_HEARTBEAT, COB_SYNC, EXCHANGING, NMT_OPERATIONAL,
                                     NMT_PRE_OPERATIONAL, AxisDrive, EmcyRecord, Phase)
 from ppm_driver.servo.emcy import format_emcy
 from ppm_driver.servo.errors import BusError, SecondMasterError
+from ppm_driver.servo.own_syncs import OwnSyncs
 from ppm_driver.servo.status import FaultCause
 from ppm_driver.servo.supervision import (FAULT_STATES, FEEDBACK_LAG_CYCLES, EmcyClass,
                                           FeedbackSample, check_feedback, classify_emcy,
@@ -42,6 +47,9 @@ MASTER_HEARTBEAT_STATE = 0x05
 SUPERVISION_PERIOD_MAX_S = 0.02
 #: Pause between attempts to reopen a lost bus [s].
 RECONNECT_INTERVAL_S = 1.0
+#: Longest lag [s] of this process's receive thread behind the bus that the silence checks
+#: allow for (see Monitor.note_frame); beyond it, silence counts from now minus this.
+MAX_RECEIVE_LAG_S = 0.5
 
 
 def guarded(where: str) -> Callable:
@@ -63,14 +71,24 @@ class BusListener(can.Listener):
     def __init__(self, monitor: 'Monitor') -> None:
         self._monitor = monitor
         self._master_heartbeat = COB_HEARTBEAT + monitor.core.config.master_node_id
+        self._priority_thread: Optional[int] = None
 
     def on_message_received(self, msg: can.Message) -> None:
         """Look at every frame: error frames, and frames only a master sends."""
+        if self._priority_thread != threading.get_ident():    # a new receive thread
+            self._priority_thread = threading.get_ident()
+            use_realtime_priority(self._monitor.core.config.master_thread_priority,
+                                  'ppm-servo-receive')
+        self._monitor.note_frame(msg.timestamp)
         if msg.is_error_frame:
             self._monitor.on_error_frame(msg)
-        elif msg.is_rx and not msg.is_extended_id and msg.arbitration_id in (
-                COB_SYNC, self._master_heartbeat):
-            self._monitor.on_foreign_master(msg.arbitration_id)
+        elif not msg.is_extended_id:
+            # Not msg.is_rx: SocketCAN marks every frame of this host (MSG_DONTROUTE) as not
+            # received, also another process's; our own never come back (no loopback to us).
+            if msg.arbitration_id == COB_SYNC:
+                self._monitor.on_sync(msg)
+            elif msg.arbitration_id == self._master_heartbeat:
+                self._monitor.on_foreign_master(msg.arbitration_id)
 
     def on_error(self, exc: Exception) -> None:
         """Receiving failed: report it; the receive thread then stops, the supervisor reopens."""
@@ -85,15 +103,19 @@ class Monitor:
     """Callbacks and supervisor thread of one drive system.
 
     :param core: the shared state.
+    :param cycle: the SYNC cycle (a CycleThread or CycleProcess): whether it runs (TPDOs are
+        then due), how many SYNCs it sent, whether ours come back to us.
     :param reconnect: whether a lost bus is reopened (only a bus the system opened itself).
-    :param sync_running: tells whether the SYNC cycle runs (TPDOs are then due).
     """
 
-    def __init__(self, core: SystemCore, reconnect: bool,
-                 sync_running: Callable[[], bool]) -> None:
+    def __init__(self, core: SystemCore, cycle, reconnect: bool) -> None:
         self.core = core
-        self._sync_running = sync_running
+        self._cycle = cycle
+        # Our SYNCs come back to us only from a cycle process; then they are told apart.
+        self._own_syncs = OwnSyncs(cycle.table) if cycle.echoes_sync else None
         self.listener = BusListener(self)
+        self.receive_lag = 0.0            # s, how far the receive thread runs behind the bus
+        self._bus_time: Optional[float] = None    # time.monotonic() of the newest frame's stamp
         self._reconnect_allowed = reconnect
         self._next_heartbeat = 0.0
         self._foreign_reported = False
@@ -125,7 +147,8 @@ class Monitor:
             drive.statusword = statusword
             drive.state = cia402.state_from_statusword(statusword)
             drive.position_counts = position
-            drive.last_tpdo = now
+            drive.last_tpdo = now - self.receive_lag
+            drive.record_position(received)
             if drive.phase in EXCHANGING:
                 self._check(drive, previous_state, received)
             core.changed.notify_all()
@@ -158,7 +181,7 @@ class Monitor:
         """Record a heartbeat (or the boot-up message, state 0) of a drive."""
         core = self.core
         with core.lock:
-            drive.last_heartbeat = time.monotonic()
+            drive.last_heartbeat = time.monotonic() - self.receive_lag
             drive.heartbeat_ok = True
             drive.heartbeats += 1
             if nmt_state == 0:
@@ -234,9 +257,25 @@ class Monitor:
         core.report_fault(BusError(f'CAN receive failed: {exc}'), ('bus-receive',),
                           FaultCause.BUS_LOST)
 
+    @guarded('SYNC handler')
+    def on_sync(self, msg: can.Message) -> None:
+        """Count a SYNC of our cycle process, or report another master's."""
+        cycle = self._cycle
+        own = self._own_syncs
+        if own is None or not own.is_ours(msg.timestamp):
+            self.on_foreign_master(COB_SYNC, own.verdict if own is not None else '')
+            return
+        core = self.core
+        with core.lock:
+            core.cycle_count = cycle.table.syncs_sent
+            core.changed.notify_all()
+
     @guarded('second master check')
-    def on_foreign_master(self, cob_id: int) -> None:
-        """Note another master: a SYNC, or a heartbeat of our node ID, that we did not send."""
+    def on_foreign_master(self, cob_id: int, detail: str = '') -> None:
+        """Note another master: a SYNC, or a heartbeat of our node ID, that we did not send.
+
+        ``detail``: how the frame was told from ours (for the log).
+        """
         core = self.core
         if self._foreign_reported or (core.foreign_master is not None
                                       and not core.master_active):
@@ -244,7 +283,7 @@ class Monitor:
         what = 'SYNC' if cob_id == COB_SYNC else 'master heartbeat'
         error = SecondMasterError(
             f'another CANopen master is on the bus: a {what} frame (COB-ID 0x{cob_id:03X}) '
-            f'that this driver did not send', cob_id)
+            f'that this driver did not send' + (f' ({detail})' if detail else ''), cob_id)
         with core.lock:
             if core.foreign_master is None:
                 core.foreign_master = error
@@ -276,6 +315,8 @@ class Monitor:
         with self.core.lock:
             self.core.foreign_master = None
             self._foreign_reported = False
+        if self._own_syncs is not None:
+            self._own_syncs.restart()
 
     # Supervisor thread ----------------------------------------------------------------
 
@@ -283,6 +324,7 @@ class Monitor:
         """Run the supervisor loop until the core's ``closing`` event is set."""
         core = self.core
         config = core.config
+        use_realtime_priority(config.master_thread_priority, 'ppm-servo-supervisor')
         period = min(SUPERVISION_PERIOD_MAX_S, config.heartbeat_period / 5,
                      config.master_heartbeat_period / 5)
         next_reconnect = 0.0
@@ -292,6 +334,7 @@ class Monitor:
                 self._send_master_heartbeat(now)
                 self._check_timeouts(now)
                 next_reconnect = self._watch_receiver(now, next_reconnect)
+                self._cycle.supervise()
             except Exception as exc:   # noqa: B902 - supervision must go on
                 core.internal_error('supervisor', exc)
 
@@ -308,11 +351,25 @@ class Monitor:
         except (can.CanError, OSError, RuntimeError) as exc:
             core.notice(logging.WARNING, f'master heartbeat not sent: {exc}')
 
+    def note_frame(self, stamp: float) -> None:
+        """Note a frame's time stamp [s, time.time()]: how late the receive thread runs.
+
+        Stamps are the time a frame was on the bus (SocketCAN: the kernel's reception time;
+        ``ppm_ipc``: its sender's, a TPDO's being the SYNC it answers).  Heard times and the
+        silence checks use bus time, so a receive thread that runs late (a loaded process)
+        does not make drives look silent; a drive silent while others talk is found as fast.
+        """
+        if stamp:
+            self.receive_lag = min(max(time.time() - stamp, 0.0), MAX_RECEIVE_LAG_S)
+            self._bus_time = time.monotonic() - self.receive_lag
+
     def _check_timeouts(self, now: float) -> None:
         core = self.core
         config = core.config
+        if self._bus_time is not None:     # bus time (see note_frame), at most MAX lag behind
+            now = max(self._bus_time, now - MAX_RECEIVE_LAG_S)
         timeout = config.heartbeat_timeout
-        sync_running = self._sync_running()
+        sync_running = self._cycle.running
         with core.lock:
             for drive in core.drives:
                 if drive.phase not in EXCHANGING:

@@ -6,7 +6,8 @@
 * :mod:`.bringup` configures each drive (NMT, SDO parameters, PDO mapping, SWITCHED ON), at
   :meth:`DriveSystem.configure` and whenever a drive boots later (worker thread);
 * :mod:`.statemachine` walks drives through the CiA 402 transitions and waits on them;
-* :mod:`.cyclic` sends SYNC and RPDO1 every ``cycle_time`` (cycle thread);
+* :mod:`.cyclic` sends SYNC and RPDO1 every ``cycle_time``: a process of its own
+  (:mod:`.cycle_process`) where the bus allows, else a thread;
 * :mod:`.monitor` runs the CAN callbacks (python-can's receive thread) and the supervisor
   thread (master heartbeat, timeouts, bus reopening, another master on the bus);
 * :mod:`.faults` latches faults and logs / calls the listeners from its own thread;
@@ -35,7 +36,9 @@ from ppm_driver.servo.bus import open_bus
 from ppm_driver.servo.cia402 import Command, OperationMode, State
 from ppm_driver.servo.config import ServoConfig, check_servo_values
 from ppm_driver.servo.core import SystemCore
-from ppm_driver.servo.cyclic import CycleLoop
+from ppm_driver.servo.cycle_process import CycleProcess
+from ppm_driver.servo.cycle_table import QUEUE_CYCLES
+from ppm_driver.servo.cyclic import CycleThread, uses_cycle_process
 from ppm_driver.servo.drive import AxisDrive, Phase
 from ppm_driver.servo.errors import (BusError, DriveError, DriveFaultError,
                                      QuickStopInterruptError, ServoError)
@@ -61,11 +64,13 @@ class DriveSystem:
 
     :param config: the servo configuration (bus, cycle, timeouts, axes).
     :param bus: an open python-can bus to use (tests: ``virtual``); the system then does not
-        shut it down (nor reopen it when lost).  None: :meth:`open` opens
-        ``config.interface`` / ``config.channel``.
+        shut it down (nor reopen it when lost), and runs the SYNC cycle as a thread.  None:
+        :meth:`open` opens ``config.interface`` / ``config.channel``.
 
-    Nothing here changes process-wide settings: ``config.python_switch_interval`` is for the
-    entry points to apply (``ppm-servo``, the ROS nodes' main()).
+    The SYNC cycle runs in a process of its own for the interfaces two processes can open
+    (``socketcan``, ``ppm_ipc``) unless ``cycle_process`` is false (see :mod:`.cyclic`).
+    Nothing here changes process-wide settings: ``python_switch_interval`` is for the entry
+    points to apply.
     """
 
     def __init__(self, config: ServoConfig, bus: Optional[can.BusABC] = None) -> None:
@@ -74,9 +79,9 @@ class DriveSystem:
         self._core = SystemCore(config)
         self._walker = StateWalker(self._core)
         self._bringup = BringUp(self._core, self._walker)
-        self._cycle = CycleLoop(self._core)
-        self._monitor = Monitor(self._core, reconnect=bus is None,
-                                sync_running=lambda: self._cycle.running)
+        self._cycle = CycleProcess(self._core) if uses_cycle_process(config, bus is not None) \
+            else CycleThread(self._core)
+        self._monitor = Monitor(self._core, self._cycle, reconnect=bus is None)
         self._supervisor: Optional[threading.Thread] = None
         self._opened_at = 0.0
 
@@ -98,10 +103,11 @@ class DriveSystem:
         network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
         network.listeners.append(self._monitor.listener)
         drives = []
-        for axis in self.config.axes:
+        for slot, axis in enumerate(self.config.axes):
             node = canopen.RemoteNode(axis.node_id, eds)
             network.add_node(node)
             drive = AxisDrive(axis, self.config, node, eds)
+            drive.attach_cycle(self._cycle.table, slot)
             self._monitor.attach(drive)
             drives.append(drive)
         self._monitor.forget_foreign_master()
@@ -114,6 +120,11 @@ class DriveSystem:
             core.bus_ok = True
             core.master_active = False
         self._opened_at = time.monotonic()
+        try:
+            self._cycle.launch()       # the cycle process opens its own bus meanwhile
+        except BusError:
+            self.close()
+            raise
         core.events.start()
         self._bringup.start_worker()
         self._supervisor = threading.Thread(target=self._monitor.supervise,
@@ -130,7 +141,7 @@ class DriveSystem:
         if network is None:
             return
         core.closing.set()
-        self._cycle.stop()
+        self._cycle.close()
         self._bringup.stop_worker(THREAD_JOIN_S)
         if self._supervisor is not None:
             self._supervisor.join(THREAD_JOIN_S)
@@ -331,7 +342,7 @@ class DriveSystem:
     # SYNC
 
     def start_sync(self) -> None:
-        """Start the cycle thread (RPDOs + SYNC every ``cycle_time``)."""
+        """Start the cycle (SYNC + RPDOs every ``cycle_time``); BusError if it cannot."""
         core = self._core
         core.require_open()
         with core.lock:
@@ -340,12 +351,20 @@ class DriveSystem:
         self._cycle.start()
 
     def stop_sync(self) -> None:
-        """Stop the cycle thread (the drives then see no SYNC and get no new setpoints)."""
+        """Stop the cycle (the drives then see no SYNC and get no new setpoints)."""
         self._cycle.stop()
 
     @property
+    def first_open_sync(self) -> int:
+        """Return the number of the first SYNC whose RPDOs are not taken yet.
+
+        Setpoints queued for it or a later SYNC reach the drives (see :meth:`send_setpoints`).
+        """
+        return self._cycle.table.syncs_sent + 2
+
+    @property
     def sync_running(self) -> bool:
-        """Whether the cycle thread (SYNC producer) runs."""
+        """Whether the cycle (SYNC producer) runs."""
         return self._cycle.running
 
     @property
@@ -356,13 +375,20 @@ class DriveSystem:
     # ------------------------------------------------------------------------------------
     # Cyclic interface (what motion's AxisInterface needs)
 
-    def send_setpoints(self, positions: Sequence[float]) -> None:
-        """Set the target positions [m] of the three axes, sent with the next SYNC.
+    def send_setpoints(self, positions: Sequence[float], sync: Optional[int] = None) -> None:
+        """Set the target positions [m] of the three axes.
+
+        :param sync: None: sent with the next SYNC.  A SYNC number (see
+            :meth:`wait_for_cycle`): the targets the drives apply at that SYNC, queued ahead
+            (up to :data:`~ppm_driver.servo.cycle_table.QUEUE_CYCLES` cycles), so that the
+            cycle sends them on time however late this process runs; a SYNC whose frames are
+            already taken gets them with the next SYNC.  Queued setpoints end with any
+            immediate target (enable, fault reset, ``sync=None``).
 
         Raises :class:`LimitError` (nothing changes) for a value outside the software limits
-        or a jump larger than the axis can move since the previous setpoint; the latched
-        fault (:class:`DriveFaultError` / :class:`BusError`) while faulted; and
-        :class:`DriveError` when the axes are not enabled.
+        or a jump larger than the axis can move since the previous setpoint (in SYNC cycles
+        when queued); the latched fault (:class:`DriveFaultError` / :class:`BusError`) while
+        faulted; and :class:`DriveError` when the axes are not enabled.
         """
         core = self._core
         values = check_setpoints(self.config.axes, positions)
@@ -375,20 +401,46 @@ class DriveSystem:
                     raise DriveError(f'{drive.label()} is not enabled in cyclic synchronous '
                                      f'position mode (state {drive.state.value}); enable the '
                                      f'drives first', node_id=drive.node_id, axis=drive.name)
+            queue = sync is not None
+            if queue:
+                first = self.first_open_sync
+                if sync - first >= QUEUE_CYCLES - 1:
+                    raise DriveError(f'setpoints for SYNC {sync} are more than {QUEUE_CYCLES} '
+                                     f'cycles ahead of the bus (next SYNC {first - 1})')
+                sync = max(sync, first)          # late: with the next SYNC that can take it
+            period = self.config.cycle_time
             for drive, value in zip(core.drives, values):
-                check_step(drive.axis, self.config.cycle_time, drive.last_setpoint,
-                           drive.last_setpoint_time, value, now)
+                previous = drive.last_setpoint_time
+                if queue and drive.last_setpoint_sync is not None and previous is not None:
+                    check_step(drive.axis, period, drive.last_setpoint, 0.0, value,
+                               (sync - drive.last_setpoint_sync) * period)
+                else:
+                    check_step(drive.axis, period, drive.last_setpoint, previous, value, now)
             for drive, value in zip(core.drives, values):
-                drive.target_counts = drive.scaling.position_to_counts(value)
+                counts = drive.scaling.position_to_counts(value)
+                if not (queue and drive.queue_target(sync, counts)):
+                    drive.target_counts = counts
                 drive.last_setpoint = value
                 drive.last_setpoint_time = now
+                drive.last_setpoint_sync = sync if queue else None
 
-    def actual_positions(self) -> Tuple[float, float, float]:
-        """Latest position actual values [m] (TPDO1); DriveError before the first one."""
+    def actual_positions(self, sync: Optional[int] = None) -> Tuple[float, float, float]:
+        """Latest position actual values [m] (TPDO1); DriveError before the first one.
+
+        :param sync: a SYNC number: the positions the drives reported answering that SYNC
+            (or the last one before it that is kept; the latest when none is that old).
+        """
         with self._core.lock:
-            first, second, third = (_feedback(d, d.position(), 'position')
-                                    for d in self._core.drives)
+            first, second, third = (
+                _feedback(d, d.position() if sync is None else d.position_at(sync),
+                          'position') for d in self._core.drives)
         return first, second, third
+
+    def answered_syncs(self) -> Tuple[Optional[int], ...]:
+        """Return per drive the SYNC its newest TPDO1 answered (None: none matched yet)."""
+        with self._core.lock:
+            return tuple(d.positions_by_sync[-1][0] if d.positions_by_sync else None
+                         for d in self._core.drives)
 
     def actual_velocities(self) -> Tuple[float, float, float]:
         """Latest velocity actual values [m/s] (TPDO2, or differences of TPDO1 positions)."""
@@ -443,7 +495,8 @@ class DriveSystem:
                 bus_error=core.bus_error, error_frames=core.error_frames,
                 sync_running=self.sync_running, cycles=core.cycle_count,
                 cycle_overruns=self._cycle.overruns,
-                fault_causes=tuple(f.cause for f in latch.faults))
+                fault_causes=tuple(f.cause for f in latch.faults),
+                cycle_process=self._cycle.echoes_sync, cycle_realtime=self._cycle.realtime)
 
     def probe(self) -> Tuple[DriveProbe, ...]:
         """Read device type, statusword, mode, position and error code of each drive by SDO.

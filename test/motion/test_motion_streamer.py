@@ -339,6 +339,8 @@ def test_ruckig_failure_during_the_stop_holds_and_reports(sorting):
 def test_goal_tolerance_and_goal_time(sorting):
     """Lagging axes settle within the goal time; an offset axis fails it after goal_time."""
     motion = config()
+    motion = dataclasses.replace(motion, tolerances=dataclasses.replace(
+        motion.tolerances, path=(0.005, 0.005, 0.005)))    # 2 cycles of lag exceed it
     rig = Rig(sorting, motion, lag_cycles=2)          # measured = setpoint of 3 cycles ago
     rig.streamer.start(['chute_left'])
     assert rig.finish().code is ResultCode.PATH_TOLERANCE_VIOLATED
@@ -414,6 +416,60 @@ def test_runner_thread_streams_on_a_simulated_clock(sorting):
     assert rig.results and rig.results[-1].goal_id == goal and rig.results[-1].succeeded
     assert runner.errors == []
     assert np.allclose(rig.history[-1], joints_of(sorting, 'chute_left'), atol=1e-12)
+
+
+class MissingClock(SimulatedClock):
+    """A simulated clock that reports ``missed`` cycles once ``axes`` got ``after`` setpoints."""
+
+    def __init__(self, axes: SimulatedAxes, after: int, missed: int) -> None:
+        super().__init__()
+        self.axes, self.after, self.missed = axes, after, missed
+
+    def take_missed(self) -> int:
+        """Report the missed cycles once, at the chosen setpoint."""
+        if self.axes.sent < self.after or not self.missed:
+            return 0
+        missed, self.missed = self.missed, 0
+        return missed
+
+
+def test_runner_aborts_a_moving_goal_when_setpoints_were_missed(sorting):
+    """Cycles the drives got no setpoint for: the goal ends, no setpoint after the gap."""
+    rig = Rig(sorting)
+    clock = MissingClock(rig.axes, after=40, missed=7)
+    runner = StreamerRunner(rig.streamer, clock).start()
+    try:
+        rig.streamer.start(['chute_left'])
+        for _ in range(100000):
+            if rig.results:
+                break
+            runner._thread.join(0.001)
+        sent_at_end = rig.axes.sent
+        runner._thread.join(0.05)
+    finally:
+        runner.shutdown()
+    result = rig.results[-1]
+    assert result.code is ResultCode.ABORTED and '7 cycle(s)' in result.message
+    assert 'held the last setpoint' in result.message
+    assert sent_at_end == 40 and rig.axes.sent == sent_at_end
+    assert not np.allclose(rig.history[-1], joints_of(sorting, 'chute_left'), atol=1e-3)
+
+
+def test_runner_ignores_missed_cycles_without_a_goal_in_motion(sorting):
+    """A missed cycle while settled or idle costs nothing: the goal still succeeds."""
+    rig = Rig(sorting)
+    clock = MissingClock(rig.axes, after=0, missed=3)
+    runner = StreamerRunner(rig.streamer, clock).start()
+    try:
+        runner._thread.join(0.05)                 # idle when the clock reports the miss
+        rig.streamer.start(['chute_left'])
+        for _ in range(100000):
+            if rig.results:
+                break
+            runner._thread.join(0.001)
+    finally:
+        runner.shutdown()
+    assert rig.results[-1].succeeded
 
 
 def test_lookahead_preemption_switches_exactly_at_the_planned_cycle(sorting):
@@ -762,3 +818,32 @@ def test_a_goal_whose_plan_from_a_stopping_state_fails_plans_from_where_the_stop
     assert starts[0] and not starts[-1]       # refused from the stopping state, then from rest
     assert np.allclose(rig.history[-1], joints_of(sorting, 'home'), atol=1e-12)
     _assert_continuous(rig)
+
+
+class AnsweringAxes(SimulatedAxes):
+    """Axes that lag ``lag_cycles`` and say which setpoint their positions answer (by SYNC)."""
+
+    def answered_setpoint(self):
+        """Return the setpoint the latest positions are: the one ``lag_cycles`` sends back."""
+        history = self.history
+        return history[max(0, len(history) - 1 - self._lag)]
+
+
+def test_path_tolerance_uses_the_setpoint_the_axes_say_their_positions_answer(sorting):
+    """A lag far beyond feedback_delay_cycles passes when the axes name the answered setpoint."""
+    motion = config()     # the goal tolerance off: these axes stop moving with the setpoints
+    motion = dataclasses.replace(motion, tolerances=dataclasses.replace(
+        motion.tolerances, goal=(0.0, 0.0, 0.0)))
+    lagging = Rig(sorting, motion, lag_cycles=12)          # 12 cycles: counted sends trip
+    lagging.streamer.start(['chute_left'])
+    assert lagging.finish().code is ResultCode.PATH_TOLERANCE_VIOLATED
+    rig = Rig(sorting, motion)
+    rig.axes = AnsweringAxes(joints_of(sorting, 'pick'), lag_cycles=12)
+    rig.streamer.axes = rig.axes
+    rig.streamer.start(['chute_left'])
+    assert rig.finish().succeeded
+    rig.streamer.start(['chute_right'])
+    rig.cycles(30)
+    rig.axes.offset = (0.0, 0.0, 0.02)                     # now really 20 mm off its setpoint
+    result = rig.finish()
+    assert result.code is ResultCode.PATH_TOLERANCE_VIOLATED and 'y3' in result.error.reason

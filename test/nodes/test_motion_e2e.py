@@ -1,9 +1,11 @@
 """End to end: the sorting supervisor (this test process) drives ``bringup --sim`` over DDS.
 
-One bringup of the sorting cell in namespace ``sim_cell`` for the module; the fake CiA 402
-drives run in that process on a python-can virtual bus, the setpoints reach them as CAN frames,
-and their own positions come back on ``sim/drive_positions``. The tests run in file order and
-each starts from where the previous one left the platform; the fault test comes last.
+One bringup of the sorting cell in namespace ``sim_cell`` for the module, at the cell's timing
+(500 Hz SYNC, 5 mm windows, the cell's supervision) and 0.3 of its speed; the fake CiA 402
+drives run in a child process of it on the ppm_ipc bus (or a free vcan), the setpoints reach
+them as CAN frames, and their own positions come back on ``sim/drive_positions``. The tests
+run in file order and each starts from where the previous one left the platform; the fault
+test comes last.
 """
 
 import math
@@ -34,7 +36,9 @@ from support.messages import fresh as fresh_message, now, stamp_of
 NAMESPACE = '/sim_cell'
 #: Goal tolerance of the motion config is 0.5 mm; the drives report whole micrometres.
 POSITION_TOLERANCE = 1e-3
-#: Motion here is slow enough for the fake drives on a loaded machine (see bringup --sim).
+#: Goals run at 0.3 of the cell's speed: at full speed a bringup stalled beyond the streamer's
+#: lead (100 ms) on this shared, loaded 2-core machine trips the 5 mm windows (bringup --sim
+#: itself runs at full speed; see docs/nodes.md).
 SLOW = 0.3
 #: Speed scaling of the moves a test interrupts (cancel, fault): long enough that the
 #: interruption lands mid-motion even when this process sees the motion late.

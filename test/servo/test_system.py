@@ -1,8 +1,10 @@
 """DriveSystem against fake drives on the virtual bus: bring-up, PDOs, SYNC, limits, boot."""
 
 import dataclasses
+import os
 import struct
 import sys
+import threading
 import time
 
 import pytest
@@ -29,11 +31,29 @@ def rpdo_targets(capture: Capture, node_id: int) -> list:
 
 @pytest.mark.parametrize('name', sorted(SCENARIOS))
 def test_scenario_on_virtual_bus(name: str) -> None:
-    """The vcan scenarios pass on the in-process virtual bus too."""
+    """The vcan scenarios pass on the in-process virtual bus too (SYNC cycle as a thread)."""
     result = run_scenarios([name], 'virtual', f'ppm-scenario-{name}', TEST_TIME_SCALE)
     scenario = result['scenarios'][name]
     failed = [key for key, value in scenario['checks'].items() if not value]
     assert scenario['ok'] and result['ok'], (failed, scenario['details'])
+
+
+@pytest.fixture(scope='module')
+def ipc_results() -> dict:
+    """Run every scenario once on ppm_ipc: fakes, SYNC cycle and driver in three processes."""
+    return run_scenarios(sorted(SCENARIOS), 'ppm_ipc', f'ppm-scenarios-{os.getpid()}',
+                         TEST_TIME_SCALE)
+
+
+@pytest.mark.parametrize('name', sorted(SCENARIOS))
+def test_scenario_across_processes(ipc_results: dict, name: str) -> None:
+    """The vcan scenarios pass with fakes, SYNC cycle and driver in three processes (ppm_ipc).
+
+    That is what ``bringup --sim`` runs where there is no vcan.
+    """
+    scenario = ipc_results['scenarios'][name]
+    failed = [key for key, value in scenario['checks'].items() if not value]
+    assert scenario['ok'], (failed, scenario['details'])
 
 
 def test_open_leaves_the_process_switch_interval_alone(config: ServoConfig,
@@ -248,9 +268,13 @@ def test_homing_on_the_current_position_ends_at_the_home_offsets(
         assert states(system) == [State.OPERATION_ENABLED.value] * 3
 
 
-def test_shipped_sim_config_works_without_overrides() -> None:
-    """servo_sim as shipped (virtual bus, its own channel and timing) brings up the fakes."""
-    config = load_servo_config('servo_sim')
+def test_shipped_sim_config_works_with_only_its_channel_changed(channel: str) -> None:
+    """servo_sim as shipped (ppm_ipc, the cell's timing, the cycle process) drives the fakes.
+
+    On a channel of this test's own: the shipped ``ppm_sim`` may be in use by another run.
+    """
+    config = load_servo_config('servo_sim').with_bus(channel=channel)
+    assert config.interface == 'ppm_ipc'
     with FakeDriveSet(config.channel, NODE_IDS, interface=config.interface) as fakes, \
             DriveSystem(config) as system:
         system.configure()
@@ -260,6 +284,7 @@ def test_shipped_sim_config_works_without_overrides() -> None:
             system.wait_for_cycle(1.0)
             system.send_setpoints([p + 0.0001 * step for p in start])
         assert wait_until(lambda: abs(fakes[1].position - 5000) <= 5, 2.0)
+        assert system.status().cycle_process
         system.disable()
         assert not system.faulted
 
@@ -267,17 +292,18 @@ def test_shipped_sim_config_works_without_overrides() -> None:
 def test_late_cycles_never_send_two_syncs_within_half_a_period(
         monkeypatch: pytest.MonkeyPatch, enabled: DriveSystem, capture: Capture,
         config: ServoConfig) -> None:
-    """Every 10th cycle overruns by half a period: that SYNC is skipped, not sent at once."""
-    original = cyclic.CycleLoop._send_rpdo1
+    """Every 10th cycle overruns by 0.7 periods: the SYNC after it is skipped, not sent."""
+    original = cyclic.CycleThread._send
     calls = [0]
 
-    def slow_rpdo(drive):
-        calls[0] += 1
-        if calls[0] % 30 == 0:                 # once every 10 cycles (3 drives)
-            time.sleep(1.5 * config.cycle_time)
-        return original(drive)
+    def slow_rpdo(self, cob_id: int, data: bytes) -> None:
+        if cob_id & 0x780 == 0x200:
+            calls[0] += 1
+            if calls[0] % 30 == 0:             # once every 10 cycles (3 drives)
+                time.sleep(1.7 * config.cycle_time)
+        original(self, cob_id, data)
 
-    monkeypatch.setattr(cyclic.CycleLoop, '_send_rpdo1', staticmethod(slow_rpdo))
+    monkeypatch.setattr(cyclic.CycleThread, '_send', slow_rpdo)
     capture.restart()
     overruns = enabled.status().cycle_overruns
     time.sleep(1.0)
@@ -286,3 +312,37 @@ def test_late_cycles_never_send_two_syncs_within_half_a_period(
     assert len(stamps) > 50
     assert min(b - a for a, b in zip(stamps, stamps[1:])) >= 0.5 * config.cycle_time
     assert enabled.status().cycle_overruns > overruns
+
+
+def fifo_permitted() -> bool:
+    """Return whether this process may give a thread SCHED_FIFO (CAP_SYS_NICE)."""
+    allowed = []
+
+    def probe() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            allowed.append(True)
+        except (AttributeError, OSError):
+            allowed.append(False)
+    thread = threading.Thread(target=probe)
+    thread.start()
+    thread.join()
+    return allowed[0]
+
+
+def test_receive_and_supervisor_threads_take_the_master_priority(channel: str) -> None:
+    """master_thread_priority: the CAN receive and supervisor threads run at SCHED_FIFO."""
+    if not fifo_permitted():
+        pytest.skip('SCHED_FIFO is not permitted here (no CAP_SYS_NICE)')
+    config = dataclasses.replace(load_servo_config('servo_sim').with_bus(channel=channel),
+                                 master_thread_priority=7)
+    with FakeDriveSet(config.channel, NODE_IDS, interface=config.interface), \
+            DriveSystem(config) as system:
+        system.configure()
+        realtime = {thread.name for thread in threading.enumerate()
+                    if thread.native_id is not None
+                    and os.sched_getscheduler(thread.native_id) == os.SCHED_FIFO
+                    and os.sched_getparam(thread.native_id).sched_priority == 7}
+    assert any('supervis' in name for name in realtime), realtime
+    assert any('notifier' in name.lower() for name in realtime), realtime
+    assert threading.current_thread().name not in realtime
