@@ -310,7 +310,7 @@ class AnsweringSystem(BusAhead):
 
 
 def test_hub_hands_out_only_positions_that_came_and_their_setpoint():
-    """TPDOs late by 5 SYNCs: the hub goes back to the last SYNC all drives answered."""
+    """Late TPDOs (5 SYNCs): the hub goes back to the last SYNC all drives answered."""
     system = AnsweringSystem()
     hub = DriveHub()
     clock = SyncClock(hub)
