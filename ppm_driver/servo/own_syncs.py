@@ -61,5 +61,7 @@ class OwnSyncs:
         newest = self._table.syncs_sent
         if newest < RING_CYCLES:
             return False                     # before our first SYNC: not ours
-        oldest = self._table.sync_time(newest - RING_CYCLES + 1)
-        return oldest is not None and oldest - STALE_STAMP_S < timestamp < oldest
+        # The oldest entry may already hold the next SYNC (recorded before it is counted):
+        # the one after it is the oldest that stays.  Unsure (read while rewritten): ours.
+        oldest = self._table.sync_time(newest - RING_CYCLES + 2)
+        return oldest is None or timestamp > oldest - STALE_STAMP_S

@@ -78,3 +78,15 @@ def test_without_timestamps_syncs_are_counted(table: CycleTable) -> None:
     send_syncs(table, 2)
     assert own.is_ours(None) and own.is_ours(0.0)
     assert not own.is_ours(None)
+
+
+def test_a_late_frame_while_the_oldest_entry_is_rewritten_is_ours(table: CycleTable) -> None:
+    """A frame older than the ring, judged while the cycle records over the oldest entry.
+
+    The benchmark's false alarm: the next SYNC is recorded before it is counted.
+    """
+    own = OwnSyncs(table)
+    times = send_syncs(table, RING_CYCLES + 10)
+    newest = table.syncs_sent
+    table.record_sync(newest + 1, START_S + (newest + 1) * PERIOD_S, [None])   # not counted
+    assert own.is_ours(times[0] + 0.0001)
