@@ -167,10 +167,15 @@ def percentile(values: List[float], share: float) -> float:
 
 def sim_config(cycle_time: float, priority: int, process: bool = True,
                velocity_pdo: bool = True) -> ServoConfig:
-    """Return servo_sim on a fresh ppm_ipc channel with the given cycle settings."""
+    """Return servo_sim on a fresh ppm_ipc channel with the given cycle settings.
+
+    With ``priority`` 0 every thread of the master runs at the normal scheduler; otherwise the
+    master's receive and supervisor threads run 10 below the cycle, as shipped (50 / 40).
+    """
     channel = f'ppm-bench-{os.getpid()}-{next(_RUNS)}'
     return dataclasses.replace(load_servo_config('servo_sim').with_bus('ppm_ipc', channel),
                                cycle_time=cycle_time, cycle_thread_priority=priority,
+                               master_thread_priority=max(0, priority - 10),
                                cycle_process=process, velocity_pdo=velocity_pdo)
 
 
@@ -204,7 +209,9 @@ def run_cycle(config: ServoConfig, seconds: float, loaded: bool,
         load = RclpyLoad() if loaded else None
         time.sleep(1.0)                        # settle
         overruns_before = system.status().cycle_overruns
+        sent_before, began = system.wait_for_cycle(1.0, 0), time.monotonic()
         recording = recorder.record(seconds)
+        sent, elapsed = system.wait_for_cycle(1.0, 0) - sent_before, time.monotonic() - began
         overruns = system.status().cycle_overruns - overruns_before
         stop.set()
         streamer.join(2.0)
@@ -218,6 +225,7 @@ def run_cycle(config: ServoConfig, seconds: float, loaded: bool,
         fakes.close()
     result = figures(recording, config.cycle_time, faults, status.cycle_realtime)
     result['overruns'] = overruns
+    result['own_rate_hz'] = sent / elapsed     # SYNCs the cycle counted, whatever was recorded
     return result
 
 
@@ -292,6 +300,9 @@ def report_cycle(label: str, result: Dict[str, float], nominal_hz: float,
           f'p50 {result["jitter_p50_s"] * 1e3:.3f} ms, p99 {result["jitter_p99_s"] * 1e3:.3f} '
           f'ms (ratio to {target_p99_s * 1e3:g} ms: {result["jitter_p99_s"] / target_p99_s:.2f})'
           f', max {result["jitter_max_s"] * 1e3:.3f} ms')
+    print(f'  SYNCs the cycle sent: {result["own_rate_hz"]:7.1f} Hz (ratio '
+          f'{result["own_rate_hz"] / nominal_hz:.4f}; the recorder loses frames while it is '
+          f'stalled past its socket buffer)')
     if result['faults']:
         print(f'  faults during the run: {result["faults"]} (first: {result["first_fault"]})')
 
