@@ -32,6 +32,7 @@ from rclpy.duration import Duration as RclpyDuration
 
 from ppm_driver import kinematics
 from support.messages import fresh as fresh_message, now, stamp_of
+from support.realtime import fifo_permitted, SCHED_FIFO_POLICY, thread_policies
 
 NAMESPACE = '/sim_cell'
 #: Goal tolerance of the motion config is 0.5 mm; the drives report whole micrometres.
@@ -198,6 +199,19 @@ def trigger(cell, name: str) -> Trigger.Response:
 
 
 # ----------------------------------------------------------------------------------- tests
+
+def test_the_threads_that_serve_the_cycle_run_at_sched_fifo(cell):
+    """bringup's streamer, CAN receive and supervisor threads: SCHED_FIFO 40; main: normal."""
+    if not fifo_permitted():
+        pytest.skip('SCHED_FIFO is not permitted here (no CAP_SYS_NICE)')
+    fresh(cell.joint_states)                  # enabled and streaming: the clock has attached
+    pid = cell.process.process.pid
+    policies = thread_policies(pid)
+    at_master_priority = [tid for tid, (policy, priority) in policies.items()
+                          if policy == SCHED_FIFO_POLICY and priority == 40]
+    assert len(at_master_priority) == 3, policies
+    assert policies[pid] == (0, 0)
+
 
 def test_state_topics_show_the_start_pose(cell, geometry):
     """joint_states, platform_pose, platform_state, markers, diagnostics at the start pose."""

@@ -15,6 +15,7 @@ from ppm_driver.servo import (BusError, DriveError, DriveSystem, DriveTimeoutErr
 from ppm_driver.servo import cyclic
 from ppm_driver.servo.emcy import EMCY_HEARTBEAT_ERROR
 from support.can_capture import Capture, wait_until
+from support.realtime import fifo_permitted
 from vcan_scenarios import NODE_IDS, run_scenarios, SCENARIOS, TEST_TIME_SCALE
 
 
@@ -312,22 +313,6 @@ def test_late_cycles_never_send_two_syncs_within_half_a_period(
     assert len(stamps) > 50
     assert min(b - a for a, b in zip(stamps, stamps[1:])) >= 0.5 * config.cycle_time
     assert enabled.status().cycle_overruns > overruns
-
-
-def fifo_permitted() -> bool:
-    """Return whether this process may give a thread SCHED_FIFO (CAP_SYS_NICE)."""
-    allowed = []
-
-    def probe() -> None:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
-            allowed.append(True)
-        except (AttributeError, OSError):
-            allowed.append(False)
-    thread = threading.Thread(target=probe)
-    thread.start()
-    thread.join()
-    return allowed[0]
 
 
 def test_receive_and_supervisor_threads_take_the_master_priority(channel: str) -> None:
