@@ -201,7 +201,7 @@ def trigger(cell, name: str) -> Trigger.Response:
 # ----------------------------------------------------------------------------------- tests
 
 def test_the_threads_that_serve_the_cycle_run_at_sched_fifo(cell):
-    """bringup's streamer, CAN receive and supervisor threads: SCHED_FIFO 40; main: normal."""
+    """The streamer, CAN receive and supervisor threads of bringup: SCHED_FIFO 40; main not."""
     if not fifo_permitted():
         pytest.skip('SCHED_FIFO is not permitted here (no CAP_SYS_NICE)')
     fresh(cell.joint_states)                  # enabled and streaming: the clock has attached
