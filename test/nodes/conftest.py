@@ -15,6 +15,7 @@ from typing import Any, Callable, Dict, Iterator, List
 import pytest
 import rclpy
 from rclpy.action import ActionClient
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from support.processes import node_command, NodeProcess
@@ -180,6 +181,22 @@ def ros_context():
     rclpy.try_shutdown()
 
 
+def spin_past_destroyed_entities(executor: MultiThreadedExecutor) -> None:
+    """Run ``executor.spin()`` until the executor shuts down, also past InvalidHandle.
+
+    A test that destroys a subscription (``Supervisor.recording``) while this thread builds
+    its wait set makes rclpy raise InvalidHandle here ("cannot use Destroyable because
+    destruction was requested"); without this loop the spin thread died and every later call
+    of the module timed out (CI, test_motion_e2e).
+    """
+    while True:
+        try:
+            executor.spin()
+            return
+        except InvalidHandle:
+            continue
+
+
 @pytest.fixture(scope='module')
 def ros_executor(ros_context):
     """Yield the rclpy executor of a test module, spinning in a thread.
@@ -189,7 +206,8 @@ def ros_executor(ros_context):
     the GIL while it waits for a subprocess.
     """
     executor = MultiThreadedExecutor(num_threads=4)
-    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread = threading.Thread(target=spin_past_destroyed_entities, args=(executor,),
+                              daemon=True)
     thread.start()
     yield executor
     executor.shutdown()
