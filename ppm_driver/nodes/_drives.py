@@ -206,7 +206,7 @@ class DriveHub:
 
     def describe_feedback(self) -> str:
         """Say which SYNCs the last positions and their setpoint belong to (for error texts)."""
-        system = self.system
+        system = self._system
         if self._answered is None or system is None:
             return ''
         answered = '/'.join('-' if n is None else str(n) for n in system.answered_syncs())
