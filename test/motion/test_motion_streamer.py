@@ -401,16 +401,21 @@ def test_step_follows_the_clock(sorting):
     assert rig.streamer.step(6 * dt) is not None
 
 
+def wait_for_a_result(rig, runner) -> None:
+    """Let the runner thread cycle until the rig has a result (bounded; no wall-time claim)."""
+    for _ in range(100000):
+        if rig.results:
+            return
+        runner._thread.join(0.001)
+
+
 def test_runner_thread_streams_on_a_simulated_clock(sorting):
     """The runner thread loops step() on its clock until shut down (simulated time)."""
     rig = Rig(sorting)
     runner = StreamerRunner(rig.streamer, rig.clock).start()
     try:
         goal = rig.streamer.start(['chute_left'])
-        for _ in range(100000):
-            if rig.results:
-                break
-            runner._thread.join(0.001)
+        wait_for_a_result(rig, runner)
     finally:
         runner.shutdown()
     assert rig.results and rig.results[-1].goal_id == goal and rig.results[-1].succeeded
@@ -440,10 +445,7 @@ def test_runner_aborts_a_moving_goal_when_setpoints_were_missed(sorting):
     runner = StreamerRunner(rig.streamer, clock).start()
     try:
         rig.streamer.start(['chute_left'])
-        for _ in range(100000):
-            if rig.results:
-                break
-            runner._thread.join(0.001)
+        wait_for_a_result(rig, runner)
         sent_at_end = rig.axes.sent
         runner._thread.join(0.05)
     finally:
@@ -463,10 +465,7 @@ def test_runner_ignores_missed_cycles_without_a_goal_in_motion(sorting):
     try:
         runner._thread.join(0.05)                 # idle when the clock reports the miss
         rig.streamer.start(['chute_left'])
-        for _ in range(100000):
-            if rig.results:
-                break
-            runner._thread.join(0.001)
+        wait_for_a_result(rig, runner)
     finally:
         runner.shutdown()
     assert rig.results[-1].succeeded
