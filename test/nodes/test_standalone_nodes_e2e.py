@@ -58,7 +58,11 @@ def test_motion_is_refused_until_the_lifecycle_activates_the_drives(solo):
     assert status == GoalStatus.STATUS_ABORTED
     assert result.error_code == MoveTo.Result.NOT_READY
     assert change_state(solo, Transition.TRANSITION_CONFIGURE)
-    assert change_state(solo, Transition.TRANSITION_ACTIVATE)
+    with solo.recording(DriveStates, 'servo/drive_states') as drive_states:
+        assert change_state(solo, Transition.TRANSITION_ACTIVATE)
+        # The streamer, another process, learns it from this topic: the next goal waits for
+        # the snapshot that says so (CI: a goal 21 ms after activation met the one before).
+        assert drive_states.wait_for(lambda m: m.enabled, 10.0) is not None
     assert solo.call(GetState, 'servo_interface/get_state').current_state.label == 'active'
 
 
