@@ -43,7 +43,7 @@ setup(
         # python-can interfaces: can.Bus(interface='ppm_ipc', channel=NAME) joins the
         # processes of this machine on one bus (simulation, benchmarks; see servo/ipc_bus.py).
         'can.interface': [
-            'ppm_ipc=ppm_driver.servo.ipc_bus:IpcBus',
+            'ppm_ipc=ppm_driver.canbus.ipc.bus:IpcBus',
         ],
     },
 )

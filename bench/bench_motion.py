@@ -39,7 +39,7 @@ from ppm_driver.config_paths import find_config  # noqa: E402
 from ppm_driver.motion import (  # noqa: E402
     load_motion_config, Planner, run_until_idle, SimulatedAxes, SimulatedClock,
     TrajectoryStreamer, Waypoint)
-from ppm_driver.motion.trapezoid import sample_trapezoids  # noqa: E402
+from trapezoid import sample_trapezoids  # noqa: E402
 
 SORTING_CYCLE = ['chute_left', 'pick', 'chute_right', 'pick']
 PICK_ANCHORS = (1200, 2500)  # picks per hour of robotic parcel pickers

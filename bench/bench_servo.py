@@ -65,7 +65,7 @@ _RUNS = iter(range(1_000_000))
 #: The recorder: a process of its own (its receive work must not load the driver's).
 RECORDER = '''
 import json, sys, time, can
-from ppm_driver.servo.bus import frame_bits
+from ppm_driver.canbus.bus import frame_bits
 bus = can.Bus(interface="ppm_ipc", channel=sys.argv[1])
 print("ready", flush=True)
 seconds = float(sys.stdin.readline())

@@ -4,7 +4,7 @@
 # your clone:
 #   echo "yaml file://$PWD/rosdep/ppm_driver.yaml" \
 #     | sudo tee /etc/ros/rosdep/sources.list.d/50-ppm-driver.list
-# Checked offline by test/packaging/test_rosdep_keys.py with ../shared/tools/rosdep-check.
+# Checked offline by test/distribution/test_rosdep_keys.py with ../shared/tools/rosdep-check.
 # Key names follow the database's convention for PyPI packages: python3-<name>-pip.
 
 # Ruckig's Python module (PyPI `ruckig`, community version). The ROS package `ruckig` is the

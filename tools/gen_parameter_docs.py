@@ -28,7 +28,7 @@ if str(REPO) not in sys.path:       # run as a script from anywhere: the source 
 from ppm_driver import kinematics, motion  # noqa: E402
 from ppm_driver.nodes import (kinematics_node, servo_interface_node,  # noqa: E402
                               state_publisher_node, trajectory_streamer_node)
-from ppm_driver.nodes._params import GEOMETRY, PARAMETER_FILE, ParamSpec  # noqa: E402
+from ppm_driver.nodes.params.spec import GEOMETRY, PARAMETER_FILE, ParamSpec  # noqa: E402
 
 PAGE = REPO / 'docs' / 'parameters.md'
 COMMAND = '.venv/bin/python tools/gen_parameter_docs.py'

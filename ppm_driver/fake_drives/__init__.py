@@ -2,7 +2,7 @@
 
 Kept apart from the production servo layer (as ros2_canopen keeps ``canopen_fake_slaves``):
 :mod:`ppm_driver.servo` never imports this package; this package uses only the servo layer's
-CiA 402 definitions (:mod:`ppm_driver.servo.cia402`).
+CiA 402 definitions (:mod:`ppm_driver.cia402.profile`).
 
 * :class:`FakeDriveSet`: several drives on one bus (in-process, or ``ppm-fake-drive``);
 * :class:`FakeDriveProcess`: ``ppm-fake-drive`` as a child process of a simulation or test;
@@ -14,7 +14,7 @@ CiA 402 definitions (:mod:`ppm_driver.servo.cia402`).
 
 from ppm_driver.fake_drives.drive_set import FakeDriveSet
 from ppm_driver.fake_drives.errors import FakeBusError, FakeDriveConfigError, FakeDriveError
-from ppm_driver.fake_drives.node import FakeDrive, FaultKind
+from ppm_driver.fake_drives.drive import FakeDrive, FaultKind
 from ppm_driver.fake_drives.process import FakeDriveProcess
 from ppm_driver.fake_drives.profiles import (DEFAULT_PROFILE, PROFILES, DriveProfile,
                                              get_profile)

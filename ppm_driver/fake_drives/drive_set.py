@@ -21,7 +21,7 @@ from ppm_driver.config_paths import find_config
 
 from ppm_driver.fake_drives.errors import FakeBusError, FakeDriveConfigError
 from ppm_driver.fake_drives.model import DEFAULT_STROKE_COUNTS
-from ppm_driver.fake_drives.node import FakeDrive, FaultKind
+from ppm_driver.fake_drives.drive import FakeDrive, FaultKind
 from ppm_driver.fake_drives.profiles import DriveProfile, get_profile
 
 LOGGER = logging.getLogger(__name__)

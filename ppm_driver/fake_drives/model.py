@@ -16,8 +16,8 @@ import math
 import random
 from typing import Dict, List, Mapping, Optional, Tuple
 
-from ppm_driver.servo import cia402
-from ppm_driver.servo.cia402 import ControlBit, OperationMode, State, StatusBit
+from ppm_driver import cia402
+from ppm_driver.cia402.profile import ControlBit, OperationMode, State, StatusBit
 
 from ppm_driver.fake_drives.profiles import DriveProfile
 

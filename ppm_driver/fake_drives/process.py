@@ -18,7 +18,7 @@ import threading
 from typing import Dict, Mapping, Optional, Sequence, Tuple
 
 from ppm_driver.fake_drives.errors import FakeDriveError
-from ppm_driver.fake_drives.node import FaultKind
+from ppm_driver.fake_drives.drive import FaultKind
 
 #: How long the child may take to print its ready line [s] (imports, EDS, bus).
 READY_TIMEOUT_S = 30.0

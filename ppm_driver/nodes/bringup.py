@@ -31,12 +31,12 @@ from rclpy.utilities import remove_ros_args
 from ppm_driver import kinematics
 from ppm_driver.nodes import (kinematics_node, servo_interface_node, state_publisher_node,
                               trajectory_streamer_node)
-from ppm_driver.nodes._catalog import known_parameter_names
-from ppm_driver.nodes._demo import SortingCycle, sorting_cycle
-from ppm_driver.nodes._drives import DriveHub
-from ppm_driver.nodes._params import (check_overrides, check_parameter_file,
-                                      shipped_parameter_file)
-from ppm_driver.nodes._runner import ExecutorSpec, Launch, run_nodes
+from ppm_driver.nodes.params.catalog import known_parameter_names
+from ppm_driver.nodes.demo import SortingCycle, sorting_cycle
+from ppm_driver.nodes.topic_drives import DriveHub
+from ppm_driver.nodes.params.spec import (check_overrides, check_parameter_file,
+                                          shipped_parameter_file)
+from ppm_driver.nodes.runtime.runner import ExecutorSpec, Launch, run_nodes
 from ppm_driver.nodes.errors import ParameterError
 
 DEFAULT_NAMESPACE = 'ppm'

@@ -15,11 +15,11 @@ from ppm_interfaces.srv import SolveFK, SolveIK
 from rclpy.node import Node
 
 from ppm_driver import kinematics
-from ppm_driver.nodes import _convert
-from ppm_driver.nodes._catalog import known_parameter_names
-from ppm_driver.nodes._params import (check_overrides, GEOMETRY, NODE_OPTIONS,
-                                      declare_parameters)
-from ppm_driver.nodes._runner import checked, run_nodes
+from ppm_driver.nodes import convert
+from ppm_driver.nodes.params.catalog import known_parameter_names
+from ppm_driver.nodes.params.spec import (check_overrides, GEOMETRY, NODE_OPTIONS,
+                                          declare_parameters)
+from ppm_driver.nodes.runtime.runner import checked, run_nodes
 
 NODE_NAME = 'kinematics'
 PARAMETERS = (GEOMETRY,)
@@ -62,19 +62,19 @@ class KinematicsNode(Node):
     def on_solve_ik(self, request: SolveIK.Request,
                     response: SolveIK.Response) -> SolveIK.Response:
         """Answer an IK request in the configured working mode (all 8 on request)."""
-        response.working_mode = _convert.working_mode_msg(self.geometry.working_mode)
-        response.joints = _convert.joints_list(None)
-        response.margins = _convert.undefined_margins()
+        response.working_mode = convert.working_mode_msg(self.geometry.working_mode)
+        response.joints = convert.joints_list(None)
+        response.margins = convert.undefined_margins()
         try:
             pose = kinematics.Pose(request.y, request.z, request.beta)
             if request.all_modes:
-                response.solutions = _convert.working_mode_solutions(
+                response.solutions = convert.working_mode_solutions(
                     kinematics.solve_inverse_all(self.geometry, pose))
             joints = kinematics.solve_inverse_checked(self.geometry, pose)
-            response.joints = _convert.joints_list(joints)
+            response.joints = convert.joints_list(joints)
             margins = kinematics.singularity_margins(self.geometry, joints, pose)
             report = kinematics.classify(margins, self.geometry.thresholds)
-            response.margins = _convert.margins_msg(margins, report)
+            response.margins = convert.margins_msg(margins, report)
         except kinematics.KinematicsError as error:
             return self._refuse(response, 'solve_ik', request, str(error))
         reason = singularity_reason(margins, report)
@@ -86,20 +86,20 @@ class KinematicsNode(Node):
     def on_solve_fk(self, request: SolveFK.Request,
                     response: SolveFK.Response) -> SolveFK.Response:
         """Answer an FK request in the configured assembly mode (all 8 on request)."""
-        response.assembly_mode = _convert.assembly_mode_msg(self.geometry.assembly_mode)
-        response.y = response.z = response.beta = _convert.NAN
-        response.margins = _convert.undefined_margins()
+        response.assembly_mode = convert.assembly_mode_msg(self.geometry.assembly_mode)
+        response.y = response.z = response.beta = convert.NAN
+        response.margins = convert.undefined_margins()
         try:
             joints = kinematics.Joints(request.y1, request.y2, request.y3)
             if request.all_modes:
-                response.solutions = _convert.assembly_mode_solutions(
+                response.solutions = convert.assembly_mode_solutions(
                     kinematics.solve_forward_all(self.geometry, joints))
             pose = kinematics.solve_forward(self.geometry, joints)
             response.y, response.z, response.beta = (
                 float(pose.y), float(pose.z), float(pose.beta))
             margins = kinematics.singularity_margins(self.geometry, joints, pose)
             report = kinematics.classify(margins, self.geometry.thresholds)
-            response.margins = _convert.margins_msg(margins, report)
+            response.margins = convert.margins_msg(margins, report)
         except kinematics.KinematicsError as error:
             return self._refuse(response, 'solve_fk', request, str(error))
         reason = singularity_reason(margins, report)

@@ -24,7 +24,7 @@ With ``sim.enabled`` the node also hosts the fake drives on a virtual bus (see `
 the simulation's servo configuration, and offers ``sim/inject_fault`` and ``sim/drive_positions``.
 
 Run on its own, it publishes ``servo/drive_states`` and applies ``servo/setpoints`` for the nodes
-in other processes (see ppm_driver.nodes._drives); in ``bringup`` they share the DriveSystem
+in other processes (see ppm_driver.nodes.topic_drives); in ``bringup`` they share the DriveSystem
 in-process instead.
 """
 
@@ -40,14 +40,14 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from ppm_driver import servo
-from ppm_driver.nodes._drives import (DRIVE_STATES_TOPIC, DriveHub, SETPOINTS_TOPIC,
-                                      drive_states_from_status)
-from ppm_driver.nodes._lifecycle import GuardedLifecycleNode
-from ppm_driver.nodes._catalog import known_parameter_names
-from ppm_driver.nodes._params import (check_overrides, GEOMETRY, NODE_OPTIONS, ParamSpec,
-                                      STATE_RATE, declare_parameters)
-from ppm_driver.nodes._runner import checked, ExecutorSpec, Launch, run_nodes
-from ppm_driver.nodes._sim import SIM_PARAMETERS, SimulatedDrives, simulation_config
+from ppm_driver.nodes.topic_drives import (DRIVE_STATES_TOPIC, DriveHub, SETPOINTS_TOPIC,
+                                           drive_states_from_status)
+from ppm_driver.nodes.runtime.lifecycle import GuardedLifecycleNode
+from ppm_driver.nodes.params.catalog import known_parameter_names
+from ppm_driver.nodes.params.spec import (check_overrides, GEOMETRY, NODE_OPTIONS, ParamSpec,
+                                          STATE_RATE, declare_parameters)
+from ppm_driver.nodes.runtime.runner import checked, ExecutorSpec, Launch, run_nodes
+from ppm_driver.nodes.sim.drives import SIM_PARAMETERS, SimulatedDrives, simulation_config
 from ppm_driver.nodes.errors import ParameterError
 
 NODE_NAME = 'servo_interface'

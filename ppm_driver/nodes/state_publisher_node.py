@@ -25,12 +25,12 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ppm_driver import kinematics
 from ppm_driver.kinematics import LINKS, linkage_points, rail_segments
-from ppm_driver.nodes import _convert
-from ppm_driver.nodes._drives import DriveHub, TopicDrives
-from ppm_driver.nodes._catalog import known_parameter_names
-from ppm_driver.nodes._params import (check_overrides, GEOMETRY, NODE_OPTIONS, ParamSpec,
-                                      STATE_RATE, declare_parameters)
-from ppm_driver.nodes._runner import checked, run_nodes
+from ppm_driver.nodes import convert
+from ppm_driver.nodes.topic_drives import DriveHub, TopicDrives
+from ppm_driver.nodes.params.catalog import known_parameter_names
+from ppm_driver.nodes.params.spec import (check_overrides, GEOMETRY, NODE_OPTIONS, ParamSpec,
+                                          STATE_RATE, declare_parameters)
+from ppm_driver.nodes.runtime.runner import checked, run_nodes
 
 NODE_NAME = 'state_publisher'
 JOINT_NAMES = ('slider_1', 'slider_2', 'slider_3')
@@ -109,24 +109,24 @@ class StatePublisherNode(Node):
             pose.pose.position.x = float(self.geometry.a)
             pose.pose.position.y = state.y
             pose.pose.position.z = state.z
-            pose.pose.orientation = _convert.quaternion_about_y(state.beta)
+            pose.pose.orientation = convert.quaternion_about_y(state.beta)
             self._pose_publisher.publish(pose)
 
     def _platform_state(self, positions: List[float], velocities: List[float],
                         snapshot: DriveStates) -> PlatformState:
         state = PlatformState(joints=positions, joint_velocities=velocities,
                               drives=list(snapshot.drives))
-        state.y = state.z = state.beta = _convert.NAN
+        state.y = state.z = state.beta = convert.NAN
         try:
             joints = kinematics.Joints(*positions)
             pose = kinematics.solve_forward(self.geometry, joints)
             state.y, state.z, state.beta = float(pose.y), float(pose.z), float(pose.beta)
             margins = kinematics.singularity_margins(self.geometry, joints, pose)
             report = kinematics.classify(margins, self.geometry.thresholds)
-            state.margins = _convert.margins_msg(margins, report)
+            state.margins = convert.margins_msg(margins, report)
             assembly, working = kinematics.identify_modes(self.geometry, joints, pose)
-            state.assembly_mode = _convert.assembly_mode_msg(assembly)
-            state.working_mode = _convert.working_mode_msg(working)
+            state.assembly_mode = convert.assembly_mode_msg(assembly)
+            state.working_mode = convert.working_mode_msg(working)
             self._latest_error = ''
         except kinematics.KinematicsError as error:
             self._latest_error = f'no platform pose for joints {positions} m: {error}'
@@ -201,7 +201,7 @@ class StatePublisherNode(Node):
         status.message = f'singularity level {margins.level}, nearest {margins.nearest}'
         status.values = [KeyValue(key=f'{name} [{"rad" if name == "parallel_theta" else "m"}]',
                                   value=f'{getattr(margins, name):.6f}')
-                         for name in _convert.MARGIN_FIELDS]
+                         for name in convert.MARGIN_FIELDS]
         return status
 
 

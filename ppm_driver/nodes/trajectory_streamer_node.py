@@ -35,18 +35,18 @@ from trajectory_msgs.msg import JointTrajectory
 from ppm_driver import kinematics, motion, servo
 from ppm_driver.motion import (MonotonicClock, MotionResult, MotionSpace, Planner, ResultCode,
                                StreamerRunner, TrajectoryStreamer)
-from ppm_driver.nodes import _goals
-from ppm_driver.nodes._drives import DriveHub, feedback_delay_cycles, SyncClock, TopicDrives
-from ppm_driver.nodes._catalog import known_parameter_names
-from ppm_driver.nodes._params import check_overrides, declare_parameters, NODE_OPTIONS
-from ppm_driver.nodes._streamer_params import (BASE_PARAMETERS, motion_parameters,  # noqa: F401
-                                               named_pose_parameters, with_named_poses)
-from ppm_driver.nodes._runner import checked, run_nodes
+from ppm_driver.nodes import goals
+from ppm_driver.nodes.topic_drives import DriveHub, feedback_delay_cycles, SyncClock, TopicDrives
+from ppm_driver.nodes.params.catalog import known_parameter_names
+from ppm_driver.nodes.params.spec import check_overrides, declare_parameters, NODE_OPTIONS
+from ppm_driver.nodes.params.trajectory_streamer import (  # noqa: F401
+    BASE_PARAMETERS, motion_parameters, named_pose_parameters, with_named_poses)
+from ppm_driver.nodes.runtime.runner import checked, run_nodes
 from ppm_driver.nodes.errors import (DrivesUnavailableError, GoalError, NodeError,
                                      ParameterError)
 
 NODE_NAME = 'trajectory_streamer'
-JOINT_NAMES = _goals.JOINT_NAMES
+JOINT_NAMES = goals.JOINT_NAMES
 #: Executor threads of the node on its own: goals in execution, feedback, joint_trajectory.
 EXECUTOR_THREADS = 6
 
@@ -171,7 +171,7 @@ class TrajectoryStreamerNode(Node):
 
     def _on_goal_request(self, goal: MoveTo.Goal) -> GoalResponse:
         try:
-            _goals.parse_goal(goal, self.geometry, self.min_speed_scaling)
+            goals.parse_goal(goal, self.geometry, self.min_speed_scaling)
         except GoalError as error:
             self.get_logger().warning(f'move_to goal rejected: {error}')
             return GoalResponse.REJECT
@@ -219,7 +219,7 @@ class TrajectoryStreamerNode(Node):
 
     def _execute(self, goal_handle) -> MoveTo.Result:
         try:
-            spec = _goals.parse_goal(goal_handle.request, self.geometry, self.min_speed_scaling)
+            spec = goals.parse_goal(goal_handle.request, self.geometry, self.min_speed_scaling)
         except GoalError as error:
             return self._refuse(goal_handle, MoveTo.Result.INVALID_GOAL, str(error))
         yielding = bytes(goal_handle.goal_id.uuid) in self._yielding
@@ -228,7 +228,7 @@ class TrajectoryStreamerNode(Node):
                                                   spec.speed_scaling, yielding)
         if goal_id is None:
             return self._refuse(goal_handle, code, reason)
-        self.get_logger().info(f'move_to {_goals.describe(spec.target)} ({spec.space.value}): '
+        self.get_logger().info(f'move_to {goals.describe(spec.target)} ({spec.space.value}): '
                                f'goal {goal_id}')
         result = self._follow(goal_handle, goal_id)
         self._yielding_motions.discard(goal_id)
@@ -298,7 +298,7 @@ class TrajectoryStreamerNode(Node):
     # ------------------------------------------------------------------ joint_trajectory
     def _on_trajectory(self, message: JointTrajectory) -> None:
         try:
-            waypoints = _goals.trajectory_waypoints(message)
+            waypoints = goals.trajectory_waypoints(message)
         except GoalError as error:
             self.get_logger().error(f'joint_trajectory refused: {error}')
             return
@@ -310,7 +310,7 @@ class TrajectoryStreamerNode(Node):
         start = Time.from_msg(message.header.stamp)
         delay = 0.0 if start.nanoseconds == 0 else \
             (start - self.get_clock().now()).nanoseconds * 1e-9
-        if delay < 0.0 and -delay > _goals.trajectory_duration(message):
+        if delay < 0.0 and -delay > goals.trajectory_duration(message):
             self.get_logger().error(f'joint_trajectory refused: it ended {-delay:.3f} s ago '
                                     '(header.stamp + last time_from_start is in the past)')
             return

@@ -10,9 +10,9 @@ No ROS, no kinematics and no simulation here (the simulated drives are
 * :func:`use_realtime_priority` (SCHED_FIFO for a thread that serves the cycle)
 """
 
-from ppm_driver.servo.cia402 import Command, OperationMode, State
+from ppm_driver.cia402.profile import Command, OperationMode, State
 from ppm_driver.servo.config import AxisConfig, ServoConfig, ServoTimeouts, load_servo_config
-from ppm_driver.servo.cycle import use_realtime_priority
+from ppm_driver.rt import use_realtime_priority
 from ppm_driver.servo.errors import (BusError, DriveError, DriveFaultError, DriveObjectError,
                                      DriveTimeoutError, QuickStopInterruptError, LimitError,
                                      SecondMasterError, ServoConfigError, ServoError)

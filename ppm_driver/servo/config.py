@@ -19,8 +19,8 @@ import yaml
 
 from ppm_driver.config_paths import config_dirs, ConfigNotFoundError, find_config
 from ppm_driver.servo.errors import ServoConfigError
-from ppm_driver.servo.objects import (INTERPOLATION_INDEX_MS, INTERPOLATION_INDICES,
-                                      check_parameter_ranges, interpolation_period_value)
+from ppm_driver.servo.drive.parameters import (INTERPOLATION_INDEX_MS, INTERPOLATION_INDICES,
+                                               check_parameter_ranges, interpolation_period_value)
 from ppm_driver.servo.scaling import (COUNTS_PER_SECOND, COUNTS_PER_SECOND_SQUARED, INT32_MAX,
                                       AxisScaling, DriveUnit, parse_drive_unit)
 

@@ -15,12 +15,12 @@ from typing import Optional, Tuple
 import can
 import canopen
 
-from ppm_driver.servo.cia402 import Command
+from ppm_driver.cia402.profile import Command
 from ppm_driver.servo.config import ServoConfig
-from ppm_driver.servo.drive import AxisDrive
+from ppm_driver.servo.drive.axis import AxisDrive
 from ppm_driver.servo.errors import (BusError, DriveFaultError, SecondMasterError,
                                      ServoError)
-from ppm_driver.servo.faults import EventDispatcher, FaultLatch
+from ppm_driver.servo.supervision.latch import EventDispatcher, FaultLatch
 from ppm_driver.servo.status import FaultCause
 
 LOGGER = logging.getLogger('ppm_driver.servo')

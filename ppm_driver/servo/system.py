@@ -30,24 +30,24 @@ from typing import Iterable, List, Optional, Sequence, Tuple
 import can
 import canopen
 
-from ppm_driver.servo import cia402
-from ppm_driver.servo.bringup import BringUp
-from ppm_driver.servo.bus import open_bus
-from ppm_driver.servo.cia402 import Command, OperationMode, State
+from ppm_driver import cia402
+from ppm_driver.servo.drive.configure import BringUp
+from ppm_driver.canbus.bus import open_bus
+from ppm_driver.cia402.profile import Command, OperationMode, State
 from ppm_driver.servo.config import ServoConfig, check_servo_values
 from ppm_driver.servo.core import SystemCore
-from ppm_driver.servo.cycle_process import CycleProcess
-from ppm_driver.servo.cycle_table import QUEUE_CYCLES
-from ppm_driver.servo.cyclic import CycleThread, uses_cycle_process
-from ppm_driver.servo.drive import AxisDrive, Phase
+from ppm_driver.servo.cycle.in_process import CycleProcess
+from ppm_driver.servo.cycle.table import QUEUE_CYCLES
+from ppm_driver.servo.cycle.in_thread import CycleThread, uses_cycle_process
+from ppm_driver.servo.drive.axis import AxisDrive, Phase
 from ppm_driver.servo.errors import (BusError, DriveError, DriveFaultError,
                                      QuickStopInterruptError, ServoError)
-from ppm_driver.servo.faults import FaultListener
-from ppm_driver.servo.monitor import Monitor
+from ppm_driver.servo.supervision.latch import FaultListener
+from ppm_driver.servo.supervision.supervisor import Monitor
 from ppm_driver.servo.setpoints import check_setpoints, check_step
-from ppm_driver.servo.statemachine import StateWalker, with_error_code
+from ppm_driver.servo.drive.state_walk import StateWalker, with_error_code
 from ppm_driver.servo.status import AxisStatus, DriveProbe, FaultCause, SystemStatus
-from ppm_driver.servo.supervision import FAULT_STATES
+from ppm_driver.servo.supervision.checks import FAULT_STATES
 
 #: Cycles to hold controlword 0 before a fault reset, so that bit 7 rises.
 FAULT_RESET_EDGE_CYCLES = 2
@@ -175,7 +175,7 @@ class DriveSystem:
         of our master node ID) and refuses with :class:`SecondMasterError` if it hears one;
         then the master heartbeat starts, NMT reset node, the boot-up messages
         (``timeouts.boot``), SYNC, and the configuration of each drive (see
-        :mod:`ppm_driver.servo.bringup`).  A drive that has not booted in time raises
+        :mod:`ppm_driver.servo.drive.configure`).  A drive that has not booted in time raises
         :class:`DriveTimeoutError` after the others are configured; it is configured as soon
         as its boot-up message arrives, without a restart.  Any other failure raises the
         :class:`ServoError` of the first drive that failed.
@@ -380,7 +380,7 @@ class DriveSystem:
 
         :param sync: None: sent with the next SYNC.  A SYNC number (see
             :meth:`wait_for_cycle`): the targets the drives apply at that SYNC, queued ahead
-            (up to :data:`~ppm_driver.servo.cycle_table.QUEUE_CYCLES` cycles), so that the
+            (up to :data:`~ppm_driver.servo.cycle.table.QUEUE_CYCLES` cycles), so that the
             cycle sends them on time however late this process runs; a SYNC whose frames are
             already taken gets them with the next SYNC.  Queued setpoints end with any
             immediate target (enable, fault reset, ``sync=None``).

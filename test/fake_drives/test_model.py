@@ -12,7 +12,7 @@ from ppm_driver.config_paths import find_config
 from ppm_driver.fake_drives import PROFILES
 from ppm_driver.fake_drives.model import DriveModel, PARAMETERS
 from ppm_driver.fake_drives.profiles import DriveProfile
-from ppm_driver.servo.cia402 import Command, ControlBit, OperationMode, State, StatusBit
+from ppm_driver.cia402.profile import Command, ControlBit, OperationMode, State, StatusBit
 
 OD = canopen.objectdictionary.import_od(str(find_config('ppm_fake_drive.eds')), 1)
 DEFAULTS = {(i, s): (OD[i].default if not s else OD[i][s].default) for i, s in PARAMETERS}

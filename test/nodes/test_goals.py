@@ -9,7 +9,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ppm_driver import kinematics
 from ppm_driver.motion import MotionSpace
-from ppm_driver.nodes import _goals
+from ppm_driver.nodes import goals
 from ppm_driver.nodes.errors import GoalError
 
 MIN_SCALING = 0.05
@@ -23,21 +23,21 @@ def geometry():
 
 def test_a_named_pose_goal_keeps_its_scaling_and_zero_means_the_default(geometry):
     """velocity_scaling 0 is 'the node's speed_scaling' (None), anything else is the goal's."""
-    spec = _goals.parse_goal(MoveTo.Goal(named_pose='pick'), geometry, MIN_SCALING)
+    spec = goals.parse_goal(MoveTo.Goal(named_pose='pick'), geometry, MIN_SCALING)
     assert (spec.target, spec.space, spec.speed_scaling) == ('pick', MotionSpace.JOINT, None)
-    spec = _goals.parse_goal(MoveTo.Goal(named_pose='pick', velocity_scaling=0.3,
-                                         space=MoveTo.Goal.SPACE_CARTESIAN),
-                             geometry, MIN_SCALING)
+    spec = goals.parse_goal(MoveTo.Goal(named_pose='pick', velocity_scaling=0.3,
+                                        space=MoveTo.Goal.SPACE_CARTESIAN),
+                            geometry, MIN_SCALING)
     assert (spec.space, spec.speed_scaling) == (MotionSpace.CARTESIAN, 0.3)
 
 
 def test_pose_and_joint_targets_become_kinematics_types(geometry):
     """target_type selects y, z, beta or the joints."""
-    pose = _goals.parse_goal(MoveTo.Goal(target_type=MoveTo.Goal.TARGET_POSE, y=0.1, z=0.6,
-                                         beta=0.2), geometry, MIN_SCALING)
+    pose = goals.parse_goal(MoveTo.Goal(target_type=MoveTo.Goal.TARGET_POSE, y=0.1, z=0.6,
+                                        beta=0.2), geometry, MIN_SCALING)
     assert pose.target == kinematics.Pose(0.1, 0.6, 0.2)
-    joints = _goals.parse_goal(MoveTo.Goal(target_type=MoveTo.Goal.TARGET_JOINTS,
-                                           joints=[-0.16, 0.6, -0.5]), geometry, MIN_SCALING)
+    joints = goals.parse_goal(MoveTo.Goal(target_type=MoveTo.Goal.TARGET_JOINTS,
+                                          joints=[-0.16, 0.6, -0.5]), geometry, MIN_SCALING)
     assert joints.target == kinematics.Joints(-0.16, 0.6, -0.5)
 
 
@@ -55,13 +55,13 @@ def test_pose_and_joint_targets_become_kinematics_types(geometry):
 def test_malformed_goals_are_refused_with_the_reason(geometry, fields, fragment):
     """Each malformed goal raises GoalError naming what is wrong."""
     with pytest.raises(GoalError, match=fragment):
-        _goals.parse_goal(MoveTo.Goal(**fields), geometry, MIN_SCALING)
+        goals.parse_goal(MoveTo.Goal(**fields), geometry, MIN_SCALING)
 
 
 def test_an_unreachable_but_well_formed_pose_is_left_to_the_planner(geometry):
     """A pose at z = 5 m is unreachable, not malformed: the plan answers INVALID_GOAL."""
-    spec = _goals.parse_goal(MoveTo.Goal(target_type=MoveTo.Goal.TARGET_POSE, z=5.0), geometry,
-                             MIN_SCALING)
+    spec = goals.parse_goal(MoveTo.Goal(target_type=MoveTo.Goal.TARGET_POSE, z=5.0), geometry,
+                            MIN_SCALING)
     assert spec.target == kinematics.Pose(0.0, 5.0, 0.0)
 
 
@@ -79,25 +79,25 @@ def test_joint_trajectory_becomes_waypoints_in_slider_order():
     message = _trajectory(['slider_3', 'slider_1', 'slider_2'],
                           ([0.3, 0.1, 0.2], 1.0, {}),
                           ([0.6, 0.4, 0.5], 3.5, {'velocities': [0.0, 0.1, 0.2]}))
-    first, second = _goals.trajectory_waypoints(message)
+    first, second = goals.trajectory_waypoints(message)
     assert first.target == kinematics.Joints(0.1, 0.2, 0.3)
     assert first.time_from_start == pytest.approx(1.0) and first.velocity is None
     assert second.time_from_start == pytest.approx(2.5)
     assert second.velocity == [0.1, 0.2, 0.0]
-    assert _goals.trajectory_duration(message) == pytest.approx(3.5)
+    assert goals.trajectory_duration(message) == pytest.approx(3.5)
 
 
 def test_a_first_point_at_time_zero_means_as_soon_as_the_limits_allow():
     """time_from_start 0 of the first point leaves the segment unconstrained."""
-    (point,) = _goals.trajectory_waypoints(
+    (point,) = goals.trajectory_waypoints(
         _trajectory(['slider_1', 'slider_2', 'slider_3'], ([0.1, 0.2, 0.3], 0.0, {})))
     assert point.time_from_start is None
 
 
 def test_an_empty_trajectory_means_stop_and_hold():
     """No points: an empty list (the node stops and holds), whatever the names."""
-    assert _goals.trajectory_waypoints(JointTrajectory()) == []
-    assert _goals.trajectory_duration(JointTrajectory()) == 0.0
+    assert goals.trajectory_waypoints(JointTrajectory()) == []
+    assert goals.trajectory_duration(JointTrajectory()) == 0.0
 
 
 @pytest.mark.parametrize('names, points, fragment', [
@@ -119,4 +119,4 @@ def test_an_empty_trajectory_means_stop_and_hold():
 def test_malformed_joint_trajectories_are_refused(names, points, fragment):
     """As joint_trajectory_controller: each name once, strictly increasing times, sizes."""
     with pytest.raises(GoalError, match=fragment):
-        _goals.trajectory_waypoints(_trajectory(names, *points))
+        goals.trajectory_waypoints(_trajectory(names, *points))

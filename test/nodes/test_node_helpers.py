@@ -14,14 +14,14 @@ from rclpy.parameter import Parameter
 from ppm_driver import kinematics, servo
 from ppm_driver.servo import FaultCause
 from ppm_driver.nodes import bringup
-from ppm_driver.nodes._catalog import known_parameter_names
-from ppm_driver.nodes._convert import quaternion_about_y
-from ppm_driver.nodes._drives import (_SentSetpoints, DriveHub, drive_states_from_status,
-                                      SyncClock)
+from ppm_driver.nodes.params.catalog import known_parameter_names
+from ppm_driver.nodes.convert import quaternion_about_y
+from ppm_driver.nodes.topic_drives import (_SentSetpoints, DriveHub, drive_states_from_status,
+                                           SyncClock)
 from ppm_driver.nodes.state_publisher_node import drive_diagnosis
-from ppm_driver.nodes._params import (NODE_OPTIONS, ParamSpec, check_overrides,
-                                      check_parameter_file, declare_parameters,
-                                      parameter_file_names, shipped_parameter_file)
+from ppm_driver.nodes.params.spec import (NODE_OPTIONS, ParamSpec, check_overrides,
+                                          check_parameter_file, declare_parameters,
+                                          parameter_file_names, shipped_parameter_file)
 from ppm_driver.nodes.errors import ParameterError
 
 RATE = ParamSpec('rates.state_hz', 50.0, 'rate [Hz]', value_range=(1.0, 1000.0))

@@ -1,4 +1,4 @@
-"""The process runner (``ppm_driver.nodes._runner``): stop signals and the teardown deadline.
+"""The process runner (``nodes.runtime.runner``): stop signals and the teardown deadline.
 
 * SIGINT and SIGTERM reach the main thread only: every other thread of a running node process
   (rcl, DDS, the executor's) has them blocked (``/proc/PID/task/*/status``, SigBlk).
@@ -27,7 +27,7 @@ import threading
 
 import rclpy.node
 
-from ppm_driver.nodes._runner import run_nodes
+from ppm_driver.nodes.runtime.runner import run_nodes
 
 
 class StuckTeardown(rclpy.node.Node):

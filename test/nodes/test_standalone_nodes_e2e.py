@@ -18,7 +18,7 @@ from ppm_interfaces.msg import DriveStates
 from sensor_msgs.msg import JointState
 
 from ppm_driver import kinematics
-from ppm_driver.nodes._params import shipped_parameter_file
+from ppm_driver.nodes.params.spec import shipped_parameter_file
 
 NAMESPACE = '/solo'
 SIM_RATE = '500.0'

@@ -16,8 +16,8 @@ import pytest
 from ppm_driver.fake_drives import FakeDriveSet
 from ppm_driver.servo import DriveSystem, ServoConfig
 from support.can_capture import Capture
-from servo_values import fixed_servo_config
-from vcan_scenarios import NODE_IDS, scaled_config, TEST_TIME_SCALE
+from .servo_values import fixed_servo_config
+from .vcan_scenarios import NODE_IDS, scaled_config, TEST_TIME_SCALE
 _CHANNELS = itertools.count()
 
 

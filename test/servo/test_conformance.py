@@ -16,10 +16,10 @@ import pytest
 
 from ppm_driver.fake_drives import FakeDriveSet, FaultKind, PROFILES
 from ppm_driver.servo import DriveSystem, FaultCause, ServoConfig, State
-from ppm_driver.servo.cia402 import StatusBit
+from ppm_driver.cia402.profile import StatusBit
 from ppm_driver.servo.cli import trapezoid
 from support.can_capture import Capture, Frame, wait_until
-from vcan_scenarios import NODE_IDS, profile_config, TEST_TIME_SCALE
+from .vcan_scenarios import NODE_IDS, profile_config, TEST_TIME_SCALE
 
 #: Longest wait for a state or a fault in these tests [s].
 WAIT_S = 3.0 * TEST_TIME_SCALE

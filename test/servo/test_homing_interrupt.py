@@ -5,7 +5,7 @@ import threading
 
 from ppm_driver.fake_drives import FakeDriveSet, FaultKind
 from ppm_driver.servo import DriveSystem, QuickStopInterruptError, ServoConfig, State
-from vcan_scenarios import NODE_IDS
+from .vcan_scenarios import NODE_IDS
 
 #: Homing that cannot finish within the test: 1 mm/s towards a switch 0.9 m away.
 SLOW_HOMING = {'homing_method': 17, 'homing_speed': 0.001}

@@ -30,4 +30,4 @@ def test_fake_drives_use_only_the_cia402_definitions_of_servo() -> None:
             elif isinstance(node, ast.Import):
                 imported.update(alias.name for alias in node.names)
     from_servo = {name for name in imported if name.startswith('ppm_driver.servo')}
-    assert from_servo == {'ppm_driver.servo.cia402'}, from_servo
+    assert from_servo == {'ppm_driver.cia402.profile'}, from_servo

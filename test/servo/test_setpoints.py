@@ -6,7 +6,7 @@ import pytest
 
 from ppm_driver.servo import LimitError
 from ppm_driver.servo.setpoints import check_setpoints, check_step
-from servo_values import fixed_servo_config
+from .servo_values import fixed_servo_config
 
 AXES = fixed_servo_config().axes        # +-0.8 m, 0.5 m/s, window 20 mm
 

@@ -12,11 +12,11 @@ import pytest
 from ppm_driver.fake_drives import FakeDriveSet, FaultKind
 from ppm_driver.servo import (BusError, DriveError, DriveSystem, DriveTimeoutError, LimitError,
                               load_servo_config, ServoConfig, State)
-from ppm_driver.servo import cyclic
-from ppm_driver.servo.emcy import EMCY_HEARTBEAT_ERROR
+from ppm_driver.servo.cycle import in_thread
+from ppm_driver.cia402.emcy import EMCY_HEARTBEAT_ERROR
 from support.can_capture import Capture, wait_until
 from support.realtime import fifo_permitted
-from vcan_scenarios import NODE_IDS, run_scenarios, SCENARIOS, TEST_TIME_SCALE
+from .vcan_scenarios import NODE_IDS, run_scenarios, SCENARIOS, TEST_TIME_SCALE
 
 
 def states(system: DriveSystem) -> list:
@@ -294,7 +294,7 @@ def test_late_cycles_never_send_two_syncs_within_half_a_period(
         monkeypatch: pytest.MonkeyPatch, enabled: DriveSystem, capture: Capture,
         config: ServoConfig) -> None:
     """Every 10th cycle overruns by 0.7 periods: the SYNC after it is skipped, not sent."""
-    original = cyclic.CycleThread._send
+    original = in_thread.CycleThread._send
     calls = [0]
 
     def slow_rpdo(self, cob_id: int, data: bytes) -> None:
@@ -304,7 +304,7 @@ def test_late_cycles_never_send_two_syncs_within_half_a_period(
                 time.sleep(1.7 * config.cycle_time)
         original(self, cob_id, data)
 
-    monkeypatch.setattr(cyclic.CycleThread, '_send', slow_rpdo)
+    monkeypatch.setattr(in_thread.CycleThread, '_send', slow_rpdo)
     capture.restart()
     overruns = enabled.status().cycle_overruns
     time.sleep(1.0)

@@ -16,10 +16,12 @@ import pytest
 from ppm_driver.fake_drives import FakeDriveSet, FaultKind
 from ppm_driver.servo import (DriveError, DriveSystem, FaultCause, ServoConfig, ServoError,
                               State)
-from ppm_driver.servo import bringup, cyclic, drive, monitor
-from ppm_driver.servo.emcy import EMCY_HEARTBEAT_ERROR
+from ppm_driver.servo.cycle import in_thread
+from ppm_driver.servo.drive import axis, configure
+from ppm_driver.servo.supervision import supervisor
+from ppm_driver.cia402.emcy import EMCY_HEARTBEAT_ERROR
 from support.can_capture import wait_until
-from vcan_scenarios import NODE_IDS, TEST_TIME_SCALE
+from .vcan_scenarios import NODE_IDS, TEST_TIME_SCALE
 
 WAIT_S = 3.0 * TEST_TIME_SCALE
 SERVO_THREADS = ('ppm-servo-cycle', 'ppm-servo-supervisor', 'ppm-servo-worker',
@@ -66,8 +68,8 @@ def internal_fault(system: DriveSystem, where: str) -> bool:
 
 def test_cycle_thread_survives(monkeypatch: pytest.MonkeyPatch, enabled: DriveSystem) -> None:
     """An exception while sending a cycle's frames: latched as internal, SYNC goes on."""
-    monkeypatch.setattr(cyclic.CycleThread, '_send',
-                        once(cyclic.CycleThread._send, ZeroDivisionError()))
+    monkeypatch.setattr(in_thread.CycleThread, '_send',
+                        once(in_thread.CycleThread._send, ZeroDivisionError()))
     assert wait_until(lambda: internal_fault(enabled, 'SYNC cycle'), WAIT_S)
     assert enabled.status().fault_causes == (FaultCause.INTERNAL,)
     cycles = enabled.status().cycles
@@ -78,8 +80,8 @@ def test_cycle_thread_survives(monkeypatch: pytest.MonkeyPatch, enabled: DriveSy
 def test_receive_thread_survives_a_failing_callback(monkeypatch: pytest.MonkeyPatch,
                                                     enabled: DriveSystem) -> None:
     """A TPDO check that raises: internal fault; the receive thread keeps taking TPDOs."""
-    monkeypatch.setattr(monitor, 'check_feedback',
-                        once(monitor.check_feedback, KeyError('statusword')))
+    monkeypatch.setattr(supervisor, 'check_feedback',
+                        once(supervisor.check_feedback, KeyError('statusword')))
     assert wait_until(lambda: internal_fault(enabled, 'TPDO1 handler'), WAIT_S)
     tpdo_time = enabled._core.drives[0].last_tpdo
     assert wait_until(lambda: enabled._core.drives[0].last_tpdo != tpdo_time, WAIT_S)
@@ -92,8 +94,8 @@ def test_supervisor_survives_and_keeps_the_heartbeat(monkeypatch: pytest.MonkeyP
                                                      fakes: FakeDriveSet,
                                                      config: ServoConfig) -> None:
     """A failing timeout check: internal fault; master heartbeats go on (drives keep it)."""
-    monkeypatch.setattr(monitor.Monitor, '_check_timeouts',
-                        once(monitor.Monitor._check_timeouts, RuntimeError('boom')))
+    monkeypatch.setattr(supervisor.Monitor, '_check_timeouts',
+                        once(supervisor.Monitor._check_timeouts, RuntimeError('boom')))
     assert wait_until(lambda: internal_fault(enabled, 'supervisor'), WAIT_S)
     time.sleep(2 * config.drive_consumer_timeout)
     assert all(fake.error_code != EMCY_HEARTBEAT_ERROR for fake in fakes)
@@ -141,8 +143,8 @@ def test_worker_survives_a_failed_late_bring_up(monkeypatch: pytest.MonkeyPatch,
                                                 enabled: DriveSystem,
                                                 fakes: FakeDriveSet) -> None:
     """A reboot whose reconfiguration raises: reported, and the next boot-up is taken."""
-    monkeypatch.setattr(bringup.BringUp, '_steps',
-                        once(bringup.BringUp._steps, OSError('EDS unreadable')))
+    monkeypatch.setattr(configure.BringUp, '_steps',
+                        once(configure.BringUp._steps, OSError('EDS unreadable')))
     fakes[3].power_cycle()
     assert wait_until(lambda: enabled.status().axes[2].fault is not None
                       and 'EDS unreadable' in enabled.status().axes[2].fault, WAIT_S)
@@ -156,8 +158,8 @@ def test_configure_threads_turn_any_exception_into_a_servo_error(
         monkeypatch: pytest.MonkeyPatch, channel: str, config: ServoConfig,
         fakes: FakeDriveSet) -> None:
     """A KeyError while configuring: configure raises a DriveError naming the drive."""
-    monkeypatch.setattr(drive.AxisDrive, 'check_device_type',
-                        once(drive.AxisDrive.check_device_type, KeyError(0x1000), times=3))
+    monkeypatch.setattr(axis.AxisDrive, 'check_device_type',
+                        once(axis.AxisDrive.check_device_type, KeyError(0x1000), times=3))
     with DriveSystem(config) as system:
         with pytest.raises(DriveError, match=r'node \d\): configuration failed: KeyError'):
             system.configure()

@@ -13,7 +13,7 @@ import sys
 
 import pytest
 
-from vcan_scenarios import SCENARIOS
+from .vcan_scenarios import SCENARIOS
 
 SCRIPT = pathlib.Path(__file__).resolve().with_name('vcan_scenarios.py')
 #: Time scale of the scenarios: the QEMU guest (TCG) is several times slower than a host.

@@ -44,7 +44,7 @@ from ppm_driver.servo import (DriveFaultError, DriveSystem, ServoConfig,  # noqa
                               ServoConfigError, ServoError, State)
 from ppm_driver.servo.cli import trapezoid  # noqa: E402
 from ppm_driver.servo.scaling import parse_drive_unit  # noqa: E402
-from servo_values import fixed_servo_config  # noqa: E402
+from servo.servo_values import fixed_servo_config  # noqa: E402
 from support.can_capture import Capture, wait_until  # noqa: E402
 
 NODE_IDS = (1, 2, 3)

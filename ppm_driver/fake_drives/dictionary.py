@@ -1,0 +1,156 @@
+"""What a fake drive's object dictionary answers and refuses, as its profile says.
+
+Live values (statusword, positions, velocity in the profile's unit, mode display, error
+code), objects the profile lacks (SDO abort 0x06020000) or fixes (0x06010002), and CiA 301's
+rules for PDO parameters on strict profiles: factory PDOs valid at boot, mapping only while
+the PDO is invalid and the mapping count 0, no COB-ID change while valid, no TPDO with remote
+requests, nothing in NMT OPERATIONAL (0x08000022).
+"""
+
+import struct
+from typing import Optional
+
+import canopen
+from canopen.sdo import SdoAbortedError
+
+from ppm_driver import cia402
+
+from ppm_driver.fake_drives.model import DriveModel
+from ppm_driver.fake_drives.profiles import DriveProfile
+
+# SDO abort codes (CiA 301).
+ABORT_OBJECT_DOES_NOT_EXIST = 0x06020000
+ABORT_READ_ONLY = 0x06010002
+ABORT_VALUE_RANGE = 0x06090030
+ABORT_DEVICE_STATE = 0x08000022
+ABORT_CANNOT_MAP = 0x06040041
+ABORT_PDO_TOO_LONG = 0x06040042
+
+# PDO parameter objects (CiA 301).
+RPDO_COMMUNICATION, RPDO_MAPPING = 0x1400, 0x1600
+TPDO_COMMUNICATION, TPDO_MAPPING = 0x1800, 0x1A00
+PDO_NOT_VALID, RTR_NOT_ALLOWED = 1 << 31, 1 << 30
+_OPERATIONAL = 'OPERATIONAL'
+
+
+class ObjectRules:
+    """The object dictionary of one fake drive as its profile shapes it.
+
+    :param node: the drive's canopen LocalNode (its SDO server's store).
+    :param profile: the profile.
+    :param model: the drive's model, for live values.
+    """
+
+    def __init__(self, node: canopen.LocalNode, profile: DriveProfile,
+                 model: DriveModel) -> None:
+        self.node = node
+        self.profile = profile
+        self.model = model
+
+    def check_write(self, index: int, subindex: int, value: int) -> None:
+        """Raise SdoAbortedError for a write the drive refuses."""
+        profile = self.profile
+        if index in profile.absent_objects or (
+                index == cia402.OD_SI_UNIT_VELOCITY and profile.si_unit_velocity is None):
+            raise SdoAbortedError(ABORT_OBJECT_DOES_NOT_EXIST)
+        if (index, subindex) in profile.read_only_values or index == cia402.OD_SI_UNIT_VELOCITY:
+            raise SdoAbortedError(ABORT_READ_ONLY)
+        if 0x1400 <= index <= 0x1BFF and profile.strict_pdo_rules:
+            self._check_pdo_write(index, subindex, value)
+
+    def read(self, index: int, subindex: int) -> Optional[int]:
+        """Return the value an SDO read gets, None for the store's; SdoAbortedError if absent."""
+        profile = self.profile
+        if index in profile.absent_objects:
+            raise SdoAbortedError(ABORT_OBJECT_DOES_NOT_EXIST)
+        if index == cia402.OD_SI_UNIT_VELOCITY:
+            if profile.si_unit_velocity is None:
+                raise SdoAbortedError(ABORT_OBJECT_DOES_NOT_EXIST)
+            return profile.si_unit_velocity
+        if (index, subindex) in profile.read_only_values:
+            return profile.read_only_values[(index, subindex)]
+        return self.live_value(index)
+
+    def live_value(self, index: int) -> Optional[int]:
+        """Return the live value of a process object, None for the others."""
+        model = self.model
+        if index == cia402.OD_STATUSWORD:
+            return model.statusword()
+        if index == cia402.OD_POSITION_ACTUAL_VALUE:
+            return model.position_actual()
+        if index == cia402.OD_VELOCITY_ACTUAL_VALUE:
+            return model.velocity_actual()
+        if index == cia402.OD_FOLLOWING_ERROR_ACTUAL_VALUE:
+            return model.target - model.position_actual()
+        if index == cia402.OD_MODES_OF_OPERATION_DISPLAY:
+            return int(model.mode)
+        if index == 0x6062:   # position demand value
+            return model.target
+        if index == cia402.OD_ERROR_CODE:
+            return model.error_code
+        if index == cia402.OD_ERROR_REGISTER:
+            return model.error_register
+        if index == cia402.OD_CONTROLWORD:
+            return model.controlword
+        if index == cia402.OD_SUPPORTED_DRIVE_MODES:
+            return model.supported_modes_bits()
+        return None
+
+    def write_factory_pdos(self) -> None:
+        """Restore the factory PDOs of a strict drive: RPDO1 = controlword, TPDO1 = statusword."""
+        if not self.profile.factory_pdos:
+            return
+        store = self.node.data_store
+        for communication, mapping, cob_id, index in (
+                (RPDO_COMMUNICATION, RPDO_MAPPING, 0x200 + self.node.id,
+                 cia402.OD_CONTROLWORD),
+                (TPDO_COMMUNICATION, TPDO_MAPPING, RTR_NOT_ALLOWED | 0x180 + self.node.id,
+                 cia402.OD_STATUSWORD)):
+            store[communication] = {1: struct.pack('<L', cob_id), 2: bytes([255])}
+            store[mapping] = {0: bytes([1]), 1: struct.pack('<L', index << 16 | 16)}
+
+    def _check_pdo_write(self, index: int, subindex: int, value: int) -> None:
+        """Enforce CiA 301's rules for PDO parameters, where the profile is strict about them."""
+        profile = self.profile
+        if self.node.nmt.state == _OPERATIONAL:
+            raise SdoAbortedError(ABORT_DEVICE_STATE)
+        is_mapping = index >= 0x1600 and not 0x1800 <= index < 0x1A00
+        communication = index - 0x200 if is_mapping else index
+        cob_id = self._stored(communication, 1)
+        valid = cob_id is not None and not cob_id & PDO_NOT_VALID
+        if is_mapping:
+            if valid:
+                raise SdoAbortedError(ABORT_DEVICE_STATE)     # mapping while the PDO exists
+            count = self._stored(index, 0) or 0
+            if subindex and count:
+                raise SdoAbortedError(ABORT_DEVICE_STATE)     # entries while mapping enabled
+            if subindex == 0 and value:
+                self._check_mapping(index, value)
+            return
+        if subindex != 1:
+            return
+        new_valid = not value & PDO_NOT_VALID
+        if valid and new_valid and (value ^ cob_id) & 0x3FFFFFFF:
+            raise SdoAbortedError(ABORT_VALUE_RANGE)          # COB-ID change while valid
+        if index >= TPDO_COMMUNICATION and profile.tpdo_rtr_refused and new_valid \
+                and not value & RTR_NOT_ALLOWED:
+            raise SdoAbortedError(ABORT_VALUE_RANGE)          # remote requests not supported
+
+    def _check_mapping(self, index: int, count: int) -> None:
+        bits = 0
+        for sub in range(1, count + 1):
+            entry = self._stored(index, sub) or 0
+            mapped = entry >> 16
+            if mapped not in self.node.object_dictionary:
+                raise SdoAbortedError(ABORT_CANNOT_MAP)
+            bits += entry & 0xFF
+        if bits > 64:
+            raise SdoAbortedError(ABORT_PDO_TOO_LONG)         # PDO length exceeded
+
+    def _stored(self, index: int, subindex: int) -> Optional[int]:
+        """Return an unsigned value from the SDO server's store (or the EDS default)."""
+        try:
+            raw = self.node.get_data(index, subindex)
+        except SdoAbortedError:
+            return None
+        return int.from_bytes(raw, 'little')

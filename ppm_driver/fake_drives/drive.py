@@ -1,0 +1,525 @@
+"""One fake CiA 402 drive on canopen's LocalNode: NMT, SDO server, PDOs, EMCY, heartbeats.
+
+It speaks what a real drive would: the boot-up message after an NMT reset, heartbeats at the
+producer time 0x1017, an SDO server over its object dictionary (``config/ppm_fake_drive.eds``),
+RPDOs applied and TPDOs sent at each SYNC (transmission types 1..240), and EMCY messages.  It
+consumes the master's heartbeat (0x1016) and faults itself when the master goes silent.  How
+strictly it does all that is its :class:`~ppm_driver.fake_drives.profiles.DriveProfile`;
+faults are injected with :meth:`FakeDrive.inject_fault`.
+"""
+
+import enum
+import logging
+import struct
+import threading
+import time
+from typing import TYPE_CHECKING, Dict, List, Mapping, Optional, Tuple
+
+import canopen
+from canopen.sdo import SdoAbortedError
+
+from ppm_driver import cia402
+from ppm_driver.cia402.profile import State
+
+from ppm_driver.fake_drives.errors import FakeDriveConfigError
+from ppm_driver.fake_drives.model import (DEFAULT_STROKE_COUNTS, ERROR_REGISTER_COMMUNICATION,
+                                          ERROR_REGISTER_CURRENT, PARAMETERS, DriveModel)
+from ppm_driver.fake_drives.dictionary import ABORT_VALUE_RANGE, ObjectRules
+from ppm_driver.fake_drives.profiles import DriveProfile
+
+if TYPE_CHECKING:
+    from ppm_driver.fake_drives.drive_set import FakeNetwork
+
+LOGGER = logging.getLogger(__name__)
+
+#: Without SYNC for this long, quick stop and fault reaction ramp on the drive's own clock [s].
+UNSYNCHRONISED_STEP_S = 0.05
+#: Default displacement of a FOLLOWING_ERROR injection, in following error windows.
+FOLLOWING_ERROR_INJECTION_WINDOWS = 20
+#: Default duration a BUS_ERROR injection keeps the drive off the bus [s].
+DEFAULT_BUS_OFF_S = 0.5
+#: EMCY codes the injections send by default (CiA 301 / CiA 402).
+EMCY_CONTINUOUS_OVER_CURRENT = 0x2310
+EMCY_CAN_ERROR_PASSIVE = 0x8120
+EMCY_HEARTBEAT_ERROR = 0x8130
+#: SocketCAN error class of a bus-off controller (linux/can/error.h).
+CAN_ERR_BUSOFF = 0x040
+
+
+_NMT_START, _NMT_STOP, _NMT_PRE_OPERATIONAL = 0x01, 0x02, 0x80
+_NMT_RESET_NODE, _NMT_RESET_COMMUNICATION = 0x81, 0x82
+_OPERATIONAL, _STOPPED = 'OPERATIONAL', 'STOPPED'
+
+#: A struct packing a TPDO's byte-aligned variables, and their indices.
+_Packer = Tuple[struct.Struct, Tuple[int, ...]]
+
+
+class FaultKind(enum.Enum):
+    """Faults a fake drive can be told to have."""
+
+    FOLLOWING_ERROR = 'following_error'   # load pushed off target: following error trips
+    EMCY_FAULT = 'emcy_fault'             # EMCY (default 0x2310 over-current) + fault state
+    EMCY_WARNING = 'emcy_warning'         # EMCY (default 0x8120 error passive), no fault
+    HEARTBEAT_STOP = 'heartbeat_stop'     # stops producing heartbeats, works otherwise
+    REFUSE_ENABLE = 'refuse_enable'       # transition 4 refused (like safe torque off low)
+    LOCAL_CONTROL = 'local_control'       # statusword bit 9 = 0, controlword ignored
+    SLOW_BOOT = 'slow_boot'               # next boot-ups come `delay` seconds late
+    SILENT = 'silent'                     # no frames in or out (cable cut), also mid-motion
+    BUS_ERROR = 'bus_error'               # error frame (bus-off), off the bus for `duration`
+
+
+def _packer(pdo_map: canopen.pdo.PdoMap) -> Optional[_Packer]:
+    """Return a struct for the map's byte-aligned variables, or None (bit-packed)."""
+    formats, indices = [], []
+    for var in pdo_map.map:
+        layout = var.od.STRUCT_TYPES.get(var.od.data_type)
+        if not isinstance(layout, struct.Struct) or var.length != layout.size * 8:
+            return None
+        formats.append(layout.format.lstrip('<'))
+        indices.append(var.index)
+    return struct.Struct('<' + ''.join(formats)), tuple(indices)
+
+
+class FakeDrive:
+    """One fake CiA 402 drive: a canopen LocalNode with a :class:`DriveModel` behind it.
+
+    :param node_id: CANopen node ID (1..127).
+    :param eds: object dictionary file.
+    :param profile: how strictly it behaves.
+    :param initial_position: physical slider position at power-on [counts].
+    :param stroke: mechanical end stops (low, high) [counts].
+    :param home_switch: physical position of the homing switch [counts]; default 1 % of the
+        stroke above its low end.
+    :param boot_delay: time from power-on / NMT reset to the boot-up message [s].
+    """
+
+    def __init__(self, node_id: int, eds: str, profile: DriveProfile,
+                 initial_position: int = 0, stroke: Tuple[int, int] = DEFAULT_STROKE_COUNTS,
+                 home_switch: Optional[int] = None, boot_delay: float = 0.0) -> None:
+        if not 1 <= node_id <= 127:
+            raise FakeDriveConfigError(f'node ID must be 1..127, got {node_id}')
+        self.node_id = node_id
+        self.profile = profile
+        self.node = canopen.LocalNode(node_id, eds)
+        self.node.add_write_callback(self._on_sdo_write)
+        self.node.add_read_callback(self._on_sdo_read)
+        self.lock = threading.RLock()
+        self.boot_delay = boot_delay
+        od = self.node.object_dictionary
+        defaults = {(index, sub): (od[index].default if not sub else od[index][sub].default)
+                    for index, sub in PARAMETERS}
+        self.model = DriveModel(
+            profile, defaults, initial_position, stroke,
+            home_switch if home_switch is not None else stroke[0] + (stroke[1] - stroke[0]) // 100,
+            seed=node_id)
+        self._network: Optional['FakeNetwork'] = None
+        self._boot_at: Optional[float] = time.monotonic() + boot_delay
+        self._booted = False
+        self._heartbeat_stopped = False
+        self._silent = False
+        self._off_bus_until = 0.0
+        self._master_heartbeat_seen: Optional[float] = None
+        self._rpdo_values: Dict[int, int] = {}
+        self._tpdo_plan: List[Tuple[canopen.pdo.PdoMap, Optional[_Packer]]] = []
+        self._sync_count = 0
+        self._last_step = time.monotonic()
+        self.objects = ObjectRules(self.node, profile, self.model)
+        self.objects.write_factory_pdos()
+
+    # ------------------------------------------------------------------------------------
+    # Properties for tests
+
+    @property
+    def position(self) -> int:
+        """Position actual value [counts] (physical position plus the homing offset)."""
+        with self.lock:
+            return self.model.position_actual()
+
+    @property
+    def physical_position(self) -> float:
+        """Where the slider physically is [counts], independent of homing."""
+        with self.lock:
+            return self.model.physical
+
+    @property
+    def home_switch(self) -> int:
+        """Physical position of the homing switch [counts]."""
+        return self.model.home_switch
+
+    @property
+    def state(self) -> State:
+        """Current CiA 402 state."""
+        with self.lock:
+            return self.model.state
+
+    @property
+    def nmt_state(self) -> str:
+        """Current NMT state name."""
+        return self.node.nmt.state
+
+    @property
+    def statusword(self) -> int:
+        """Current statusword 0x6041."""
+        with self.lock:
+            return self.model.statusword()
+
+    @property
+    def controlword(self) -> int:
+        """Last controlword 0x6040 applied."""
+        with self.lock:
+            return self.model.controlword
+
+    @property
+    def error_code(self) -> int:
+        """Error code 0x603F of the latest fault (0 when none)."""
+        with self.lock:
+            return self.model.error_code
+
+    @property
+    def mode_display(self) -> int:
+        """Modes of operation display 0x6061."""
+        with self.lock:
+            return int(self.model.mode)
+
+    @property
+    def booted(self) -> bool:
+        """Whether the drive has sent its boot-up message since power-on or the last reset."""
+        return self._booted
+
+    @property
+    def online(self) -> bool:
+        """Whether the drive takes part in bus traffic (booted, not silent, not bus-off)."""
+        with self.lock:
+            return self._booted and not self._silent and time.monotonic() >= self._off_bus_until
+
+    def parameter(self, index: int, subindex: int = 0) -> int:
+        """Return a parameter as the drive holds it (its own units), e.g. 0x607C home offset."""
+        with self.lock:
+            return self.model.param(index, subindex)
+
+    # ------------------------------------------------------------------------------------
+    # Fault injection
+
+    def inject_fault(self, kind: FaultKind, *, code: Optional[int] = None,
+                     amount: Optional[int] = None, delay: float = 2.0,
+                     duration: float = DEFAULT_BUS_OFF_S) -> None:
+        """Make the drive misbehave.
+
+        :param kind: what happens (see :class:`FaultKind`).
+        :param code: EMCY code for ``EMCY_FAULT`` (default 0x2310) and ``EMCY_WARNING``
+            (default 0x8120).
+        :param amount: displacement [counts] for ``FOLLOWING_ERROR``; default 20 windows.
+        :param delay: boot delay [s] for ``SLOW_BOOT`` (applies from the next NMT reset).
+        :param duration: time off the bus [s] for ``BUS_ERROR``.
+        """
+        kind = FaultKind(kind)
+        model = self.model
+        with self.lock:
+            if kind is FaultKind.FOLLOWING_ERROR:
+                window = model.param(cia402.OD_FOLLOWING_ERROR_WINDOW)
+                push = amount if amount is not None else \
+                    FOLLOWING_ERROR_INJECTION_WINDOWS * max(window, 1)
+                low, high = model.stroke
+                model.physical = min(max(model.physical + push, low), high)
+            elif kind is FaultKind.EMCY_FAULT:
+                model.enter_fault(code or EMCY_CONTINUOUS_OVER_CURRENT, ERROR_REGISTER_CURRENT)
+            elif kind is FaultKind.EMCY_WARNING:
+                model.emcys.append((code or EMCY_CAN_ERROR_PASSIVE,
+                                    ERROR_REGISTER_COMMUNICATION))
+            elif kind is FaultKind.HEARTBEAT_STOP:
+                self._heartbeat_stopped = True
+            elif kind is FaultKind.REFUSE_ENABLE:
+                model.refuse_enable = True
+            elif kind is FaultKind.LOCAL_CONTROL:
+                model.local_control = True
+            elif kind is FaultKind.SLOW_BOOT:
+                self.boot_delay = delay
+            elif kind is FaultKind.SILENT:
+                self._silent = True
+            elif kind is FaultKind.BUS_ERROR:
+                self._off_bus_until = time.monotonic() + duration
+        network = self._network
+        if kind is FaultKind.BUS_ERROR and network is not None:
+            network.send_error_frame(CAN_ERR_BUSOFF)
+        self._send_emcys()
+        LOGGER.info('node %d: injected %s', self.node_id, kind.value)
+
+    def clear_fault(self, kind: FaultKind) -> None:
+        """Undo a lasting injection (HEARTBEAT_STOP, REFUSE_ENABLE, LOCAL_CONTROL, ...)."""
+        kind = FaultKind(kind)
+        with self.lock:
+            if kind is FaultKind.HEARTBEAT_STOP:
+                self._heartbeat_stopped = False
+            elif kind is FaultKind.REFUSE_ENABLE:
+                self.model.refuse_enable = False
+            elif kind is FaultKind.LOCAL_CONTROL:
+                self.model.local_control = False
+            elif kind is FaultKind.EMCY_WARNING:
+                self.model.emcys.append((0, 0))
+            elif kind is FaultKind.SLOW_BOOT:
+                self.boot_delay = 0.0
+            elif kind is FaultKind.SILENT:
+                self._silent = False
+            elif kind is FaultKind.BUS_ERROR:
+                self._off_bus_until = 0.0
+        self._send_emcys()
+
+    def power_cycle(self) -> None:
+        """Switch the drive off and on: it forgets everything and boots again (boot delay)."""
+        with self.lock:
+            self._reset(application=True)
+
+    # ------------------------------------------------------------------------------------
+    # Network wiring (called by FakeDriveSet)
+
+    def attach(self, network: 'FakeNetwork') -> None:
+        """Join ``network``: SDO and NMT go through this drive's gate (silent drives)."""
+        self._network = network
+        network.add_node(self.node)
+        # Replace canopen's direct subscriptions by gated ones.
+        network.unsubscribe(self.node.sdo.rx_cobid, self.node.sdo.on_request)
+        network.unsubscribe(0, self.node.nmt.on_command)
+        network.subscribe(self.node.sdo.rx_cobid, self._on_sdo_request)
+        network.subscribe(0, self._on_nmt)
+
+    def may_send(self, can_id: int) -> bool:
+        """Gate for frames this drive sends (used by the fake network)."""
+        # Plain attribute reads (atomic under the GIL): this runs for every frame sent.
+        if self._silent or time.monotonic() < self._off_bus_until:
+            return False
+        return not (can_id & 0x780 == 0x700 and self._heartbeat_stopped and self._booted)
+
+    def _receiving(self) -> bool:
+        return not self._silent and time.monotonic() >= self._off_bus_until
+
+    def _send_emcys(self) -> None:
+        """Send the EMCYs the model queued (an error reset is code 0)."""
+        with self.lock:
+            emcys, self.model.emcys = self.model.emcys, []
+            booted = self._booted and self._network is not None
+        for code, register in emcys if booted else ():
+            if code:
+                self.node.emcy.send(code, register)
+            else:
+                self.node.emcy.reset()
+
+    # ------------------------------------------------------------------------------------
+    # NMT, boot, heartbeat consumer
+
+    def _on_nmt(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        if len(data) < 2:
+            return
+        command, target = data[0], data[1]
+        if target not in (0, self.node_id):
+            return
+        with self.lock:
+            if not self._receiving() or not self._booted:
+                return
+            if command in (_NMT_RESET_NODE, _NMT_RESET_COMMUNICATION):
+                self._reset(application=command == _NMT_RESET_NODE)
+            elif command == _NMT_START:
+                self._start_operational()
+            elif command in (_NMT_STOP, _NMT_PRE_OPERATIONAL):
+                self.node.nmt.send_command(command)
+
+    def _reset(self, application: bool) -> None:
+        """NMT reset: forget the configuration, boot again after the boot delay."""
+        self.node.nmt.stop_heartbeat()
+        self._booted = False
+        if application:
+            self.node.data_store.clear()
+            self.model.reset()
+        else:
+            for index in [i for i in self.node.data_store if 0x1000 <= i < 0x2000]:
+                del self.node.data_store[index]
+        self.objects.write_factory_pdos()
+        self._master_heartbeat_seen = None
+        self._boot_at = time.monotonic() + self.boot_delay
+
+    def housekeeping(self, now: float) -> None:
+        """Boot when due; state delays; watch the master's heartbeat (the set's thread).
+
+        The checks read plain attributes first and take the lock only to act, so that a busy
+        SYNC handler cannot starve this thread (and with it the heartbeats).
+        """
+        model = self.model
+        stopping = model.state in (State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE)
+        unsynchronised = stopping and now - self._last_step > UNSYNCHRONISED_STEP_S
+        if model.changes_pending() or unsynchronised:
+            with self.lock:
+                model.tick(now)
+                if unsynchronised:
+                    # No SYNC (master gone): the drive still stops on its own clock.
+                    model.step(min(now - self._last_step, UNSYNCHRONISED_STEP_S))
+                    self._last_step = now
+        lost = False
+        if self._boot_due(now) or self._master_silent(now):
+            with self.lock:
+                if self._boot_due(now):
+                    self._boot()
+                if self._master_silent(now):
+                    lost = True
+                    self._master_heartbeat_seen = None
+                    model.enter_fault(EMCY_HEARTBEAT_ERROR, ERROR_REGISTER_COMMUNICATION)
+        self._send_emcys()
+        if lost:
+            LOGGER.warning('node %d: master heartbeat lost, stopping', self.node_id)
+
+    def _boot_due(self, now: float) -> bool:
+        return (not self._booted and self._boot_at is not None and now >= self._boot_at
+                and not self._silent)
+
+    def _master_silent(self, now: float) -> bool:
+        time_ms = self.model.params[(cia402.OD_CONSUMER_HEARTBEAT_TIME, 1)] & 0xFFFF
+        seen = self._master_heartbeat_seen
+        return (self._booted and bool(time_ms) and seen is not None
+                and now - seen > time_ms / 1000.0 and self.node.nmt.state == _OPERATIONAL
+                and self.model.state not in (State.FAULT, State.FAULT_REACTION_ACTIVE))
+
+    def _boot(self) -> None:
+        """Finish initialisation: boot-up message, pre-operational, CiA 402 transitions 0, 1."""
+        self._boot_at = None
+        self.node.nmt.send_command(_NMT_RESET_NODE)        # state 0: sends the boot-up message
+        self._booted = True
+        self.node.nmt.send_command(_NMT_PRE_OPERATIONAL)    # 127, heartbeat per 0x1017
+        self.model.boot()
+        if self.profile.self_starting:
+            self._start_operational()
+
+    def _start_operational(self) -> None:
+        self.node.nmt.send_command(_NMT_START)
+        # Take the PDO configuration the master wrote (canopen reads it from our own OD).
+        self.node.rpdo.read()
+        self.node.tpdo.read()
+        self._tpdo_plan = [(pdo_map, _packer(pdo_map))
+                           for pdo_map in self.node.tpdo.map.values()
+                           if pdo_map.enabled and pdo_map.trans_type is not None
+                           and 1 <= pdo_map.trans_type <= 240]
+        for pdo_map in self.node.rpdo.map.values():
+            if self._on_rpdo not in pdo_map.callbacks:
+                pdo_map.add_callback(self._on_rpdo)
+
+    def on_master_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        """Heartbeat of a producer this drive consumes (0x1016)."""
+        if not self._receiving():
+            return
+        consumer = self.model.params[(cia402.OD_CONSUMER_HEARTBEAT_TIME, 1)]
+        if can_id == 0x700 + ((consumer >> 16) & 0x7F):
+            self._master_heartbeat_seen = time.monotonic()
+
+    # ------------------------------------------------------------------------------------
+    # SDO server hooks
+
+    def _on_sdo_request(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        with self.lock:
+            if not self._receiving() or not self._booted:
+                return
+            if self.node.nmt.state == _STOPPED and not self.profile.sdo_in_stopped:
+                return                                  # CiA 301: no SDO in STOPPED
+        network = self._network
+        low, high = self.profile.sdo_delay_s
+        if high > 0 and network is not None:
+            with self.lock:
+                delay = self.model.random_delay(low, high)
+            network.later(delay, self.node.sdo.on_request, can_id, bytes(data), timestamp)
+        else:
+            self.node.sdo.on_request(can_id, data, timestamp)
+
+    def _on_sdo_write(self, index: int, subindex: int, od: canopen.objectdictionary.ODVariable,
+                      data: bytes) -> None:
+        """Check and take a write before the SDO server stores it (raise: abort)."""
+        value = od.decode_raw(data)
+        model = self.model
+        now = time.monotonic()
+        with self.lock:
+            self.objects.check_write(index, subindex, value)   # PDOs: taken at NMT start
+            if index == cia402.OD_MODES_OF_OPERATION:
+                try:
+                    model.set_mode(value, now)
+                except ValueError:
+                    raise SdoAbortedError(ABORT_VALUE_RANGE) from None
+            elif index == cia402.OD_CONTROLWORD:
+                model.apply_controlword(value, now)
+            elif index == cia402.OD_TARGET_POSITION:
+                model.target = value
+            else:
+                try:
+                    model.set_param(index, subindex, value)
+                except ValueError:
+                    raise SdoAbortedError(ABORT_VALUE_RANGE) from None
+        self._send_emcys()
+
+    def _on_sdo_read(self, index: int, subindex: int,
+                     od: canopen.objectdictionary.ODVariable) -> Optional[int]:
+        with self.lock:
+            return self.objects.read(index, subindex)
+
+    # ------------------------------------------------------------------------------------
+    # PDOs and SYNC
+
+    def _on_rpdo(self, pdo_map: canopen.pdo.PdoMap) -> None:
+        with self.lock:
+            if not self._receiving():
+                return
+            values = {var.index: var.raw for var in pdo_map.map}
+            if pdo_map.trans_type is not None and pdo_map.trans_type <= 240:
+                self._rpdo_values.update(values)      # applied at the next SYNC
+            else:
+                self._apply_rpdo(values, time.monotonic())
+        self._send_emcys()
+
+    def _apply_rpdo(self, values: Mapping[int, int], now: float) -> None:
+        model = self.model
+        if cia402.OD_MODES_OF_OPERATION in values:
+            try:
+                model.set_mode(values[cia402.OD_MODES_OF_OPERATION], now)
+            except ValueError:
+                pass                                  # an unsupported mode is ignored
+        if cia402.OD_TARGET_POSITION in values:
+            model.target = values[cia402.OD_TARGET_POSITION]
+        if cia402.OD_CONTROLWORD in values:
+            model.apply_controlword(values[cia402.OD_CONTROLWORD], now)
+
+    def on_sync(self, sync_time: float = 0.0) -> None:
+        """SYNC: apply the RPDOs, step the model one period, send the TPDOs.
+
+        With the profile's transport lag the TPDOs carry the values sampled at the SYNC,
+        before the latest RPDO takes effect; otherwise those after this cycle's step.  They
+        carry ``sync_time`` (the SYNC's own timestamp; 0: the time they are sent) where the
+        bus keeps a sender's timestamp (``ppm_ipc``): a drive answers within its synchronous
+        window, however late this process got to run.
+        """
+        model = self.model
+        with self.lock:
+            if not self._receiving() or not self._booted \
+                    or self.node.nmt.state != _OPERATIONAL:
+                return
+            now = time.monotonic()
+            model.tick(now)
+            self._sync_count += 1
+            frames = self._sample_tpdos() if self.profile.transport_lag else []
+            values, self._rpdo_values = self._rpdo_values, {}
+            self._apply_rpdo(values, now)
+            model.step(model.interpolation_period())
+            self._last_step = now
+            if not self.profile.transport_lag:
+                frames = self._sample_tpdos()
+        network = self._network
+        for cob_id, data in frames:
+            network.send_stamped(cob_id, data, sync_time)
+        self._send_emcys()
+
+    def _sample_tpdos(self) -> List[Tuple[int, bytes]]:
+        frames = []
+        for pdo_map, packer in self._tpdo_plan:
+            if self._sync_count % pdo_map.trans_type:
+                continue
+            if packer is not None:
+                layout, indices = packer
+                frames.append((pdo_map.cob_id,
+                               layout.pack(*(self.objects.live_value(i) or 0 for i in indices))))
+            else:   # bit-packed mapping: let canopen encode it
+                for var in pdo_map.map:
+                    var.raw = self.objects.live_value(var.index) or 0
+                frames.append((pdo_map.cob_id, bytes(pdo_map.data)))
+        return frames
