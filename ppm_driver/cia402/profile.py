@@ -62,6 +62,9 @@ class State(enum.Enum):
     UNKNOWN = 'UNKNOWN'
 
 
+#: The states a drive is in on a fault (fault reaction active, then fault).
+FAULT_STATES: Tuple[State, ...] = (State.FAULT_REACTION_ACTIVE, State.FAULT)
+
 # Statusword 0x6041 (mask, value) for each state, CiA 402 table "state coding".
 STATUSWORD_STATE_CODING: Tuple[Tuple[State, int, int], ...] = (
     (State.NOT_READY_TO_SWITCH_ON, 0x4F, 0x00),

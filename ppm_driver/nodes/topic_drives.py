@@ -24,6 +24,7 @@ from ppm_interfaces.msg import DriveState, DriveStates
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectoryPoint
 
+from ppm_driver import cia402
 from ppm_driver.nodes.errors import DrivesUnavailableError
 from ppm_driver.motion import SetpointRefusedError
 from ppm_driver.servo import BusError, LimitError, use_realtime_priority
@@ -38,7 +39,7 @@ STALE_PERIODS = 5.0
 STALE_MIN_S = 1.0
 
 Vector3 = Tuple[float, float, float]
-FAULT_STATES = ('FAULT', 'FAULT REACTION ACTIVE')
+FAULT_STATES = tuple(state.value for state in cia402.FAULT_STATES)
 
 
 def drive_states_from_status(status, stamp=None) -> DriveStates:

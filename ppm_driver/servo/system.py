@@ -47,7 +47,7 @@ from ppm_driver.servo.supervision.supervisor import Monitor
 from ppm_driver.servo.setpoints import check_setpoints, check_step
 from ppm_driver.servo.drive.state_walk import StateWalker, with_error_code
 from ppm_driver.servo.status import AxisStatus, DriveProbe, FaultCause, SystemStatus
-from ppm_driver.servo.supervision.checks import FAULT_STATES
+from ppm_driver.cia402.profile import FAULT_STATES
 
 #: Cycles to hold controlword 0 before a fault reset, so that bit 7 rises.
 FAULT_RESET_EDGE_CYCLES = 2

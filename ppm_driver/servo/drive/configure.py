@@ -36,7 +36,7 @@ from ppm_driver.servo.drive.parameters import (ABORT_WRITE_ONLY, Need, parameter
 from ppm_driver.servo.drive.pdo_mapping import configure_pdos
 from ppm_driver.servo.scaling import decode_si_velocity
 from ppm_driver.servo.drive.state_walk import StateWalker
-from ppm_driver.servo.supervision.checks import FAULT_STATES
+from ppm_driver.cia402.profile import FAULT_STATES
 
 #: Pause between NMT commands to different drives (some drives drop NMT bursts) [s].
 NMT_COMMAND_GAP_S = 0.002

@@ -17,7 +17,7 @@ from ppm_driver.servo.drive.axis import EXCHANGING, AxisDrive
 from ppm_driver.cia402.emcy import describe_emcy, format_emcy
 from ppm_driver.servo.errors import (DriveError, DriveFaultError, DriveTimeoutError,
                                      QuickStopInterruptError, ServoError)
-from ppm_driver.servo.supervision.checks import FAULT_STATES
+from ppm_driver.cia402.profile import FAULT_STATES
 
 #: Poll interval of the waits, bounding how late a wait notices its deadline [s].
 WAIT_SLICE_S = 0.05

@@ -12,14 +12,12 @@ import math
 from dataclasses import dataclass
 from typing import Iterable, Optional, Tuple
 
-from ppm_driver.cia402.profile import OperationMode, State, StatusBit
+from ppm_driver.cia402.profile import FAULT_STATES, OperationMode, State, StatusBit
 from ppm_driver.servo.config import AxisConfig
 from ppm_driver.cia402.emcy import format_emcy
 from ppm_driver.servo.scaling import AxisScaling
 from ppm_driver.servo.status import FaultCause
 
-#: States a drive takes on a fault.
-FAULT_STATES = (State.FAULT, State.FAULT_REACTION_ACTIVE)
 #: SYNC cycles a drive may lag in its feedback (transport lag) without a following error.
 FEEDBACK_LAG_CYCLES = 1
 

@@ -37,7 +37,8 @@ from ppm_driver.cia402.emcy import format_emcy
 from ppm_driver.servo.errors import BusError, SecondMasterError
 from ppm_driver.servo.cycle.own_syncs import OwnSyncs
 from ppm_driver.servo.status import FaultCause
-from ppm_driver.servo.supervision.checks import (FAULT_STATES, FEEDBACK_LAG_CYCLES, EmcyClass,
+from ppm_driver.cia402.profile import FAULT_STATES
+from ppm_driver.servo.supervision.checks import (FEEDBACK_LAG_CYCLES, EmcyClass,
                                                  FeedbackSample, check_feedback, classify_emcy,
                                                  silent_too_long)
 
