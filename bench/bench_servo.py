@@ -44,6 +44,7 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', '61')
 
 from ppm_driver.fake_drives import FakeDriveProcess, FaultKind  # noqa: E402
+from ppm_driver.rt import set_switch_interval  # noqa: E402
 from ppm_driver.servo import (DriveSystem, ServoConfig, ServoError,  # noqa: E402
                               load_servo_config)
 
@@ -65,7 +66,7 @@ _RUNS = iter(range(1_000_000))
 #: The recorder: a process of its own (its receive work must not load the driver's).
 RECORDER = '''
 import json, sys, time, can
-from ppm_driver.canbus.bus import frame_bits
+from ppm_driver.canbus.frames import frame_bits
 bus = can.Bus(interface="ppm_ipc", channel=sys.argv[1])
 print("ready", flush=True)
 seconds = float(sys.stdin.readline())
@@ -325,7 +326,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--sustain', type=float, default=60.0,
                         help='recording time of the sustained 1 kHz run (0: skip it)')
     args = parser.parse_args(argv)
-    sys.setswitchinterval(load_servo_config('servo_sim').python_switch_interval)  # as ppm-servo
+    set_switch_interval(load_servo_config('servo_sim').python_switch_interval)  # as ppm-servo
     fifo = can_use_fifo()
     print(f'servo benchmark: 3 fake drives (own process) + DriveSystem on ppm_ipc, '
           f'{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}, SCHED_FIFO '

@@ -17,7 +17,7 @@ homing_required: true       # enable() refuses axes that are not homed
 cycle_process: true         # SYNC + RPDOs from a process of their own (socketcan, ppm_ipc)
 cycle_thread_priority: 50   # 1..99: SCHED_FIFO of the SYNC cycle (CAP_SYS_NICE; else normal)
 master_thread_priority: 40  # 1..99: SCHED_FIFO of CAN receive, supervision, bringup's streamer
-python_switch_interval: 0.0005  # s, sys.setswitchinterval set by ppm-servo and the cycle process
+python_switch_interval: 0.0005  # s, sys.setswitchinterval of the processes running the master
 eds: ppm_fake_drive.eds     # object dictionary with the standard CiA 402 objects used
 latched_emcy_codes: []      # EMCY codes that stop the cell even while the drive stays operational
 timeouts:                   # s

@@ -1,6 +1,6 @@
 # Servo configuration for simulation: the fake drives (ppm-fake-drive, FakeDriveSet) with the
 # cell's timing.  It differs from servo.yaml only in the bus and in what the fakes model:
-#   - the bus: ppm_ipc (a CAN bus between the processes of this machine, servo/ipc_bus.py) on
+#   - the bus: ppm_ipc (a CAN bus between the processes of this machine, canbus/ipc/bus.py) on
 #     channel ppm_sim; `bringup --sim` takes a free vcan interface or a ppm_ipc channel of its
 #     own instead, ppm-servo/ppm-fake-drive take --interface/--channel;
 #   - homing on the current position (method 35) and no homing required: a fake drive knows
@@ -21,7 +21,7 @@ homing_required: false      # the fakes know their position at power-on (cell: t
 cycle_process: true         # SYNC + RPDOs from a process of their own (socketcan, ppm_ipc)
 cycle_thread_priority: 50   # 1..99: SCHED_FIFO of the SYNC cycle (CAP_SYS_NICE; else normal)
 master_thread_priority: 40  # 1..99: SCHED_FIFO of CAN receive, supervision, bringup's streamer
-python_switch_interval: 0.0005  # s, sys.setswitchinterval set by ppm-servo and the cycle process
+python_switch_interval: 0.0005  # s, sys.setswitchinterval of the processes running the master
 eds: ppm_fake_drive.eds     # object dictionary with the standard CiA 402 objects used
 latched_emcy_codes: []      # EMCY codes that stop the cell even while the drive stays operational
 timeouts:                   # s

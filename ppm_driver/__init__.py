@@ -2,10 +2,12 @@
 
 Layers, imports pointing one way (nothing below ``nodes`` imports rclpy)::
 
-    kinematics (numpy)  <-  motion (ruckig)  <-  nodes (rclpy)
-                            servo (python-can, canopen)  <-  nodes
+    nodes (rclpy)  ->  cell  ->  motion (ruckig)  ->  kinematics (numpy)
+                             ->  servo (python-can, canopen)  ->  cia402, canbus
+    fake_drives    ->  cia402, canbus  (never the master)
 
-The servo layer knows nothing about kinematics.
+``rt``, ``child_process`` and ``config_paths`` serve every layer. The servo layer knows
+nothing about kinematics or motion; docs/architecture.md has the whole picture.
 """
 
 __version__ = '0.1.0'

@@ -1,7 +1,14 @@
-"""A thread that calls a function at a fixed period, on absolute deadlines."""
+"""Real-time settings of a process and its threads, and a thread on absolute deadlines.
+
+* :func:`use_realtime_priority`: SCHED_FIFO for the calling thread;
+* :func:`set_switch_interval`: how long a Python thread may hold the interpreter lock while
+  another waits (process-wide, so the entry points call it, never a library);
+* :class:`PeriodicThread`: a callback every period, on deadlines ``start + k * period``.
+"""
 
 import logging
 import os
+import sys
 import threading
 import time
 from typing import Callable, Optional
@@ -26,6 +33,19 @@ def use_realtime_priority(priority: int, name: str) -> bool:
         LOGGER.warning('%s: cannot use SCHED_FIFO priority %d (%s); running with the normal '
                        'scheduler', name, priority, exc)
         return False
+    return True
+
+
+def set_switch_interval(seconds: float) -> bool:
+    """Set Python's thread switch interval to ``seconds`` [s]; return whether it was set.
+
+    0 (or less) leaves the interpreter's interval (5 ms by default) as it is.  A short one
+    (e.g. 0.0005) keeps the CAN receive, SYNC and streaming threads from waiting
+    milliseconds for the interpreter lock while another thread computes.
+    """
+    if not seconds > 0:
+        return False
+    sys.setswitchinterval(seconds)
     return True
 
 

@@ -1,4 +1,4 @@
-"""Write docs/parameters.md from the parameters the nodes declare (their ParamSpec tuples).
+"""Write docs/parameters.md from the parameters the nodes declare (ppm_driver.nodes.params).
 
 ::
 
@@ -25,9 +25,8 @@ REPO = pathlib.Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:       # run as a script from anywhere: the source tree's package
     sys.path.insert(0, str(REPO))
 
-from ppm_driver import kinematics, motion  # noqa: E402
-from ppm_driver.nodes import (kinematics_node, servo_interface_node,  # noqa: E402
-                              state_publisher_node, trajectory_streamer_node)
+from ppm_driver import kinematics  # noqa: E402
+from ppm_driver.nodes.params.catalog import parameters_by_node  # noqa: E402
 from ppm_driver.nodes.params.spec import GEOMETRY, PARAMETER_FILE, ParamSpec  # noqa: E402
 
 PAGE = REPO / 'docs' / 'parameters.md'
@@ -46,20 +45,11 @@ class StalePageError(Exception):
 
 
 def node_parameters() -> Dict[str, Tuple[ParamSpec, ...]]:
-    """Return every node's declared parameters, by node name, in declaration order."""
-    motion_config = next(spec for spec in trajectory_streamer_node.BASE_PARAMETERS
-                         if spec.name == 'motion_config')
-    config = motion.load_motion_config(motion_config.default)
-    geometry = kinematics.load_geometry(GEOMETRY.default)
-    return {
-        kinematics_node.NODE_NAME: kinematics_node.PARAMETERS,
-        servo_interface_node.NODE_NAME: servo_interface_node.PARAMETERS,
-        state_publisher_node.NODE_NAME: state_publisher_node.PARAMETERS,
-        trajectory_streamer_node.NODE_NAME: (
-            trajectory_streamer_node.BASE_PARAMETERS
-            + trajectory_streamer_node.motion_parameters(config)
-            + trajectory_streamer_node.named_pose_parameters(geometry)),
-    }
+    """Return every node's declared parameters, by node name, in declaration order.
+
+    The named poses are those of the default geometry.
+    """
+    return parameters_by_node(kinematics.load_geometry(GEOMETRY.default))
 
 
 def parameter_file_values(path: pathlib.Path) -> Dict[str, Any]:

@@ -1,4 +1,4 @@
-"""CiA 402 drive profile without a bus: states, commands, transitions, modes, EMCY codes.
+"""CiA 402 drive profile without a bus: states, commands, transitions, modes, EMCY, PDO packing.
 
 Pure tables and functions (no python-can, no canopen): the master (:mod:`ppm_driver.servo`)
 and the simulated drives (:mod:`ppm_driver.fake_drives`) share them.
@@ -27,3 +27,4 @@ from ppm_driver.cia402.profile import (  # noqa: F401
     OD_TARGET_POSITION, OD_VELOCITY_ACTUAL_VALUE, OperationMode,
     QUICK_STOP_OPTION_RAMP_THEN_DISABLE, State, state_from_statusword, STATE_STATUSWORD,
     StatusBit, STATUSWORD_STATE_CODING, Transition, transition_for, TRANSITIONS,)
+from ppm_driver.cia402.pdo import PdoPacker, pdo_packer  # noqa: F401

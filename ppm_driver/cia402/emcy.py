@@ -3,9 +3,7 @@
 Codes are CiA 301 "emergency error codes" with the drive-specific ones of CiA 402.
 """
 
-from typing import Dict
-
-from canopen.emcy import EmcyError
+from typing import Dict, Tuple
 
 EMCY_NO_ERROR = 0x0000
 EMCY_GENERIC = 0x1000
@@ -40,12 +38,36 @@ _KNOWN: Dict[int, str] = {
 }
 
 
+#: Error code groups of CiA 301 (table "emergency error codes"): (code, mask, name); the
+#: first whose ``code & mask`` matches names a code that is not in :data:`_KNOWN`.
+_GROUPS: Tuple[Tuple[int, int, str], ...] = (
+    (0x0000, 0xFF00, 'error reset / no error'),
+    (0x1000, 0xFF00, 'generic error'),
+    (0x2000, 0xF000, 'current'),
+    (0x3000, 0xF000, 'voltage'),
+    (0x4000, 0xF000, 'temperature'),
+    (0x5000, 0xFF00, 'device hardware'),
+    (0x6000, 0xF000, 'device software'),
+    (0x7000, 0xFF00, 'additional modules'),
+    (0x8000, 0xF000, 'monitoring'),
+    (0x9000, 0xFF00, 'external error'),
+    (0xF000, 0xFF00, 'additional functions'),
+    (0xFF00, 0xFF00, 'device specific'),
+)
+
+
 def describe_emcy(code: int) -> str:
-    """Return a short description of an emergency error code, e.g. ``'following error'``."""
+    """Return a short description of an emergency error code, e.g. ``'following error'``.
+
+    A code this package does not know is named by its CiA 301 group (``0x3310`` is a
+    ``'voltage error'``), or ``'unknown error'`` outside every group.
+    """
     if code in _KNOWN:
         return _KNOWN[code]
-    group = EmcyError(code, 0, b'', 0.0).get_desc()
-    return f'{group.lower()} error' if group else 'unknown error'
+    for group_code, mask, group in _GROUPS:
+        if code & mask == group_code:
+            return f'{group} error'
+    return 'unknown error'
 
 
 def format_emcy(code: int, register: int = 0) -> str:

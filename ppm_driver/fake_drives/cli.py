@@ -38,7 +38,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 from ppm_driver.fake_drives.drive_set import FakeDriveSet
 from ppm_driver.fake_drives.errors import FakeDriveError
 from ppm_driver.fake_drives.model import DEFAULT_STROKE_COUNTS
-from ppm_driver.fake_drives.drive import FaultKind
+from ppm_driver.fake_drives.faults import FaultKind
 from ppm_driver.fake_drives.profiles import DEFAULT_PROFILE, PROFILES
 
 _INT_KEYS = ('code', 'amount')

@@ -58,6 +58,27 @@ class ObjectRules:
         if 0x1400 <= index <= 0x1BFF and profile.strict_pdo_rules:
             self._check_pdo_write(index, subindex, value)
 
+    def take_write(self, index: int, subindex: int, value: int, now: float) -> None:
+        """Check an SDO write and take it into the model at ``now`` [s, monotonic].
+
+        Raises SdoAbortedError for a refused write (before the SDO server stores it).  PDO
+        parameters are only checked here: the drive takes them at NMT start.
+        """
+        self.check_write(index, subindex, value)
+        model = self.model
+        if index == cia402.OD_CONTROLWORD:
+            model.apply_controlword(value, now)
+        elif index == cia402.OD_TARGET_POSITION:
+            model.target = value
+        else:
+            try:
+                if index == cia402.OD_MODES_OF_OPERATION:
+                    model.set_mode(value, now)
+                else:
+                    model.set_param(index, subindex, value)
+            except ValueError:
+                raise SdoAbortedError(ABORT_VALUE_RANGE) from None
+
     def read(self, index: int, subindex: int) -> Optional[int]:
         """Return the value an SDO read gets, None for the store's; SdoAbortedError if absent."""
         profile = self.profile

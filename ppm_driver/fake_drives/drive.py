@@ -6,78 +6,40 @@ RPDOs applied and TPDOs sent at each SYNC (transmission types 1..240), and EMCY 
 consumes the master's heartbeat (0x1016) and faults itself when the master goes silent.  How
 strictly it does all that is its :class:`~ppm_driver.fake_drives.profiles.DriveProfile`;
 faults are injected with :meth:`FakeDrive.inject_fault`.
+
+What the objects answer and refuse is :mod:`~ppm_driver.fake_drives.dictionary`, the PDO
+exchange :mod:`~ppm_driver.fake_drives.process_data`, what a fault does
+:mod:`~ppm_driver.fake_drives.faults`; this class wires them to the bus and keeps the time.
 """
 
-import enum
 import logging
-import struct
 import threading
 import time
-from typing import TYPE_CHECKING, Dict, List, Mapping, Optional, Tuple
+from typing import Optional, Tuple
 
 import canopen
-from canopen.sdo import SdoAbortedError
 
 from ppm_driver import cia402
+from ppm_driver.canbus.frames import CAN_ERR_BUSOFF
 from ppm_driver.cia402.profile import State
-
+from ppm_driver.fake_drives.dictionary import ObjectRules
 from ppm_driver.fake_drives.errors import FakeDriveConfigError
+from ppm_driver.fake_drives.faults import (DEFAULT_BUS_OFF_S, FaultKind, LinkFaults,
+                                           clear_fault, inject_fault)
 from ppm_driver.fake_drives.model import (DEFAULT_STROKE_COUNTS, ERROR_REGISTER_COMMUNICATION,
-                                          ERROR_REGISTER_CURRENT, PARAMETERS, DriveModel)
-from ppm_driver.fake_drives.dictionary import ABORT_VALUE_RANGE, ObjectRules
+                                          PARAMETERS, DriveModel)
+from ppm_driver.fake_drives.network import FakeNetwork
+from ppm_driver.fake_drives.process_data import ProcessData, apply_rpdo_values
 from ppm_driver.fake_drives.profiles import DriveProfile
-
-if TYPE_CHECKING:
-    from ppm_driver.fake_drives.drive_set import FakeNetwork
 
 LOGGER = logging.getLogger(__name__)
 
 #: Without SYNC for this long, quick stop and fault reaction ramp on the drive's own clock [s].
 UNSYNCHRONISED_STEP_S = 0.05
-#: Default displacement of a FOLLOWING_ERROR injection, in following error windows.
-FOLLOWING_ERROR_INJECTION_WINDOWS = 20
-#: Default duration a BUS_ERROR injection keeps the drive off the bus [s].
-DEFAULT_BUS_OFF_S = 0.5
-#: EMCY codes the injections send by default (CiA 301 / CiA 402).
-EMCY_CONTINUOUS_OVER_CURRENT = 0x2310
-EMCY_CAN_ERROR_PASSIVE = 0x8120
-EMCY_HEARTBEAT_ERROR = 0x8130
-#: SocketCAN error class of a bus-off controller (linux/can/error.h).
-CAN_ERR_BUSOFF = 0x040
-
 
 _NMT_START, _NMT_STOP, _NMT_PRE_OPERATIONAL = 0x01, 0x02, 0x80
 _NMT_RESET_NODE, _NMT_RESET_COMMUNICATION = 0x81, 0x82
 _OPERATIONAL, _STOPPED = 'OPERATIONAL', 'STOPPED'
-
-#: A struct packing a TPDO's byte-aligned variables, and their indices.
-_Packer = Tuple[struct.Struct, Tuple[int, ...]]
-
-
-class FaultKind(enum.Enum):
-    """Faults a fake drive can be told to have."""
-
-    FOLLOWING_ERROR = 'following_error'   # load pushed off target: following error trips
-    EMCY_FAULT = 'emcy_fault'             # EMCY (default 0x2310 over-current) + fault state
-    EMCY_WARNING = 'emcy_warning'         # EMCY (default 0x8120 error passive), no fault
-    HEARTBEAT_STOP = 'heartbeat_stop'     # stops producing heartbeats, works otherwise
-    REFUSE_ENABLE = 'refuse_enable'       # transition 4 refused (like safe torque off low)
-    LOCAL_CONTROL = 'local_control'       # statusword bit 9 = 0, controlword ignored
-    SLOW_BOOT = 'slow_boot'               # next boot-ups come `delay` seconds late
-    SILENT = 'silent'                     # no frames in or out (cable cut), also mid-motion
-    BUS_ERROR = 'bus_error'               # error frame (bus-off), off the bus for `duration`
-
-
-def _packer(pdo_map: canopen.pdo.PdoMap) -> Optional[_Packer]:
-    """Return a struct for the map's byte-aligned variables, or None (bit-packed)."""
-    formats, indices = [], []
-    for var in pdo_map.map:
-        layout = var.od.STRUCT_TYPES.get(var.od.data_type)
-        if not isinstance(layout, struct.Struct) or var.length != layout.size * 8:
-            return None
-        formats.append(layout.format.lstrip('<'))
-        indices.append(var.index)
-    return struct.Struct('<' + ''.join(formats)), tuple(indices)
 
 
 class FakeDrive:
@@ -112,19 +74,15 @@ class FakeDrive:
             profile, defaults, initial_position, stroke,
             home_switch if home_switch is not None else stroke[0] + (stroke[1] - stroke[0]) // 100,
             seed=node_id)
-        self._network: Optional['FakeNetwork'] = None
+        self._network: Optional[FakeNetwork] = None
         self._boot_at: Optional[float] = time.monotonic() + boot_delay
         self._booted = False
-        self._heartbeat_stopped = False
-        self._silent = False
-        self._off_bus_until = 0.0
+        self.link = LinkFaults()
         self._master_heartbeat_seen: Optional[float] = None
-        self._rpdo_values: Dict[int, int] = {}
-        self._tpdo_plan: List[Tuple[canopen.pdo.PdoMap, Optional[_Packer]]] = []
-        self._sync_count = 0
         self._last_step = time.monotonic()
         self.objects = ObjectRules(self.node, profile, self.model)
         self.objects.write_factory_pdos()
+        self.process_data = ProcessData(self.node, self.objects)
 
     # ------------------------------------------------------------------------------------
     # Properties for tests
@@ -190,7 +148,7 @@ class FakeDrive:
     def online(self) -> bool:
         """Whether the drive takes part in bus traffic (booted, not silent, not bus-off)."""
         with self.lock:
-            return self._booted and not self._silent and time.monotonic() >= self._off_bus_until
+            return self._booted and self.link.on_bus(time.monotonic())
 
     def parameter(self, index: int, subindex: int = 0) -> int:
         """Return a parameter as the drive holds it (its own units), e.g. 0x607C home offset."""
@@ -213,31 +171,12 @@ class FakeDrive:
         :param duration: time off the bus [s] for ``BUS_ERROR``.
         """
         kind = FaultKind(kind)
-        model = self.model
         with self.lock:
-            if kind is FaultKind.FOLLOWING_ERROR:
-                window = model.param(cia402.OD_FOLLOWING_ERROR_WINDOW)
-                push = amount if amount is not None else \
-                    FOLLOWING_ERROR_INJECTION_WINDOWS * max(window, 1)
-                low, high = model.stroke
-                model.physical = min(max(model.physical + push, low), high)
-            elif kind is FaultKind.EMCY_FAULT:
-                model.enter_fault(code or EMCY_CONTINUOUS_OVER_CURRENT, ERROR_REGISTER_CURRENT)
-            elif kind is FaultKind.EMCY_WARNING:
-                model.emcys.append((code or EMCY_CAN_ERROR_PASSIVE,
-                                    ERROR_REGISTER_COMMUNICATION))
-            elif kind is FaultKind.HEARTBEAT_STOP:
-                self._heartbeat_stopped = True
-            elif kind is FaultKind.REFUSE_ENABLE:
-                model.refuse_enable = True
-            elif kind is FaultKind.LOCAL_CONTROL:
-                model.local_control = True
-            elif kind is FaultKind.SLOW_BOOT:
+            if kind is FaultKind.SLOW_BOOT:
                 self.boot_delay = delay
-            elif kind is FaultKind.SILENT:
-                self._silent = True
-            elif kind is FaultKind.BUS_ERROR:
-                self._off_bus_until = time.monotonic() + duration
+            else:
+                inject_fault(self.model, self.link, kind, code=code, amount=amount,
+                             duration=duration)
         network = self._network
         if kind is FaultKind.BUS_ERROR and network is not None:
             network.send_error_frame(CAN_ERR_BUSOFF)
@@ -248,20 +187,10 @@ class FakeDrive:
         """Undo a lasting injection (HEARTBEAT_STOP, REFUSE_ENABLE, LOCAL_CONTROL, ...)."""
         kind = FaultKind(kind)
         with self.lock:
-            if kind is FaultKind.HEARTBEAT_STOP:
-                self._heartbeat_stopped = False
-            elif kind is FaultKind.REFUSE_ENABLE:
-                self.model.refuse_enable = False
-            elif kind is FaultKind.LOCAL_CONTROL:
-                self.model.local_control = False
-            elif kind is FaultKind.EMCY_WARNING:
-                self.model.emcys.append((0, 0))
-            elif kind is FaultKind.SLOW_BOOT:
+            if kind is FaultKind.SLOW_BOOT:
                 self.boot_delay = 0.0
-            elif kind is FaultKind.SILENT:
-                self._silent = False
-            elif kind is FaultKind.BUS_ERROR:
-                self._off_bus_until = 0.0
+            else:
+                clear_fault(self.model, self.link, kind)
         self._send_emcys()
 
     def power_cycle(self) -> None:
@@ -272,7 +201,7 @@ class FakeDrive:
     # ------------------------------------------------------------------------------------
     # Network wiring (called by FakeDriveSet)
 
-    def attach(self, network: 'FakeNetwork') -> None:
+    def attach(self, network: FakeNetwork) -> None:
         """Join ``network``: SDO and NMT go through this drive's gate (silent drives)."""
         self._network = network
         network.add_node(self.node)
@@ -285,12 +214,10 @@ class FakeDrive:
     def may_send(self, can_id: int) -> bool:
         """Gate for frames this drive sends (used by the fake network)."""
         # Plain attribute reads (atomic under the GIL): this runs for every frame sent.
-        if self._silent or time.monotonic() < self._off_bus_until:
-            return False
-        return not (can_id & 0x780 == 0x700 and self._heartbeat_stopped and self._booted)
+        return self.link.may_send(can_id, self._booted, time.monotonic())
 
     def _receiving(self) -> bool:
-        return not self._silent and time.monotonic() >= self._off_bus_until
+        return self.link.on_bus(time.monotonic())
 
     def _send_emcys(self) -> None:
         """Send the EMCYs the model queued (an error reset is code 0)."""
@@ -360,14 +287,14 @@ class FakeDrive:
                 if self._master_silent(now):
                     lost = True
                     self._master_heartbeat_seen = None
-                    model.enter_fault(EMCY_HEARTBEAT_ERROR, ERROR_REGISTER_COMMUNICATION)
+                    model.enter_fault(cia402.EMCY_HEARTBEAT_ERROR, ERROR_REGISTER_COMMUNICATION)
         self._send_emcys()
         if lost:
             LOGGER.warning('node %d: master heartbeat lost, stopping', self.node_id)
 
     def _boot_due(self, now: float) -> bool:
         return (not self._booted and self._boot_at is not None and now >= self._boot_at
-                and not self._silent)
+                and not self.link.silent)
 
     def _master_silent(self, now: float) -> bool:
         time_ms = self.model.params[(cia402.OD_CONSUMER_HEARTBEAT_TIME, 1)] & 0xFFFF
@@ -388,16 +315,7 @@ class FakeDrive:
 
     def _start_operational(self) -> None:
         self.node.nmt.send_command(_NMT_START)
-        # Take the PDO configuration the master wrote (canopen reads it from our own OD).
-        self.node.rpdo.read()
-        self.node.tpdo.read()
-        self._tpdo_plan = [(pdo_map, _packer(pdo_map))
-                           for pdo_map in self.node.tpdo.map.values()
-                           if pdo_map.enabled and pdo_map.trans_type is not None
-                           and 1 <= pdo_map.trans_type <= 240]
-        for pdo_map in self.node.rpdo.map.values():
-            if self._on_rpdo not in pdo_map.callbacks:
-                pdo_map.add_callback(self._on_rpdo)
+        self.process_data.take_configuration(self._on_rpdo)   # what the master wrote
 
     def on_master_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         """Heartbeat of a producer this drive consumes (0x1016)."""
@@ -429,24 +347,9 @@ class FakeDrive:
                       data: bytes) -> None:
         """Check and take a write before the SDO server stores it (raise: abort)."""
         value = od.decode_raw(data)
-        model = self.model
         now = time.monotonic()
         with self.lock:
-            self.objects.check_write(index, subindex, value)   # PDOs: taken at NMT start
-            if index == cia402.OD_MODES_OF_OPERATION:
-                try:
-                    model.set_mode(value, now)
-                except ValueError:
-                    raise SdoAbortedError(ABORT_VALUE_RANGE) from None
-            elif index == cia402.OD_CONTROLWORD:
-                model.apply_controlword(value, now)
-            elif index == cia402.OD_TARGET_POSITION:
-                model.target = value
-            else:
-                try:
-                    model.set_param(index, subindex, value)
-                except ValueError:
-                    raise SdoAbortedError(ABORT_VALUE_RANGE) from None
+            self.objects.take_write(index, subindex, value, now)
         self._send_emcys()
 
     def _on_sdo_read(self, index: int, subindex: int,
@@ -461,24 +364,10 @@ class FakeDrive:
         with self.lock:
             if not self._receiving():
                 return
-            values = {var.index: var.raw for var in pdo_map.map}
-            if pdo_map.trans_type is not None and pdo_map.trans_type <= 240:
-                self._rpdo_values.update(values)      # applied at the next SYNC
-            else:
-                self._apply_rpdo(values, time.monotonic())
+            values = self.process_data.receive(pdo_map)
+            if values is not None:                    # not held for the next SYNC
+                apply_rpdo_values(self.model, values, time.monotonic())
         self._send_emcys()
-
-    def _apply_rpdo(self, values: Mapping[int, int], now: float) -> None:
-        model = self.model
-        if cia402.OD_MODES_OF_OPERATION in values:
-            try:
-                model.set_mode(values[cia402.OD_MODES_OF_OPERATION], now)
-            except ValueError:
-                pass                                  # an unsupported mode is ignored
-        if cia402.OD_TARGET_POSITION in values:
-            model.target = values[cia402.OD_TARGET_POSITION]
-        if cia402.OD_CONTROLWORD in values:
-            model.apply_controlword(values[cia402.OD_CONTROLWORD], now)
 
     def on_sync(self, sync_time: float = 0.0) -> None:
         """SYNC: apply the RPDOs, step the model one period, send the TPDOs.
@@ -496,30 +385,14 @@ class FakeDrive:
                 return
             now = time.monotonic()
             model.tick(now)
-            self._sync_count += 1
-            frames = self._sample_tpdos() if self.profile.transport_lag else []
-            values, self._rpdo_values = self._rpdo_values, {}
-            self._apply_rpdo(values, now)
+            values = self.process_data.on_sync()
+            frames = self.process_data.sample_tpdos() if self.profile.transport_lag else []
+            apply_rpdo_values(model, values, now)
             model.step(model.interpolation_period())
             self._last_step = now
             if not self.profile.transport_lag:
-                frames = self._sample_tpdos()
+                frames = self.process_data.sample_tpdos()
         network = self._network
         for cob_id, data in frames:
             network.send_stamped(cob_id, data, sync_time)
         self._send_emcys()
-
-    def _sample_tpdos(self) -> List[Tuple[int, bytes]]:
-        frames = []
-        for pdo_map, packer in self._tpdo_plan:
-            if self._sync_count % pdo_map.trans_type:
-                continue
-            if packer is not None:
-                layout, indices = packer
-                frames.append((pdo_map.cob_id,
-                               layout.pack(*(self.objects.live_value(i) or 0 for i in indices))))
-            else:   # bit-packed mapping: let canopen encode it
-                for var in pdo_map.map:
-                    var.raw = self.objects.live_value(var.index) or 0
-                frames.append((pdo_map.cob_id, bytes(pdo_map.data)))
-        return frames

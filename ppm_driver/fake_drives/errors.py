@@ -4,11 +4,14 @@
 
     FakeDriveError              base of every error raised by ppm_driver.fake_drives
      +-- FakeDriveConfigError   bad node ID, profile or option; ValueError
-     +-- FakeBusError           the bus for the fake drives cannot be opened
+     +-- FakeBusError           the bus for the fake drives cannot be opened; also a
+                                ppm_driver.canbus.CanBusError
 
 What the fake drives refuse on the bus (SDO aborts, ignored commands) is behaviour, not an
 exception: the master sees it as a real drive's refusal.
 """
+
+from ppm_driver.canbus.errors import CanBusError
 
 
 class FakeDriveError(Exception):
@@ -19,5 +22,5 @@ class FakeDriveConfigError(FakeDriveError, ValueError):
     """A node ID, profile or option of the fake drives is invalid; the message says which."""
 
 
-class FakeBusError(FakeDriveError):
+class FakeBusError(FakeDriveError, CanBusError):
     """The CAN bus of the fake drives cannot be opened."""

@@ -2,23 +2,21 @@
 
 :class:`FakeDriveProcess` runs ``python -m ppm_driver.fake_drives.cli --stdin-control`` on a
 bus that crosses processes (``ppm_ipc``, or ``socketcan`` on vcan), waits for its ready line
-and talks to it over its stdin and stdout (one command, one JSON reply).  The child has its
-own session (a Ctrl-C meant for the parent does not stop the drives while the parent's
-master shuts down in order) and ends when its stdin closes: on :meth:`close`, and when the
-parent dies, even by SIGKILL.  ``bringup --sim``, the servo benchmark and the tests use it.
+and talks to it over its stdin and stdout (one command, one JSON reply).  It is a
+:class:`~ppm_driver.child_process.LifelineChild`: in a session of its own (a Ctrl-C meant for
+the parent does not stop the drives while the parent's master shuts down in order), ending
+when its stdin closes: on :meth:`close`, and when the parent dies, even by SIGKILL.
+``bringup --sim``, the servo benchmark and the tests use it.
 """
 
 import itertools
 import json
-import queue
-import subprocess
-import sys
-import tempfile
 import threading
 from typing import Dict, Mapping, Optional, Sequence, Tuple
 
+from ppm_driver.child_process import ChildStartError, LifelineChild
 from ppm_driver.fake_drives.errors import FakeDriveError
-from ppm_driver.fake_drives.drive import FaultKind
+from ppm_driver.fake_drives.faults import FaultKind
 
 #: How long the child may take to print its ready line [s] (imports, EDS, bus).
 READY_TIMEOUT_S = 30.0
@@ -50,71 +48,50 @@ class FakeDriveProcess:
                  stroke: Optional[Tuple[int, int]] = None,
                  env: Optional[Mapping[str, str]] = None,
                  ready_timeout: float = READY_TIMEOUT_S, priority: int = 0) -> None:
-        command = [sys.executable, '-m', 'ppm_driver.fake_drives.cli', '--interface',
-                   interface, '--channel', channel, '--stdin-control']
+        arguments = ['--interface', interface, '--channel', channel, '--stdin-control']
         for node_id in node_ids:
-            command += ['--node-id', str(node_id)]
+            arguments += ['--node-id', str(node_id)]
         if profile is not None:
-            command += ['--profile', profile]
+            arguments += ['--profile', profile]
         for node_id, counts in (initial_positions or {}).items():
-            command += ['--initial-position', f'{node_id}:{int(counts)}']
+            arguments += ['--initial-position', f'{node_id}:{int(counts)}']
         if priority:
-            command += ['--priority', str(int(priority))]
+            arguments += ['--priority', str(int(priority))]
         if stroke is not None:
-            command.append(f'--stroke={int(stroke[0])}:{int(stroke[1])}')   # may start with -
+            arguments.append(f'--stroke={int(stroke[0])}:{int(stroke[1])}')   # may start with -
         self.interface, self.channel = interface, channel
-        self._stderr = tempfile.TemporaryFile(mode='w+')
-        self._lines: 'queue.Queue[str]' = queue.Queue()
         self._lock = threading.Lock()
         self._numbers = itertools.count(1)
         try:
-            self._process = subprocess.Popen(
-                command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr,
-                text=True, bufsize=1, start_new_session=True,
-                env=dict(env) if env is not None else None)
-        except OSError as exc:
-            self._stderr.close()
-            raise FakeDriveError(f'cannot start ppm-fake-drive: {exc}') from exc
-        self._reader = threading.Thread(target=self._read, name='ppm-fake-drive-replies',
-                                        daemon=True)
-        self._reader.start()
-        ready = self._next_line(ready_timeout)
-        if not ready.startswith(READY_PREFIX):
-            reason = self.last_error() or ready
-            self.close()
+            self._child = LifelineChild('ppm_driver.fake_drives.cli', arguments,
+                                        'ppm-fake-drive', env=env, exit_timeout=EXIT_TIMEOUT_S)
+        except ChildStartError as exc:
+            raise FakeDriveError(str(exc)) from exc
+        try:
+            self._child.wait_ready(READY_PREFIX, ready_timeout)
+        except ChildStartError as exc:
             raise FakeDriveError(f'fake drives on {interface}/{channel} did not start: '
-                                 f'{reason}')
+                                 f'{exc.reason}') from exc
 
     @property
     def pid(self) -> int:
         """Process ID of the child."""
-        return self._process.pid
+        return self._child.pid
 
     @property
     def running(self) -> bool:
         """Whether the child runs."""
-        return self._process.poll() is None
-
-    def _read(self) -> None:
-        for line in self._process.stdout:
-            self._lines.put(line.strip())
-        self._lines.put('<exited>')
+        return self._child.running
 
     def _next_line(self, timeout: float) -> str:
-        try:
-            return self._lines.get(timeout=timeout)
-        except queue.Empty:
-            return f'<no answer within {timeout:g} s>'
+        line = self._child.read_line(timeout)
+        if line is not None:
+            return line
+        return '<exited>' if self._child.output_closed else f'<no answer within {timeout:g} s>'
 
     def last_error(self) -> str:
         """Return the last line the child wrote on its standard error ('' if none)."""
-        try:
-            self._stderr.seek(0)
-            lines = [line.strip() for line in self._stderr.read().splitlines()
-                     if line.strip()]
-        except (OSError, ValueError):
-            return ''
-        return lines[-1] if lines else ''
+        return self._child.last_error()
 
     # ------------------------------------------------------------------------------------
     # Commands
@@ -124,8 +101,7 @@ class FakeDriveProcess:
         with self._lock:
             number = next(self._numbers)
             try:
-                self._process.stdin.write(f'#{number} {text}\n')
-                self._process.stdin.flush()
+                self._child.write_line(f'#{number} {text}')
             except (OSError, ValueError) as exc:
                 return {'ok': False, 'error': f'fake drive process gone ({exc})'}
             while True:
@@ -159,24 +135,7 @@ class FakeDriveProcess:
 
     def close(self) -> None:
         """Stop the child (stdin closed; killed if it does not exit in time)."""
-        process = self._process
-        if process.poll() is None:
-            try:
-                process.stdin.close()
-            except OSError:
-                pass
-            try:
-                process.wait(EXIT_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
-        self._reader.join(EXIT_TIMEOUT_S)    # it reads stdout up to the end
-        for stream in (process.stdin, process.stdout):
-            try:
-                stream.close()
-            except (OSError, ValueError):
-                pass
-        self._stderr.close()
+        self._child.close()
 
     def __enter__(self) -> 'FakeDriveProcess':
         return self

@@ -31,7 +31,7 @@ master's tests run against every one of them.
   boot-up message, as a device configured as self-starting does (CiA 302's NMT start-up
   behaviour; many drives offer it as an "auto start" option).  A master must send NMT enter
   pre-operational before it configures such a drive.
-* ``permissive``: the fake as it was before the profiles: instant state changes and SDO
+* ``permissive``: forgiving where real drives are not: instant state changes and SDO
   answers, every object, mapping accepted in any state, unsupported modes taken as "no mode",
   no transport lag.  For experiments only; it is not what a drive does.
 """
@@ -94,7 +94,7 @@ class DriveProfile:
 
 PERMISSIVE = DriveProfile(
     name='permissive',
-    summary='the forgiving fake of old: instant, every object, any state (not a real drive)')
+    summary='forgiving: instant, every object, any state (not a real drive)')
 
 STRICT = DriveProfile(
     name='strict',

@@ -40,7 +40,7 @@ def _inside(geometry: 'Geometry', array: np.ndarray,
 
     ``inside`` is None when every row is inside (the common case: no copy is made).
     """
-    k = geometry._k
+    k = geometry.constants
     bound = k.coordinate_bound
     smallest = min(bound, k.beta_bound) if poses else bound
     if len(array) == 0 or (array.max() <= smallest and array.min() >= -smallest):
@@ -68,7 +68,7 @@ def solve_inverse_batch(geometry: 'Geometry', poses,
     Returns ``(joints (N, 3), valid (N,))``; invalid rows are NaN.
     """
     poses, inside = _inside(geometry, _rows('poses', poses), poses=True)
-    k = geometry._k
+    k = geometry.constants
     u, w, v = _signs(mode, ('u', 'w', 'v'), geometry.working_mode)
     y, z, beta = poses[:, 0], poses[:, 1], poses[:, 2]
     joints = np.empty_like(poses)
@@ -118,7 +118,7 @@ def solve_inverse_batch_all(geometry: 'Geometry', poses) -> Tuple[np.ndarray, np
     index = 4 [u = -1] + 2 [w = -1] + [v = -1]).
     """
     poses, inside = _inside(geometry, _rows('poses', poses), poses=True)
-    k = geometry._k
+    k = geometry.constants
     y, z, beta = (np.ascontiguousarray(column) for column in poses.T)
     count = len(poses)
     joints = np.empty((count, 8, 3))
@@ -175,7 +175,7 @@ def solve_forward_batch(geometry: 'Geometry', joints,
     Returns ``(poses (N, 3), valid (N,))``; invalid rows are NaN.
     """
     joints, inside = _inside(geometry, _rows('joints', joints), poses=False)
-    k = geometry._k
+    k = geometry.constants
     m, n, q = _signs(mode, ('m', 'n', 'q'), geometry.assembly_mode)
     y1, y2, y3 = joints[:, 0], joints[:, 1], joints[:, 2]
     poses = np.empty_like(joints)
@@ -206,7 +206,7 @@ def solve_forward_batch_all(geometry: 'Geometry', joints) -> Tuple[np.ndarray, n
     index = 4 [m = -1] + 2 [n = -1] + [q = +1]).
     """
     joints, inside = _inside(geometry, _rows('joints', joints), poses=False)
-    k = geometry._k
+    k = geometry.constants
     y1, y2, y3 = (np.ascontiguousarray(column) for column in joints.T)
     count = len(joints)
     poses = np.empty((count, 8, 3))

@@ -1,18 +1,18 @@
-"""Geometry of the mechanism (Section 4's parameters) and its validation.
+"""Geometry of the mechanism (Section 4's parameters) and the validation of its values.
 
 :class:`Geometry` holds the link lengths, strokes, modes, named poses (destinations included)
 and singularity thresholds in SI units and validates them on construction; the YAML file
-layout and its loader are in :mod:`ppm_driver.kinematics.geometry_file`. Every rule raises
-GeometryError naming the key:
+layout and its loader are in :mod:`ppm_driver.kinematics.geometry_file`, the kinematic checks
+of the named poses (reachable, in the configured modes, clear of singularities) in
+:mod:`ppm_driver.kinematics.named_poses` (they need the solvers, which need a Geometry). Every
+rule raises GeometryError naming the key:
 
 * links: positive finite numbers; ``l6 < 2a + l7`` (Eq. (12) then has ``B + C < 0``, which
   keeps beta finite and the meaning of ``q`` fixed). ``b3_height`` is the height A3B3 of B3
   above the rail of loop II (None: ``l1``, the paper's model A_i B_i = l1 for i = 1, 2, 3).
 * joint_limits: finite, lower < upper.  Modes: each sign +1 or -1.
-* named_poses: home, pick, chute_left and chute_right present; each pose reachable in the
-  working mode, mapped back onto itself by the assembly mode (solve_inverse_checked: the two
-  modes describe the same configuration) and not below any reject threshold (strokes
-  included). ``destinations`` names named poses, each once, in file order.
+* named_poses: home, pick, chute_left and chute_right present, each a Pose.
+  ``destinations`` names named poses, each once, in file order.
 * thresholds: a SingularityThresholds.
 """
 
@@ -21,17 +21,15 @@ import math
 import types
 from typing import Any, Mapping, Optional, Tuple
 
-from ppm_driver.kinematics.errors import AssemblyModeError, GeometryError, KinematicsError
-from ppm_driver.kinematics.singularities import (classify, DEFAULT_THRESHOLDS,
-                                                 singularity_margins)
-from ppm_driver.kinematics.solvers import solve_inverse_checked
-from ppm_driver.kinematics.types import AssemblyMode, Pose, SingularityThresholds, WorkingMode
+from ppm_driver.kinematics.errors import GeometryError
+from ppm_driver.kinematics.types import (AssemblyMode, DEFAULT_THRESHOLDS, Pose,
+                                         SingularityThresholds, WorkingMode)
 
 LINK_NAMES = ('a', 'l1', 'l2', 'l3', 'l4', 'l5', 'l6', 'l7')
 JOINT_NAMES = ('y1', 'y2', 'y3')
 REQUIRED_POSES = ('home', 'pick', 'chute_left', 'chute_right')
 
-#: Relative rounding allowance of a square-root radicand (see _Constants).
+#: Relative rounding allowance of a square-root radicand (see SolverConstants).
 ROOT_TOLERANCE = 1e-12
 
 
@@ -46,8 +44,8 @@ COORDINATE_BOUND_FACTOR = 10.0
 BETA_BOUND = 2.0 * math.pi
 
 
-class _Constants:
-    """Precomputed constants of a geometry for the solvers (SI)."""
+class SolverConstants:
+    """Precomputed constants of a geometry for the solvers (SI: m, m^2)."""
 
     __slots__ = ('a', 'l1', 'l2', 'l3', 'l4', 'l5', 'l6', 'l7', 'b3_height', 'two_a', 'two_l2',
                  'two_l2_sq', 'knee_sq', 'two_l3', 'l4sq', 'l5sq', 'l6sq', 'l4sq_eps',
@@ -120,7 +118,8 @@ class Geometry:
     name: str = 'custom'
     b3_height: Optional[float] = None
     destinations: Tuple[str, ...] = ()
-    _k: _Constants = dataclasses.field(init=False, repr=False, compare=False)
+    #: Constants the solvers precompute from the fields above (set on construction).
+    constants: SolverConstants = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in LINK_NAMES:
@@ -153,8 +152,8 @@ class Geometry:
         object.__setattr__(self, 'joint_limits',
                            tuple((float(lo), float(hi)) for lo, hi in self.joint_limits))
         self._check_destinations()
-        object.__setattr__(self, '_k', _Constants(self))
         self._check_named_poses()
+        object.__setattr__(self, 'constants', SolverConstants(self))
 
     def _check_limits(self) -> None:
         limits = self.joint_limits
@@ -193,35 +192,21 @@ class Geometry:
             if name not in self.named_poses:
                 raise GeometryError(f'required pose {name!r} is missing', key='named_poses')
         for name, pose in self.named_poses.items():
-            key = (f'destinations[{self.destinations.index(name)}]'
-                   if name in self.destinations else f'named_poses.{name}')
             if not isinstance(pose, Pose):
-                raise GeometryError(f'must be a Pose, got {pose!r}', key=key)
-            try:
-                joints = solve_inverse_checked(self, pose)
-            except AssemblyModeError as error:
-                raise GeometryError(f'{name}: {error}', key=key) from None
-            except KinematicsError as error:
-                raise GeometryError(f'{pose} [SI] is not reachable: {error}', key=key) from None
-            report = classify(singularity_margins(self, joints, pose), self.thresholds)
-            if report.level == 'reject':
-                raise GeometryError(
-                    f'{pose} [SI] (joints {joints}) is too close to a singularity: '
-                    f'{", ".join(report.violations)} below the reject threshold '
-                    f'(nearest {report.nearest}, ratio {report.ratio:.3g})', key=key)
+                raise GeometryError(f'must be a Pose, got {pose!r}', key=self.pose_key(name))
+
+    def pose_key(self, name: str) -> str:
+        """Return the file key of pose ``name``: ``destinations[i]`` or ``named_poses.<name>``."""
+        if name in self.destinations:
+            return f'destinations[{self.destinations.index(name)}]'
+        return f'named_poses.{name}'
 
     @property
     def coordinate_bound(self) -> float:
         """Return the largest |coordinate| [m] the solvers accept (COORDINATE_BOUND_FACTOR)."""
-        return self._k.coordinate_bound
+        return self.constants.coordinate_bound
 
     @property
     def modes(self) -> Tuple[AssemblyMode, WorkingMode]:
         """Return the configured (assembly_mode, working_mode)."""
         return self.assembly_mode, self.working_mode
-
-    @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], source: str = '<mapping>') -> 'Geometry':
-        """Build and validate a geometry from a mapping (the parsed YAML, geometry_file)."""
-        from ppm_driver.kinematics.geometry_file import geometry_from_mapping
-        return geometry_from_mapping(cls, data, source)

@@ -20,7 +20,8 @@ angles are always radians)::
 the kinematics. ``b3_height`` is the height A3B3 of B3 above the rail of loop II (default
 ``l1``, the paper's model A_i B_i = l1 for i = 1, 2, 3); the sorting cell's reading of Table 3
 puts B3 at ``l0``, l6 below B1 and B2. Every rule below raises GeometryError naming the key
-and the file (the rules on values are Geometry's, :mod:`ppm_driver.kinematics.geometry`).
+and the file (the rules on values are Geometry's, :mod:`ppm_driver.kinematics.geometry`, the
+kinematic checks of the poses :mod:`ppm_driver.kinematics.named_poses`).
 
 * links: positive finite numbers; ``l6 < 2a + l7`` (Eq. (12) then has ``B + C < 0``, which
   keeps beta finite and the meaning of ``q`` fixed); derived relations hold to 1 um.
@@ -42,10 +43,10 @@ from typing import Any, Callable, Dict, Mapping, Tuple
 
 from ppm_driver.kinematics.errors import GeometryError, InvalidInputError
 from ppm_driver.kinematics.geometry import Geometry, JOINT_NAMES, LINK_NAMES
-from ppm_driver.kinematics.singularities import DEFAULT_THRESHOLDS
-from ppm_driver.kinematics.types import (ANGLE_FIELDS, AssemblyMode, MARGIN_FIELDS, Pose,
-                                         SingularityMargins, SingularityThresholds,
-                                         WorkingMode)
+from ppm_driver.kinematics.named_poses import check_named_poses
+from ppm_driver.kinematics.types import (ANGLE_FIELDS, AssemblyMode, DEFAULT_THRESHOLDS,
+                                         MARGIN_FIELDS, Pose, SingularityMargins,
+                                         SingularityThresholds, WorkingMode)
 
 
 OPTIONAL_LINK_NAMES = ('l0', 'l8', 'b3_height')
@@ -252,17 +253,20 @@ def _parse_destinations(section: Any, named: Mapping[str, Pose],
     return destinations
 
 
-def geometry_from_mapping(cls, data: Any, source: str = '<mapping>') -> 'Geometry':
-    """Build and validate a ``cls`` (Geometry) from a parsed YAML mapping; GeometryError."""
+def geometry_from_mapping(data: Any, source: str = '<mapping>') -> Geometry:
+    """Build and validate a Geometry from a parsed YAML mapping; raise GeometryError.
+
+    ``source`` (the file name) appears in the error message and gives the default name.
+    """
     try:
-        return _from_mapping(cls, data, source)
+        return check_named_poses(_from_mapping(data, source))
     except GeometryError as error:
         if error.source:
             raise
         raise GeometryError(error.reason, key=error.key, source=source) from None
 
 
-def _from_mapping(cls, data: Mapping[str, Any], source: str) -> 'Geometry':
+def _from_mapping(data: Mapping[str, Any], source: str) -> Geometry:
     data = _mapping(data, '(top level)')
     _unknown_keys(data, TOP_LEVEL_KEYS, '(top level)')
     unit = data.get('length_unit', 'm')
@@ -289,18 +293,20 @@ def _from_mapping(cls, data: Mapping[str, Any], source: str) -> 'Geometry':
     name = data.get('name', pathlib.Path(source).stem if source != '<mapping>' else 'custom')
     if not isinstance(name, str) or not name:
         raise GeometryError(f'must be a non-empty string, got {name!r}', key='name')
-    return cls(**{link: links[link] * scale for link in LINK_NAMES},
-               joint_limits=tuple(limits),
-               assembly_mode=_parse_mode(data, 'assembly_mode', ('m', 'n', 'q'), AssemblyMode),
-               working_mode=_parse_mode(data, 'working_mode', ('u', 'w', 'v'), WorkingMode),
-               named_poses=poses,
-               thresholds=_parse_thresholds(data, scale),
-               name=name,
-               b3_height=links['b3_height'] * scale if 'b3_height' in links else None,
-               destinations=tuple(destinations))
+    assembly_mode = _parse_mode(data, 'assembly_mode', ('m', 'n', 'q'), AssemblyMode)
+    working_mode = _parse_mode(data, 'working_mode', ('u', 'w', 'v'), WorkingMode)
+    return Geometry(**{link: links[link] * scale for link in LINK_NAMES},
+                    joint_limits=tuple(limits),
+                    assembly_mode=assembly_mode,
+                    working_mode=working_mode,
+                    named_poses=poses,
+                    thresholds=_parse_thresholds(data, scale),
+                    name=name,
+                    b3_height=links['b3_height'] * scale if 'b3_height' in links else None,
+                    destinations=tuple(destinations))
 
 
-def load_geometry(name_or_path: str) -> 'Geometry':
+def load_geometry(name_or_path: str) -> Geometry:
     """Load a geometry: a shipped name ('paper_example', 'sorting_cell') or a YAML path."""
     import yaml   # only the loader needs it; the solvers stay numpy-only
 
@@ -315,4 +321,4 @@ def load_geometry(name_or_path: str) -> 'Geometry':
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
         raise GeometryError(f'cannot read YAML: {" ".join(str(error).split())}',
                             source=str(path)) from None
-    return geometry_from_mapping(Geometry, data, source=str(path))
+    return geometry_from_mapping(data, source=str(path))

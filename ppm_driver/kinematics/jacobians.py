@@ -46,7 +46,7 @@ def jacobians(geometry: 'Geometry', joints: Joints, pose: Pose) -> Tuple[np.ndar
     (entries in m and m^2 as the constraints are squared lengths, see the module docstring).
     """
     z_c3, z_f = loop_two_point(geometry, joints, pose)
-    k = geometry._k
+    k = geometry.constants
     y, z, beta = pose.y, pose.z, pose.beta
     cb, sb = math.cos(beta), math.sin(beta)
     d1 = 2.0 * (y - joints.y1)
@@ -120,7 +120,7 @@ def conditioning(geometry: 'Geometry', joints: Joints, pose: Pose) -> float:
     if not np.all(diagonal != 0.0):
         return math.inf
     jacobian = -(parallel / diagonal[:, None])
-    jacobian[:, 2] /= geometry._k.l7
+    jacobian[:, 2] /= geometry.constants.l7
     singular_values = np.linalg.svd(jacobian, compute_uv=False)
     if singular_values[-1] <= singular_values[0] * np.finfo(float).eps:
         return math.inf

@@ -22,15 +22,6 @@ if TYPE_CHECKING:  # pragma: no cover
 #: Tables are rounded to 0.01 mm, which leaves residuals of about 0.02 mm).
 CONSISTENCY_TOLERANCE = 1e-4
 
-#: Default thresholds (SI) used for any field a geometry file does not set.
-DEFAULT_THRESHOLDS = SingularityThresholds(
-    warn=SingularityMargins(serial_leg2=0.030, serial_leg3=0.030, serial_c3f=0.030,
-                            parallel_leg2=0.030, parallel_theta=0.25, knee=0.030,
-                            stroke=0.010, parallel_leg3=0.030),
-    reject=SingularityMargins(serial_leg2=0.010, serial_leg3=0.010, serial_c3f=0.010,
-                              parallel_leg2=0.010, parallel_theta=0.2, knee=0.010,
-                              stroke=0.002, parallel_leg3=0.010))
-
 
 def loop_two_point(geometry: 'Geometry', joints: Joints, pose: Pose) -> Tuple[float, float]:
     """Return ``(zc3, zF)`` [m] of a configuration, checking that it closes every loop.
@@ -40,7 +31,7 @@ def loop_two_point(geometry: 'Geometry', joints: Joints, pose: Pose) -> Tuple[fl
     """
     if not isinstance(joints, Joints) or not isinstance(pose, Pose):
         raise InvalidInputError(f'need Joints and a Pose, got {joints!r} and {pose!r}')
-    k = geometry._k
+    k = geometry.constants
     y, z, beta = pose.y, pose.z, pose.beta
     cb, sb = math.cos(beta), math.sin(beta)
     z_f = z + k.l7 * sb
@@ -76,7 +67,7 @@ def _theta_margin(k, cb: float, sb: float, z_c3: float, z_f: float) -> float:
 def singularity_margins(geometry: 'Geometry', joints: Joints, pose: Pose) -> SingularityMargins:
     """Return the distances of the configuration (joints, pose) from every singularity."""
     z_c3, z_f = loop_two_point(geometry, joints, pose)
-    k = geometry._k
+    k = geometry.constants
     dz = abs(pose.z - k.l1)
     stroke = min(joints.y1 - k.lower[0], k.upper[0] - joints.y1,
                  joints.y2 - k.lower[1], k.upper[1] - joints.y2,
@@ -116,7 +107,7 @@ def singularity_margins_batch(geometry: 'Geometry', joints, poses) -> Dict[str, 
             f'joints {joints.shape} and poses {poses.shape} need the same shape')
     if np.isinf(joints).any() or np.isinf(poses).any():
         raise InvalidInputError('joints and poses must not contain infinities')
-    k = geometry._k
+    k = geometry.constants
     y1, y2, y3 = joints.T
     y, z, beta = poses.T
     cb, sb = np.cos(beta), np.sin(beta)

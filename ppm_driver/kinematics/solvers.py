@@ -29,8 +29,8 @@ import math
 from typing import TYPE_CHECKING, List, Optional, Tuple
 
 from ppm_driver.kinematics.errors import AssemblyModeError, InvalidInputError, UnreachableError
-from ppm_driver.kinematics.types import (_make_joints, _make_pose, AssemblyMode,
-                                         ForwardSolution, InverseSolution, Joints, Pose,
+from ppm_driver.kinematics.types import (AssemblyMode, ForwardSolution, InverseSolution,
+                                         Joints, Pose, unchecked_joints, unchecked_pose,
                                          WorkingMode)
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -96,7 +96,7 @@ def solve_inverse(geometry: 'Geometry', pose: Pose,
     """
     if pose.__class__ is not Pose and not isinstance(pose, Pose):
         raise InvalidInputError(f'solve_inverse needs a Pose, got {pose!r}')
-    k = geometry._k
+    k = geometry.constants
     try:
         if mode is None:
             u = k.u
@@ -136,9 +136,9 @@ def solve_inverse(geometry: 'Geometry', pose: Pose,
         if root5 < -k.l5sq_eps:
             raise UnreachableError(_unreachable_inverse(u, w, v, _reason_leg3(k, dc, w)))
         root5 = 0.0
-    return _make_joints(y - k.l3,                                          # Eq. (14)
-                        y + k.l3 + u * _sqrt(root2),                       # Eq. (15)
-                        y + v * _sqrt(root5))                              # Eq. (16)
+    return unchecked_joints(y - k.l3,                                      # Eq. (14)
+                            y + k.l3 + u * _sqrt(root2),                   # Eq. (15)
+                            y + v * _sqrt(root5))                          # Eq. (16)
 
 
 def _unreachable_inverse(u: int, w: int, v: int, reason: str) -> str:
@@ -147,7 +147,7 @@ def _unreachable_inverse(u: int, w: int, v: int, reason: str) -> str:
 
 def _far_outside(geometry: 'Geometry', value, names: Tuple[str, ...]) -> str:
     """Return why ``value`` (a Pose or Joints) is refused as far outside the mechanism."""
-    k = geometry._k
+    k = geometry.constants
     angle = ' and |beta| at most one turn (2 pi rad)' if isinstance(value, Pose) else ''
     return (f'{value} is far outside the workspace of geometry {geometry.name!r}: '
             f'|{"|, |".join(names)}| must be at most {k.coordinate_bound:g} m '
@@ -158,7 +158,7 @@ def solve_inverse_all(geometry: 'Geometry', pose: Pose) -> List[InverseSolution]
     """Return the 8 working modes of ``pose`` in Table 2's order, each marked real or not."""
     if not isinstance(pose, Pose):
         raise InvalidInputError(f'solve_inverse_all needs a Pose, got {pose!r}')
-    k = geometry._k
+    k = geometry.constants
     y, z, beta = pose.y, pose.z, pose.beta
     if not (abs(y) <= k.coordinate_bound and abs(z) <= k.coordinate_bound
             and abs(beta) <= k.beta_bound):
@@ -186,8 +186,8 @@ def solve_inverse_all(geometry: 'Geometry', pose: Pose) -> List[InverseSolution]
         if reason:
             solutions.append(InverseSolution(mode, None, False, reason))
             continue
-        joints = _make_joints(y - k.l3, y + k.l3 + mode.u * _sqrt(root2),
-                              y + mode.v * _sqrt(root5))
+        joints = unchecked_joints(y - k.l3, y + k.l3 + mode.u * _sqrt(root2),
+                                  y + mode.v * _sqrt(root5))
         solutions.append(InverseSolution(mode, joints, True))
     return solutions
 
@@ -228,7 +228,7 @@ def solve_forward(geometry: 'Geometry', joints: Joints,
     """
     if joints.__class__ is not Joints and not isinstance(joints, Joints):
         raise InvalidInputError(f'solve_forward needs Joints, got {joints!r}')
-    k = geometry._k
+    k = geometry.constants
     try:
         if mode is None:
             m = k.m
@@ -271,7 +271,7 @@ def solve_forward(geometry: 'Geometry', joints: Joints,
                                                         _reason_fk_c3f(discriminant, m, n)))
         discriminant = 0.0
     beta = 2.0 * _atan((a_coef + q * _sqrt(discriminant)) / denominator)   # Eq. (12)
-    return _make_pose(y, z, beta)
+    return unchecked_pose(y, z, beta)
 
 
 def _unreachable_forward(m: int, n: int, q: int, reason: str) -> str:
@@ -282,7 +282,7 @@ def solve_forward_all(geometry: 'Geometry', joints: Joints) -> List[ForwardSolut
     """Return the 8 assembly modes of ``joints`` in Table 1's order, each marked real or not."""
     if not isinstance(joints, Joints):
         raise InvalidInputError(f'solve_forward_all needs Joints, got {joints!r}')
-    k = geometry._k
+    k = geometry.constants
     if not max(abs(joints.y1), abs(joints.y2), abs(joints.y3)) <= k.coordinate_bound:
         raise InvalidInputError(_far_outside(geometry, joints, ('y1', 'y2', 'y3')))
     y = joints.y1 + k.l3
@@ -311,7 +311,7 @@ def solve_forward_all(geometry: 'Geometry', joints: Joints) -> List[ForwardSolut
                 mode, None, False, _reason_fk_c3f(discriminant, mode.m, mode.n)))
             continue
         beta = 2.0 * _atan((a_coef + mode.q * _sqrt(discriminant)) / denominator)
-        solutions.append(ForwardSolution(mode, _make_pose(y, z, beta), True))
+        solutions.append(ForwardSolution(mode, unchecked_pose(y, z, beta), True))
     return solutions
 
 
@@ -322,7 +322,7 @@ def solve_forward_all(geometry: 'Geometry', joints: Joints) -> List[ForwardSolut
 def pose_distance(geometry: 'Geometry', first: Pose, second: Pose) -> float:
     """Return max(|dy|, |dz|, l7 |dbeta|) [m] between two poses (beta compared modulo 2 pi)."""
     return max(abs(first.y - second.y), abs(first.z - second.z),
-               geometry._k.l7 * abs(_wrap_angle(first.beta - second.beta)))
+               geometry.constants.l7 * abs(_wrap_angle(first.beta - second.beta)))
 
 
 def solve_inverse_checked(geometry: 'Geometry', pose: Pose) -> Joints:
@@ -379,7 +379,7 @@ def identify_modes(geometry: 'Geometry', joints: Joints, pose: Pose,
     if not isinstance(joints, Joints) or not isinstance(pose, Pose):
         raise InvalidInputError(
             f'identify_modes needs Joints and a Pose, got {joints!r} and {pose!r}')
-    l7 = geometry._k.l7
+    l7 = geometry.constants.l7
     best_assembly, assembly_distance = None, math.inf
     for solution in solve_forward_all(geometry, joints):
         if solution.real:

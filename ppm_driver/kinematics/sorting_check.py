@@ -44,7 +44,7 @@ LEVELS = ('ok', 'warn', 'reject', 'unreachable')
 
 def _c3_offset(geometry: 'Geometry', beta: np.ndarray) -> np.ndarray:
     """Return zc3 - z [m] (Eq. (17), configured w); NaN where C3F cannot reach x = -a."""
-    k = geometry._k
+    k = geometry.constants
     root = k.l6sq - (k.two_a - k.l7 * np.cos(beta)) ** 2
     with np.errstate(invalid='ignore'):
         return k.l7 * np.sin(beta) + k.w * np.sqrt(root)
@@ -52,7 +52,7 @@ def _c3_offset(geometry: 'Geometry', beta: np.ndarray) -> np.ndarray:
 
 def _theta_margin(geometry: 'Geometry', beta: np.ndarray) -> np.ndarray:
     """Return the distance [rad] of theta from 0 and pi for each beta (configured w)."""
-    k = geometry._k
+    k = geometry.constants
     cb, sb = np.cos(beta), np.sin(beta)
     fe_x, fe_z = k.l7 * cb, -k.l7 * sb
     fc_x, fc_z = -(k.two_a - k.l7 * cb), _c3_offset(geometry, beta) - k.l7 * sb
@@ -67,7 +67,7 @@ def c3_budget(geometry: 'Geometry') -> Tuple[float, float]:
     between 0 and ``n l5`` (leg B3C3, B3 at height h3): ``zc3 - z = (zc3 - h3) - (z - l1) +
     (h3 - l1)`` is bounded by both.
     """
-    k = geometry._k
+    k = geometry.constants
     reach = min(k.l4, k.two_l2)
     z_side = sorted((0.0, k.m * reach))
     c3_side = sorted((0.0, k.n * k.l5))
@@ -222,7 +222,7 @@ def run_sorting_check(geometry: 'Geometry', tilt: float = PAPER_TILT) -> Dict[st
     """Run the three checks of the module docstring; return a JSON-ready report."""
     if not (math.isfinite(tilt) and 0.0 < tilt < math.pi / 2):
         raise InvalidInputError(f'tilt must be in (0, pi/2) rad, got {tilt!r}')
-    k = geometry._k
+    k = geometry.constants
     betas = np.linspace(-tilt, tilt, 2001)
     theta = _theta_margin(geometry, betas)
     reachable = ~np.isnan(theta)

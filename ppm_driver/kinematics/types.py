@@ -173,8 +173,9 @@ def _fast_constructor(cls):
     return make
 
 
-_make_pose = _fast_constructor(Pose)
-_make_joints = _fast_constructor(Joints)
+#: Pose(y, z, beta) / Joints(y1, y2, y3) of solver outputs, built without validation.
+unchecked_pose = _fast_constructor(Pose)
+unchecked_joints = _fast_constructor(Joints)
 
 _ASSEMBLY_MODES = tuple(AssemblyMode(m, n, q)
                         for m, n, q in itertools.product((1, -1), (1, -1), (-1, 1)))
@@ -292,6 +293,16 @@ class SingularityThresholds:
         """Yield ``(name, warn, reject)`` for every field."""
         for name in MARGIN_FIELDS:
             yield name, getattr(self.warn, name), getattr(self.reject, name)
+
+
+#: Default thresholds (SI) used for any field a geometry file does not set.
+DEFAULT_THRESHOLDS = SingularityThresholds(
+    warn=SingularityMargins(serial_leg2=0.030, serial_leg3=0.030, serial_c3f=0.030,
+                            parallel_leg2=0.030, parallel_theta=0.25, knee=0.030,
+                            stroke=0.010, parallel_leg3=0.030),
+    reject=SingularityMargins(serial_leg2=0.010, serial_leg3=0.010, serial_c3f=0.010,
+                              parallel_leg2=0.010, parallel_theta=0.2, knee=0.010,
+                              stroke=0.002, parallel_leg3=0.010))
 
 
 @dataclasses.dataclass(frozen=True, slots=True)

@@ -73,7 +73,7 @@ def workspace_extent(geometry: 'Geometry') -> Tuple[Tuple[float, float], Tuple[f
     y follows slider 1 (Eq. (14): y = y1 + l3); z lies on the configured side of l1 within the
     reach of chain A's knee and leg B2C2.
     """
-    k = geometry._k
+    k = geometry.constants
     lower, upper = geometry.joint_limits[0]
     reach = min(k.l4, k.two_l2)
     z_range = (k.l1, k.l1 + reach) if k.m > 0 else (k.l1 - reach, k.l1)

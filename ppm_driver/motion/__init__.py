@@ -1,17 +1,21 @@
 """Jerk-limited trajectory planning and streaming for the three sliders (no ROS).
 
 Layers: uses ``ppm_driver.kinematics`` and ``ruckig``; reaches the drives only through
-:class:`AxisInterface` (``servo.DriveSystem`` satisfies it), never imports the servo layer.
+:class:`AxisInterface` (``servo.DriveSystem`` satisfies it; the cell's hub, which knows the
+setpoint its positions answer, satisfies :class:`SyncAlignedAxes`), never imports the servo
+layer.
 
 * :class:`Planner` plans chained Ruckig segments (joint or Cartesian space) and checks every
   control cycle of them with the guards (:mod:`ppm_driver.motion.guards`).
 * :class:`TrajectoryStreamer` streams a checked plan, one setpoint per :meth:`step`, with
-  preemption, pause/resume, stop, abort, speed scaling, tolerances and feedback.
+  preemption, pause/resume, stop, abort and speed scaling (``streamer``); one control cycle
+  (``execution``), the stops (``stopping``, :class:`StopMode`) and the path and goal
+  tolerances (``tolerances``) have modules of their own.
 * :class:`StreamerRunner` drives it from a thread at the control rate (real clock);
   :func:`run_until_idle` drives it on a :class:`SimulatedClock`.
 """
 
-from ppm_driver.motion.axes import AxisInterface, SimulatedAxes
+from ppm_driver.motion.axes import AxisInterface, SimulatedAxes, SyncAlignedAxes
 from ppm_driver.motion.clock import Clock, MonotonicClock, SimulatedClock
 from ppm_driver.motion.config import (
     Limits, load_motion_config, MotionConfig, SingularityPolicy, Tolerances)
@@ -27,6 +31,7 @@ from ppm_driver.motion.spaces import MotionSpace
 from ppm_driver.motion.results import (
     Feedback, MotionResult, ResultCode, StreamerState, StreamerStats)
 from ppm_driver.motion.runner import run_until_idle, StreamerRunner
+from ppm_driver.motion.stopping import StopMode
 from ppm_driver.motion.streamer import TrajectoryStreamer
 
 __all__ = [
@@ -36,6 +41,7 @@ __all__ = [
     'MotionResult', 'MotionSpace', 'MotionState', 'Plan', 'Planner', 'PlanRejectedError',
     'PositionLimits', 'ResultCode', 'RuckigError', 'run_until_idle', 'Segment',
     'SetpointRefusedError', 'SimulatedAxes', 'SimulatedClock', 'SingularityPolicy',
-    'StreamerRunner', 'StreamerState', 'StreamerStats', 'Tolerances', 'TrajectoryStreamer',
+    'StopMode', 'StreamerRunner', 'StreamerState', 'StreamerStats', 'SyncAlignedAxes',
+    'Tolerances', 'TrajectoryStreamer',
     'Violation', 'ViolationKind', 'Waypoint',
 ]

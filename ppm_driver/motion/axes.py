@@ -1,7 +1,8 @@
 """What the streamer needs from the drives (:class:`AxisInterface`) and an in-memory stand-in.
 
-``ppm_driver.servo.DriveSystem`` satisfies :class:`AxisInterface` structurally; this module does
-not import the servo layer.
+``ppm_driver.servo.DriveSystem`` satisfies :class:`AxisInterface` structurally; axes that also
+know which setpoint their positions answer (the cell's ``DriveHub``, matched by SYNC) satisfy
+:class:`SyncAlignedAxes`. This module does not import the servo layer.
 """
 
 import math
@@ -20,16 +21,30 @@ class AxisInterface(Protocol):
         """Return the latest measured slider positions y1, y2, y3 [m]."""
         ...
 
-    # Optional: ``answered_setpoint() -> Optional[Vector3]``, the setpoint [m] the positions
-    # last returned answer (matched by SYNC). Without it (or None) the streamer takes its own
-    # setpoint ``tolerances.feedback_delay_cycles`` sends back.
-
     def send_setpoints(self, positions: Sequence[float]) -> None:
         """Send one cyclic position setpoint per slider [m]; raise on a drive fault.
 
         Raise :class:`~ppm_driver.motion.errors.SetpointRefusedError` when the drives refuse
         the setpoint without a fault (it is not applied); any other exception is a fault.
         """
+        ...
+
+
+@runtime_checkable
+class SyncAlignedAxes(AxisInterface, Protocol):
+    """Axes that say which setpoint their latest positions answer (matched by SYNC).
+
+    The streamer checks the path tolerance against :meth:`answered_setpoint`; for axes
+    without it (or while it returns None) against its own setpoint
+    ``tolerances.feedback_delay_cycles`` sends back.
+    """
+
+    def answered_setpoint(self) -> Optional[Sequence[float]]:
+        """Return the setpoint [m] that the positions last returned answer (None: unknown)."""
+        ...
+
+    def describe_feedback(self) -> str:
+        """Say which setpoint and SYNC the last positions belong to ('' if unknown)."""
         ...
 
 

@@ -26,7 +26,8 @@ from ppm_driver.kinematics import (
     Geometry, Joints, KinematicsError, load_geometry, MARGIN_FIELDS, Pose, solve_inverse_checked)
 from ppm_driver.motion.config import load_motion_config
 from ppm_driver.motion.errors import InvalidTargetError, MotionError
-from ppm_driver.motion.planner import Plan, Planner
+from ppm_driver.motion.plan import Plan
+from ppm_driver.motion.planner import Planner
 from ppm_driver.motion.spaces import MotionSpace, Target
 
 EXIT_OK = 0

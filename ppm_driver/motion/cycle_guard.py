@@ -36,7 +36,7 @@ class CycleGuard:
 
     def __init__(self, geometry: Geometry, limits: Optional[PositionLimits] = None):
         self._geometry = geometry
-        self._limits = limits or PositionLimits.of(geometry)
+        self.limits = limits or PositionLimits.of(geometry)
 
     def evaluate(self, space: MotionSpace, position: np.ndarray) -> CycleCheck:
         """Complete ``position`` of ``space`` with the other space and check it."""
@@ -59,10 +59,10 @@ class CycleGuard:
         except KinematicsError as error:
             return CycleCheck(joints, None if space is MotionSpace.JOINT else pose, None,
                               'reject', f'{ViolationKind.WORKSPACE.value}: {error}')
-        if np.any(self._limits.outside(joints)):
+        if np.any(self.limits.outside(joints)):
             return CycleCheck(joints, pose, None, 'reject',
                               f'{ViolationKind.JOINT_POSITION.value}: '
-                              f'{self._limits.describe(joints)}')
+                              f'{self.limits.describe(joints)}')
         margins = singularity_margins(geometry, Joints(*map(float, joints)),
                                       Pose(*map(float, pose)))
         report = classify(margins, geometry.thresholds)

@@ -22,9 +22,9 @@ The same rules are applied to each setpoint while moving by
 thresholds are not violations; the planner slows the
 segment down there (or rejects it with ``SINGULARITY_WARN`` if configured so).
 
-:func:`check_trajectory` samples and checks a Ruckig trajectory ``CHUNK_CYCLES`` cycles at a
-time, carrying what the checks need across the chunks, so the memory of planning stays bounded
-whatever the duration.
+:func:`check_trajectory` samples (:mod:`~ppm_driver.motion.sampling`) and checks a Ruckig
+trajectory ``CHUNK_CYCLES`` cycles at a time, carrying what the checks need across the chunks,
+so the memory of planning stays bounded whatever the duration.
 """
 
 import dataclasses
@@ -35,12 +35,12 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from ppm_driver.kinematics import (
-    Geometry, identify_modes, Joints, KinematicsError, MODE_ROUND_TRIP_TOLERANCE, Pose,
-    singularity_margins_batch, SingularityMargins, solve_forward, solve_forward_batch,
-    solve_inverse, solve_inverse_batch)
+    Geometry, identify_modes, Joints, KinematicsError, MARGIN_FIELDS, MODE_ROUND_TRIP_TOLERANCE,
+    Pose, solve_forward, solve_forward_batch, solve_inverse, solve_inverse_batch)
 from ppm_driver.motion.config import MotionConfig
 from ppm_driver.motion.generator import cycle_count, sample_positions
 from ppm_driver.motion.position_limits import PositionLimits
+from ppm_driver.motion.sampling import SampledPath, sample_path
 from ppm_driver.motion.spaces import MotionSpace
 
 #: [m] a kinematics round trip must come back this close (the displacement of F for a pose,
@@ -48,7 +48,6 @@ from ppm_driver.motion.spaces import MotionSpace
 ROUND_TRIP_TOLERANCE = MODE_ROUND_TRIP_TOLERANCE
 LIMIT_TOLERANCE = 1e-6        # relative slack on drive limits (sampling and rounding)
 CHUNK_CYCLES = 2048           # samples checked at a time by check_trajectory
-MARGIN_FIELDS = tuple(field.name for field in dataclasses.fields(SingularityMargins))
 
 
 class ViolationKind(enum.Enum):
@@ -166,62 +165,12 @@ class GuardReport:
                                    duration=chunks[-1].duration if chunks else 0.0)
 
 
-@dataclasses.dataclass
-class SampledPath:
-    """One sample per control cycle of a segment in both spaces.
-
-    ``times`` [s] from the segment start (N,), ``joints`` [m] (N, 3), ``poses`` (N, 3) with
-    beta unwrapped, ``valid`` (N,) True where the kinematics has a real solution,
-    ``margins`` field name -> (N,) (NaN where not valid). The commanded space keeps its
-    values where ``valid`` is False; the derived space holds NaN there.
-    """
-
-    space: MotionSpace
-    times: np.ndarray
-    joints: np.ndarray
-    poses: np.ndarray
-    valid: np.ndarray
-    margins: Dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
-
-
 def threshold_values(level: Any) -> Dict[str, float]:
     """Return one threshold level (warn or reject) as field name -> value."""
     if isinstance(level, Mapping):
         return {name: float(level[name]) for name in MARGIN_FIELDS if name in level}
     return {name: float(getattr(level, name)) for name in MARGIN_FIELDS
             if hasattr(level, name)}
-
-
-def sample_path(geometry: Geometry, space: MotionSpace, times: np.ndarray,
-                positions: np.ndarray, beta_before: Optional[float] = None) -> SampledPath:
-    """Complete samples of ``space`` with the other space and the singularity margins.
-
-    ``beta_before`` [rad], the tilt of the sample before these (previous chunk), keeps the
-    unwrapped beta continuous across chunks.
-    """
-    positions = np.asarray(positions, dtype=float)
-    if space is MotionSpace.JOINT:
-        joints = positions
-        poses, valid = solve_forward_batch(geometry, joints)
-        poses = np.array(poses, dtype=float)
-    else:
-        poses = positions
-        joints, valid = solve_inverse_batch(geometry, poses)
-        joints = np.array(joints, dtype=float)
-    valid = np.asarray(valid, dtype=bool) & np.all(np.isfinite(joints), axis=1) \
-        & np.all(np.isfinite(poses), axis=1)
-    derived = poses if space is MotionSpace.JOINT else joints
-    derived[~valid] = np.nan
-    if beta_before is None or not np.isfinite(beta_before):
-        poses[:, 2] = _unwrap(poses[:, 2])
-    else:
-        poses[:, 2] = _unwrap(np.concatenate([[beta_before], poses[:, 2]]))[1:]
-    margins = {name: np.full(len(times), np.nan) for name in MARGIN_FIELDS}
-    if np.any(valid):
-        computed = singularity_margins_batch(geometry, joints[valid], poses[valid])
-        for name in MARGIN_FIELDS:
-            margins[name][valid] = np.asarray(computed[name], dtype=float)
-    return SampledPath(space, np.asarray(times, dtype=float), joints, poses, valid, margins)
 
 
 def check_path(geometry: Geometry, config: MotionConfig, space: MotionSpace,
@@ -414,14 +363,6 @@ def _margin_detail(path: SampledPath, index: int, thresholds: Dict[str, float],
     parts = [f'{name} {path.margins[name][index]:.6g} < {level} {limit:.6g}'
              for name, limit in thresholds.items() if path.margins[name][index] < limit]
     return ', '.join(parts)
-
-
-def _unwrap(beta: np.ndarray) -> np.ndarray:
-    result = beta.copy()
-    finite = np.isfinite(result)
-    if np.count_nonzero(finite) > 1:
-        result[finite] = np.unwrap(result[finite])
-    return result
 
 
 def _nanmax(values: np.ndarray) -> float:

@@ -10,11 +10,12 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from ppm_driver.kinematics import Geometry, KinematicsError
+from ppm_driver.kinematics import Geometry, KinematicsError, MARGIN_FIELDS
 from ppm_driver.motion.config import Limits
 from ppm_driver.motion.errors import InvalidTargetError, PlanRejectedError
 from ppm_driver.motion.generator import MotionState, sample
-from ppm_driver.motion.guards import GuardReport, MARGIN_FIELDS, sample_path
+from ppm_driver.motion.guards import GuardReport
+from ppm_driver.motion.sampling import sample_path
 from ppm_driver.motion.spaces import joints_of, MotionSpace, Target
 
 

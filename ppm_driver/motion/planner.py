@@ -41,13 +41,11 @@ from ppm_driver.motion.config import check_speed_scaling, Limits, MotionConfig
 from ppm_driver.motion.errors import (
     InvalidTargetError, MotionError, PlanRejectedError, RuckigError)
 from ppm_driver.motion.generator import JerkLimitedGenerator, MotionState
-from ppm_driver.motion.guards import (
-    check_trajectory, GuardReport, PositionLimits, ViolationKind)
+from ppm_driver.motion.guards import check_trajectory, GuardReport, ViolationKind
 from ppm_driver.motion.plan import Plan, Segment, Waypoint
+from ppm_driver.motion.position_limits import PositionLimits
 from ppm_driver.motion.spaces import (
     as_position, convert_state, joints_of, MotionSpace, resolve_target, Target)
-
-__all__ = ['Plan', 'Planner', 'Segment', 'Waypoint']
 
 MAX_SLOWDOWN_ITERATIONS = 6
 MIN_SLOWDOWN = 0.02  # a segment slowed down below this fraction of its speed is not useful

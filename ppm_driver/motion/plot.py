@@ -10,7 +10,7 @@ import numpy as np
 from ppm_driver.kinematics import Geometry
 from ppm_driver.motion.config import MotionConfig
 from ppm_driver.motion.guards import joint_differences, threshold_values
-from ppm_driver.motion.planner import Plan
+from ppm_driver.motion.plan import Plan
 
 ANGLE_MARGINS = ('parallel_theta',)
 

@@ -1,21 +1,19 @@
 """Drive a TrajectoryStreamer: a test loop on a clock, or a thread at the control rate."""
 
 import threading
-from typing import List, Optional, TYPE_CHECKING
+from typing import List, Optional
 
 from ppm_driver.motion.clock import Clock, MonotonicClock
 from ppm_driver.motion.errors import MotionError
 from ppm_driver.motion.results import MotionResult, StreamerState
+from ppm_driver.motion.streamer import TrajectoryStreamer
 
 #: States in which every cycle's setpoint is part of a motion (a missed one is a hold).
 STREAMING_STATES = frozenset({StreamerState.MOVING, StreamerState.PAUSING,
                               StreamerState.STOPPING})
 
-if TYPE_CHECKING:  # pragma: no cover
-    from ppm_driver.motion.streamer import TrajectoryStreamer
 
-
-def run_until_idle(streamer: 'TrajectoryStreamer', clock: Clock,
+def run_until_idle(streamer: TrajectoryStreamer, clock: Clock,
                    max_duration: float = 3600.0) -> Optional[MotionResult]:
     """Step ``streamer`` at its rate on ``clock`` until no goal is active; return the result.
 
@@ -44,7 +42,7 @@ class StreamerRunner:
     resuming the motion from there would ask them to jump to its speed.
     """
 
-    def __init__(self, streamer: 'TrajectoryStreamer', clock: Optional[Clock] = None):
+    def __init__(self, streamer: TrajectoryStreamer, clock: Optional[Clock] = None):
         self.streamer = streamer
         self.clock = clock or MonotonicClock()
         self.errors: List[BaseException] = []

@@ -9,13 +9,15 @@ Starts kinematics, servo_interface, state_publisher and trajectory_streamer in n
 (default ``ppm``); parameters come from ``FILE`` (default the shipped config/ppm_driver.yaml),
 then from the flags, then from ``--ros-args -p``. A parameter that no node declares, a named
 pose the geometry does not have, a streaming rate other than the SYNC rate or limits above the
-drives' own stop it at start. servo_interface has an executor (and threads) of its own, so its
-``stop`` is served whatever the other nodes do; so does trajectory_streamer.
+drives' own stop it at start (``ppm_driver.cell.consistency``). The process takes
+servo_interface's servo configuration's ``python_switch_interval``. servo_interface has an
+executor (and threads) of its own, so its ``stop`` is served whatever the other nodes do; so
+does trajectory_streamer.
 
 ``--sim`` runs fake drives in a child process (servo_interface ``sim.enabled``: a free vcan
-interface or the ``ppm_ipc`` bus, see ``_sim``) at the cell's timing (500 Hz SYNC, 5 mm
-windows, the cell's supervision, full speed), implies ``--autostart`` (configure and enable at
-start) and runs the demo sorting cycle (pick, then each destination) unless
+interface or the ``ppm_ipc`` bus, see ``ppm_driver.nodes.sim``) at the cell's timing (500 Hz
+SYNC, 5 mm windows, the cell's supervision, full speed), implies ``--autostart`` (configure and
+enable at start) and runs the demo sorting cycle (pick, then each destination) unless
 ``--no-demo-cycle``. On a real cell nothing moves unless asked:
 ``--autostart`` only enables, ``--demo-cycle`` runs the demo. Then the nodes serve until
 SIGINT or SIGTERM.
@@ -28,16 +30,17 @@ from typing import Dict, List, Optional, Sequence
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
-from ppm_driver import kinematics
+from ppm_driver.cell.consistency import check_consistency
+from ppm_driver.cell.hub import DriveHub
+from ppm_driver.cell.process import apply_process_settings
 from ppm_driver.nodes import (kinematics_node, servo_interface_node, state_publisher_node,
                               trajectory_streamer_node)
-from ppm_driver.nodes.params.catalog import known_parameter_names
 from ppm_driver.nodes.demo import SortingCycle, sorting_cycle
-from ppm_driver.nodes.topic_drives import DriveHub
+from ppm_driver.nodes.errors import ParameterError
+from ppm_driver.nodes.params.catalog import known_parameter_names
 from ppm_driver.nodes.params.spec import (check_overrides, check_parameter_file,
                                           shipped_parameter_file)
 from ppm_driver.nodes.runtime.runner import ExecutorSpec, Launch, run_nodes
-from ppm_driver.nodes.errors import ParameterError
 
 DEFAULT_NAMESPACE = 'ppm'
 #: Executor threads: servo_interface (stop, commands, lifecycle, publishing, spare), the
@@ -92,72 +95,6 @@ def node_overrides(options: argparse.Namespace) -> Dict[str, List[Parameter]]:
             'trajectory_streamer': streamer}
 
 
-def check_consistency(streamer: 'trajectory_streamer_node.TrajectoryStreamerNode',
-                      servo_node: 'servo_interface_node.ServoInterfaceNode') -> None:
-    """Refuse a configuration whose parts disagree (ParameterError naming the parameter).
-
-    * the streaming rate must be the SYNC rate (cyclic synchronous position mode takes one
-      setpoint per SYNC: at a lower rate the drives see a staircase and fall behind);
-    * the trajectory limits must not exceed the drives' own;
-    * the homing positions (each axis at its home offset) must be a configuration of the
-      geometry's modes, clear of its singularities: where homing ends, motion starts;
-    * every named pose and destination must lie within the drives' software limits (a goal to
-      it would be rejected every time).
-    """
-    config = servo_node.config
-    sync_rate = 1.0 / config.cycle_time
-    if abs(streamer.config.control_rate - sync_rate) > 1e-6 * sync_rate:
-        raise ParameterError(
-            f"parameter 'rates.stream_hz': {streamer.config.control_rate:g} Hz must equal the "
-            f'drives\' SYNC rate {sync_rate:g} Hz (cycle_time in {config.source})')
-    limits = streamer.config.joint_limits
-    for index, axis in enumerate(config.axes):
-        for name, planned, allowed in (
-                ('limits.max_velocity', limits.max_velocity[index], axis.max_velocity),
-                ('limits.max_acceleration', limits.max_acceleration[index],
-                 axis.max_acceleration)):
-            if planned > allowed:
-                raise ParameterError(
-                    f'parameter {name!r}: {planned} for {axis.name} exceeds the drive\'s '
-                    f'{allowed} in {config.source}')
-    check_homing_positions(streamer.geometry, config)
-    check_named_poses_within_limits(streamer.geometry, config)
-
-
-def check_named_poses_within_limits(geometry: 'kinematics.Geometry', config) -> None:
-    """Refuse named poses whose joints lie outside the drives' software limits."""
-    for name, pose in geometry.named_poses.items():
-        joints = kinematics.solve_inverse_checked(geometry, pose).as_array()
-        for axis, joint in zip(config.axes, joints):
-            if not axis.lower_limit <= joint <= axis.upper_limit:
-                raise ParameterError(
-                    f'named pose {name!r} of geometry {geometry.name!r} needs {axis.name} = '
-                    f'{joint:.4f} m, outside the drive\'s software limits [{axis.lower_limit:g}, '
-                    f'{axis.upper_limit:g}] m in {config.source}')
-
-
-def check_homing_positions(geometry: 'kinematics.Geometry', config) -> None:
-    """Refuse homing offsets that do not form a usable configuration (ParameterError)."""
-    offsets = [axis.homing_offset for axis in config.axes]
-    listed = ', '.join(f'{axis.name}={axis.homing_offset:g} m' for axis in config.axes)
-    where = f'the homing offsets {listed} in {config.source}'
-    try:
-        joints = kinematics.Joints(*offsets)
-        pose = kinematics.solve_forward(geometry, joints)
-        back = kinematics.solve_inverse(geometry, pose)
-        margins = kinematics.singularity_margins(geometry, joints, pose)
-    except kinematics.KinematicsError as error:
-        raise ParameterError(f'{where} are no configuration of geometry {geometry.name!r}: '
-                             f'{error}') from None
-    if max(abs(a - b) for a, b in zip(back.as_array(), joints.as_array())) > 1e-6:
-        raise ParameterError(f'{where} are not in the working mode {geometry.working_mode} of '
-                             f'geometry {geometry.name!r}')
-    report = kinematics.classify(margins, geometry.thresholds)
-    if report.level == 'reject':
-        raise ParameterError(f'{where} are too close to a singularity of geometry '
-                             f'{geometry.name!r}: {", ".join(report.violations)}')
-
-
 def build_launch(options: argparse.Namespace) -> Launch:
     """Create the nodes (after rclpy.init) and the start step (drives, demo)."""
     namespace = options.namespace
@@ -171,6 +108,7 @@ def build_launch(options: argparse.Namespace) -> Launch:
         servo = servo_interface_node.ServoInterfaceNode(
             hub, namespace=namespace, parameter_overrides=overrides['servo_interface'])
         created.append(servo)
+        apply_process_settings(servo.config)   # process-wide: the entry point's to set
         state = state_publisher_node.StatePublisherNode(
             hub, namespace=namespace, parameter_overrides=overrides['state_publisher'])
         created.append(state)
@@ -179,7 +117,7 @@ def build_launch(options: argparse.Namespace) -> Launch:
                                   for axis in servo.config.axes],
             namespace=namespace, parameter_overrides=overrides['trajectory_streamer'])
         created.append(streamer)
-        check_consistency(streamer, servo)
+        check_consistency(streamer.geometry, streamer.config, servo.config)
         check_overrides(created, known_parameter_names(streamer.geometry))
         demo = None
         if options.demo_cycle:
@@ -229,7 +167,6 @@ def main(args: Optional[List[str]] = None) -> int:
             return 1
         ros_args += ['--ros-args', '--params-file', str(params_file), '--']
     ros_args += argv[1:]
-    sys.setswitchinterval(servo_interface_node.SWITCH_INTERVAL)
     return run_nodes(lambda: build_launch(options), ros_args)
 
 

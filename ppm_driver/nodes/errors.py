@@ -4,13 +4,21 @@
 
     NodeError                      base of the layer
       ParameterError (ValueError)  a parameter (or parameter file) is invalid; message names it
-      DrivesUnavailableError       no drive system to talk to yet (bus not open, no feedback)
       GoalError (ValueError)       a MoveTo goal or JointTrajectory is malformed; nothing planned
       StartupError                 the node cannot start (e.g. its name is served elsewhere)
+
+The drives being out of reach is the cell layer's :class:`DrivesUnavailableError` (a
+``ppm_driver.cell.CellError``, raised by the in-process hub and by the topic interface alike),
+presented here as the node layer's name for it.
 
 Errors of the libraries below (kinematics, motion, servo) are not wrapped: a node catches the
 library's own base exception where a request may fail and answers with its message.
 """
+
+from ppm_driver.cell.errors import DrivesUnavailableError
+
+__all__ = ['DrivesUnavailableError', 'GoalError', 'NodeError', 'ParameterError',
+           'StartupError']
 
 
 class NodeError(Exception):
@@ -19,10 +27,6 @@ class NodeError(Exception):
 
 class ParameterError(NodeError, ValueError):
     """A parameter value or parameter file is invalid; the message names the parameter."""
-
-
-class DrivesUnavailableError(NodeError):
-    """The drives cannot be reached (servo_interface not configured, no feedback received)."""
 
 
 class GoalError(NodeError, ValueError):

@@ -17,12 +17,9 @@ from rclpy.node import Node
 from ppm_driver import kinematics
 from ppm_driver.nodes import convert
 from ppm_driver.nodes.params.catalog import known_parameter_names
-from ppm_driver.nodes.params.spec import (check_overrides, GEOMETRY, NODE_OPTIONS,
-                                          declare_parameters)
+from ppm_driver.nodes.params.kinematics import NODE_NAME, PARAMETERS
+from ppm_driver.nodes.params.spec import check_overrides, declare_parameters, NODE_OPTIONS
 from ppm_driver.nodes.runtime.runner import checked, run_nodes
-
-NODE_NAME = 'kinematics'
-PARAMETERS = (GEOMETRY,)
 
 #: What a small margin means, by SingularityMargins field.
 MARGIN_MEANINGS = {

@@ -13,15 +13,20 @@ finalized      bus closed
 
 Transitions: configure opens the bus and configures the drives; activate enables them (refused
 while a fault is latched); deactivate disables them; cleanup and shutdown release the bus. An
-unavailable transition is answered ``success: false`` (see ``_lifecycle``). The std_srvs/Trigger
-services keep to the table: ``enable`` is the activate transition and ``disable`` the deactivate
-one; ``stop`` commands a CiA 402 quick stop of every drive at once (its own callback group, so
-homing, enabling or anything else running never delays it), aborts the running motion and then
-deactivates; a drive fault deactivates the same way. ``home`` runs in inactive, ``reset_fault``
-clears latched faults (and leaves healthy drives alone when nothing is latched).
+unavailable transition is answered ``success: false`` (see ``runtime.lifecycle``). The
+std_srvs/Trigger services keep to the table: ``enable`` is the activate transition and
+``disable`` the deactivate one; ``stop`` commands a CiA 402 quick stop of every drive at once
+(its own callback group, so homing, enabling or anything else running never delays it), aborts
+the running motion and then deactivates; a drive fault deactivates the same way. ``home`` runs
+in inactive, ``reset_fault`` clears latched faults (and leaves healthy drives alone when nothing
+is latched).
 
-With ``sim.enabled`` the node also hosts the fake drives on a virtual bus (see ``_sim``), with
-the simulation's servo configuration, and offers ``sim/inject_fault`` and ``sim/drive_positions``.
+With ``sim.enabled`` the node also hosts the fake drives on a bus that crosses processes (a free
+vcan interface or ppm_ipc, see ``ppm_driver.nodes.sim``), with the simulation's servo
+configuration, and offers ``sim/inject_fault`` and ``sim/drive_positions``.
+
+Its main (and bringup's) applies the process-wide settings of the node's servo configuration
+(``python_switch_interval``, see ``cell.apply_process_settings``) once the node is created.
 
 Run on its own, it publishes ``servo/drive_states`` and applies ``servo/setpoints`` for the nodes
 in other processes (see ppm_driver.nodes.topic_drives); in ``bringup`` they share the DriveSystem
@@ -29,7 +34,6 @@ in-process instead.
 """
 
 import dataclasses
-import sys
 import threading
 from typing import Callable, List, Optional
 
@@ -40,52 +44,18 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from ppm_driver import servo
-from ppm_driver.nodes.topic_drives import (DRIVE_STATES_TOPIC, DriveHub, SETPOINTS_TOPIC,
-                                           drive_states_from_status)
-from ppm_driver.nodes.runtime.lifecycle import GuardedLifecycleNode
-from ppm_driver.nodes.params.catalog import known_parameter_names
-from ppm_driver.nodes.params.spec import (check_overrides, GEOMETRY, NODE_OPTIONS, ParamSpec,
-                                          STATE_RATE, declare_parameters)
-from ppm_driver.nodes.runtime.runner import checked, ExecutorSpec, Launch, run_nodes
-from ppm_driver.nodes.sim.drives import SIM_PARAMETERS, SimulatedDrives, simulation_config
+from ppm_driver.cell.hub import DriveHub
+from ppm_driver.cell.process import apply_process_settings
 from ppm_driver.nodes.errors import ParameterError
-
-NODE_NAME = 'servo_interface'
-#: Python's thread switch interval [s] of a process that runs the servo layer (bringup,
-#: servo_interface; Python's default is 5 ms): the SYNC, CAN and streaming threads must not
-#: wait milliseconds for the interpreter lock. Process-wide, so the mains set it.
-SWITCH_INTERVAL = 0.0005
-
-PARAMETERS = (
-    ParamSpec('servo_config', '',
-              'Servo configuration: a shipped name (config/<name>.yaml: servo, servo_sim) or a '
-              'path; scaling, software limits, homing, timeouts and supervision of the drives. '
-              'Empty: servo, or servo_sim with sim.enabled.'),
-    ParamSpec('bus.interface', '',
-              'python-can interface (socketcan on the cell PC, virtual in simulation); empty: '
-              'as in servo_config.'),
-    ParamSpec('bus.channel', '',
-              'python-can channel (can0, vcan0, any name for virtual); empty: as in '
-              'servo_config (in simulation: one virtual bus per namespace).'),
-    ParamSpec('bus.bitrate', 0, 'CAN bitrate [bit/s]; 0: as in servo_config.',
-              value_range=(0, 1_000_000)),
-    ParamSpec('drives.node_ids', [1, 2, 3],
-              'CANopen node IDs of the drives of sliders y1, y2, y3 (1..127, distinct).',
-              value_range=(1, 127), length=3),
-    ParamSpec('drives.following_error_limit', 0.0,
-              'Following error window [m] of every drive (0x6065, and the master\'s own check); '
-              '0: as in servo_config (in simulation: the simulation\'s window).',
-              value_range=(0.0, 1.0)),
-    ParamSpec('rates.sync_hz', 0.0,
-              'SYNC rate [Hz] of the bus (cyclic synchronous position: one setpoint per SYNC); '
-              '0: 1 / cycle_time of servo_config (in simulation: the simulation\'s rate).',
-              value_range=(0.0, 4000.0)),
-    STATE_RATE,
-    ParamSpec('autostart', False,
-              'Configure and activate (enable) the drives at start instead of waiting for a '
-              'lifecycle manager.'),
-    GEOMETRY,
-) + SIM_PARAMETERS
+from ppm_driver.nodes.params.catalog import known_parameter_names
+from ppm_driver.nodes.params.servo_interface import NODE_NAME, PARAMETERS
+from ppm_driver.nodes.params.spec import check_overrides, declare_parameters, NODE_OPTIONS
+from ppm_driver.nodes.runtime.lifecycle import GuardedLifecycleNode
+from ppm_driver.nodes.runtime.runner import checked, ExecutorSpec, Launch, run_nodes
+from ppm_driver.nodes.sim.bus import simulation_config
+from ppm_driver.nodes.sim.drives import SimulatedDrives
+from ppm_driver.nodes.topic_drives import (DRIVE_STATES_TOPIC, drive_states_from_status,
+                                           SETPOINTS_TOPIC)
 
 
 def servo_config_from_parameters(values: dict, namespace: str) -> 'servo.ServoConfig':
@@ -112,8 +82,8 @@ def servo_config_from_parameters(values: dict, namespace: str) -> 'servo.ServoCo
 class ServoInterfaceNode(GuardedLifecycleNode):
     """Lifecycle node owning the servo.DriveSystem (and, in simulation, the fake drives).
 
-    :param hub: shared with the other nodes of the process (bringup); None: run on its own and
-        offer the drives over ``servo/drive_states`` and ``servo/setpoints``.
+    :param hub: cell.DriveHub shared with the other nodes of the process (bringup); None: run
+        on its own and offer the drives over ``servo/drive_states`` and ``servo/setpoints``.
     """
 
     #: Python loggers of the libraries this node runs, and their child logger names.
@@ -397,11 +367,10 @@ def _only_not_booted(system: 'servo.DriveSystem') -> bool:
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run servo_interface on its own (topic interface for the other nodes)."""
-    sys.setswitchinterval(SWITCH_INTERVAL)
-
     def build() -> Launch:
         node = checked(ServoInterfaceNode(), lambda node: check_overrides(
             [node], known_parameter_names(), ('named_poses.',)))
+        apply_process_settings(node.config)   # process-wide: the entry point's to set
         return Launch([ExecutorSpec([node], threads=4)],
                       start=node.start if node.autostart else None)
     return run_nodes(build, args, usage=__doc__)

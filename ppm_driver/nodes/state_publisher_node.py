@@ -25,27 +25,15 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ppm_driver import kinematics
 from ppm_driver.kinematics import LINKS, linkage_points, rail_segments
+from ppm_driver.cell.hub import DriveHub
 from ppm_driver.nodes import convert
-from ppm_driver.nodes.topic_drives import DriveHub, TopicDrives
 from ppm_driver.nodes.params.catalog import known_parameter_names
-from ppm_driver.nodes.params.spec import (check_overrides, GEOMETRY, NODE_OPTIONS, ParamSpec,
-                                          STATE_RATE, declare_parameters)
+from ppm_driver.nodes.params.spec import check_overrides, declare_parameters, NODE_OPTIONS
+from ppm_driver.nodes.params.state_publisher import NODE_NAME, PARAMETERS
 from ppm_driver.nodes.runtime.runner import checked, run_nodes
+from ppm_driver.nodes.topic_drives import drive_states_of, TopicDrives
 
-NODE_NAME = 'state_publisher'
 JOINT_NAMES = ('slider_1', 'slider_2', 'slider_3')
-
-PARAMETERS = (
-    GEOMETRY,
-    STATE_RATE,
-    ParamSpec('rates.markers_hz', 10.0, 'Publishing rate [Hz] of markers (RViz).',
-              value_range=(0.1, 100.0)),
-    ParamSpec('rates.diagnostics_hz', 2.0, 'Publishing rate [Hz] of /diagnostics.',
-              value_range=(0.1, 100.0)),
-    ParamSpec('frame_id', 'ppm_base',
-              'Frame of platform_pose, platform_state and markers: the base frame of the '
-              'mechanism (x across the rails, y along them, z up; metres).'),
-)
 
 LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
           'reject': DiagnosticStatus.ERROR}
@@ -58,7 +46,7 @@ MARKER_LIFETIME = Duration(sec=1)
 class StatePublisherNode(Node):
     """Publishes joint states, platform pose and state, markers and diagnostics.
 
-    :param drives: DriveHub shared in-process (bringup); None: TopicDrives over
+    :param drives: cell.DriveHub shared in-process (bringup); None: TopicDrives over
         ``servo/drive_states`` from a servo_interface in another process.
     """
 
@@ -84,7 +72,7 @@ class StatePublisherNode(Node):
     # ------------------------------------------------------------------ state
     def publish_state(self) -> None:
         """Read the drives once and publish joint_states, platform_pose, platform_state."""
-        snapshot = self.drives.drive_states()
+        snapshot = drive_states_of(self.drives)
         if snapshot is None or len(snapshot.drives) != 3 or any(
                 math.isnan(d.position) for d in snapshot.drives):
             self._latest, self._latest_error = None, 'drives not available (bus closed or no ' \
@@ -170,7 +158,7 @@ class StatePublisherNode(Node):
         """Publish one status per drive and one for the mechanism."""
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
-        snapshot = self.drives.drive_states()
+        snapshot = drive_states_of(self.drives)
         if snapshot is not None:
             for drive in snapshot.drives:
                 array.status.append(self._drive_status(drive, snapshot))

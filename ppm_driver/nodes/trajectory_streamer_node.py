@@ -33,19 +33,21 @@ from rclpy.time import Time
 from trajectory_msgs.msg import JointTrajectory
 
 from ppm_driver import kinematics, motion, servo
+from ppm_driver.cell.errors import CellError
+from ppm_driver.cell.hub import DriveHub
+from ppm_driver.cell.sync_clock import feedback_delay_cycles, SyncClock
 from ppm_driver.motion import (MonotonicClock, MotionResult, MotionSpace, Planner, ResultCode,
                                StreamerRunner, TrajectoryStreamer)
 from ppm_driver.nodes import goals
-from ppm_driver.nodes.topic_drives import DriveHub, feedback_delay_cycles, SyncClock, TopicDrives
-from ppm_driver.nodes.params.catalog import known_parameter_names
-from ppm_driver.nodes.params.spec import check_overrides, declare_parameters, NODE_OPTIONS
-from ppm_driver.nodes.params.trajectory_streamer import (  # noqa: F401
-    BASE_PARAMETERS, motion_parameters, named_pose_parameters, with_named_poses)
-from ppm_driver.nodes.runtime.runner import checked, run_nodes
 from ppm_driver.nodes.errors import (DrivesUnavailableError, GoalError, NodeError,
                                      ParameterError)
+from ppm_driver.nodes.params.catalog import known_parameter_names
+from ppm_driver.nodes.params.spec import check_overrides, declare_parameters, NODE_OPTIONS
+from ppm_driver.nodes.params.trajectory_streamer import (
+    BASE_PARAMETERS, motion_parameters, NODE_NAME, named_pose_parameters, with_named_poses)
+from ppm_driver.nodes.runtime.runner import checked, run_nodes
+from ppm_driver.nodes.topic_drives import drive_states_of, TopicDrives
 
-NODE_NAME = 'trajectory_streamer'
 JOINT_NAMES = goals.JOINT_NAMES
 #: Executor threads of the node on its own: goals in execution, feedback, joint_trajectory.
 EXECUTOR_THREADS = 6
@@ -67,7 +69,7 @@ RESULT_CODES = {
 class TrajectoryStreamerNode(Node):
     """MoveTo action server and JointTrajectory subscriber streaming to the drives.
 
-    :param drives: DriveHub shared in-process (bringup); None: TopicDrives over
+    :param drives: cell.DriveHub shared in-process (bringup); None: TopicDrives over
         ``servo/drive_states`` and ``servo/setpoints`` to a servo_interface in another process.
     :param position_limits: the drives' software limits, (lower, upper) [m] per slider; plans
         keep inside them and the geometry's strokes (None: the strokes only).
@@ -179,7 +181,7 @@ class TrajectoryStreamerNode(Node):
 
     def not_ready_reason(self) -> Optional[str]:
         """Return why the drives cannot move now, or None when they can."""
-        snapshot = self.drives.drive_states()
+        snapshot = drive_states_of(self.drives)
         enable = self.resolve_service_name('enable')
         if snapshot is None:
             return ('drives not available: servo_interface not configured (ros2 lifecycle set '
@@ -292,7 +294,7 @@ class TrajectoryStreamerNode(Node):
     def _actual_or_nan(self):
         try:
             return self.drives.actual_positions()
-        except (NodeError, servo.ServoError):
+        except (NodeError, CellError, servo.ServoError):
             return (math.nan,) * 3
 
     # ------------------------------------------------------------------ joint_trajectory

@@ -21,9 +21,11 @@ import sys
 import time
 from typing import Iterator, List, Optional, Sequence
 
+from ppm_driver.rt import set_switch_interval
 from ppm_driver.servo.config import ServoConfig, load_servo_config
 from ppm_driver.servo.errors import LimitError, ServoError
-from ppm_driver.servo.system import DriveSystem, SystemStatus
+from ppm_driver.servo.status import SystemStatus
+from ppm_driver.servo.system import DriveSystem
 
 #: Default speed and acceleration of a commissioning move [m/s], [m/s^2].
 DEFAULT_MOVE_SPEED = 0.02
@@ -108,10 +110,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         logging.getLogger('canopen').setLevel(logging.CRITICAL)   # our errors say it better
     try:
         config = load_servo_config(args.config).with_bus(args.interface, args.channel)
-        if config.python_switch_interval > 0:
-            # Process-wide, so the entry point's business: how long a thread may hold the
-            # GIL while another waits (Python's 5 ms default delays the receive thread).
-            sys.setswitchinterval(config.python_switch_interval)
+        # Process-wide, so the entry point's business: how long a thread may hold the GIL
+        # while another waits (Python's 5 ms default delays the receive thread).
+        set_switch_interval(config.python_switch_interval)
         if args.command == 'move':
             _check_move(config, args, unit)
         with DriveSystem(config) as system:

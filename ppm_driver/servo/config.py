@@ -41,7 +41,7 @@ DEFAULT_HOMING_TIMEOUT_S = 60.0
 DEFAULT_MASTER_LISTEN_S = 0.25
 DEFAULT_EDS = 'ppm_fake_drive.eds'
 
-#: The detection bound the issue sets: a silent drive is found within 3 heartbeat periods.
+#: Detection bound: a silent drive is found within 3 heartbeat periods.
 MAX_HEARTBEAT_LOSS_PERIODS = 3.0
 
 AXIS_COUNT = 3

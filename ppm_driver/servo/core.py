@@ -2,9 +2,10 @@
 
 One :class:`SystemCore` holds the configuration, the lock (with a condition notified on every
 change), the canopen network and the drives, the fault latch and the event dispatcher.  The
-bring-up (:mod:`.bringup`), the state walker (:mod:`.statemachine`), the SYNC cycle
-(:mod:`.cyclic`) and the supervision (:mod:`.monitor`) each get it; every shared field is
-read and written with ``core.lock`` held, except on the cycle path (see :mod:`.cyclic`).
+bring-up (:mod:`.drive.configure`), the state walker (:mod:`.drive.state_walk`), the SYNC
+cycle (:mod:`.cycle`) and the supervision (:mod:`.supervision`) each get it; every shared
+field is read and written with ``core.lock`` held, except on the cycle path, which reads only
+the cycle table (see :mod:`.cycle.backend`).
 """
 
 import logging
@@ -20,7 +21,8 @@ from ppm_driver.servo.config import ServoConfig
 from ppm_driver.servo.drive.axis import AxisDrive
 from ppm_driver.servo.errors import (BusError, DriveFaultError, SecondMasterError,
                                      ServoError)
-from ppm_driver.servo.supervision.latch import EventDispatcher, FaultLatch
+from ppm_driver.servo.supervision.events import EventDispatcher
+from ppm_driver.servo.supervision.latch import FaultLatch
 from ppm_driver.servo.status import FaultCause
 
 LOGGER = logging.getLogger('ppm_driver.servo')

@@ -3,15 +3,18 @@
 :class:`DriveSystem` is the facade; its parts share one
 :class:`~ppm_driver.servo.core.SystemCore`:
 
-* :mod:`.bringup` configures each drive (NMT, SDO parameters, PDO mapping, SWITCHED ON), at
-  :meth:`DriveSystem.configure` and whenever a drive boots later (worker thread);
-* :mod:`.statemachine` walks drives through the CiA 402 transitions and waits on them;
-* :mod:`.cyclic` sends SYNC and RPDO1 every ``cycle_time``: a process of its own
-  (:mod:`.cycle_process`) where the bus allows, else a thread;
-* :mod:`.monitor` runs the CAN callbacks (python-can's receive thread) and the supervisor
-  thread (master heartbeat, timeouts, bus reopening, another master on the bus);
-* :mod:`.faults` latches faults and logs / calls the listeners from its own thread;
-* :mod:`.supervision` and :mod:`.setpoints` are the checks, pure functions.
+* :mod:`.drive` is one drive: its state and SDO access, the bring-up writes (NMT, SDO
+  parameters, PDO mapping, at :meth:`DriveSystem.configure` and when a drive boots later),
+  and the walks through the CiA 402 transitions;
+* :mod:`.power_stage` enables, disables, quick-stops, homes and resets faults;
+* :mod:`.cyclic_interface` checks the setpoints, queues them for their SYNC and reads the
+  TPDO feedback;
+* :mod:`.cycle` sends SYNC and RPDO1 every ``cycle_time``: a process of its own where the bus
+  allows, else a thread;
+* :mod:`.supervision` runs the CAN callbacks (python-can's receive thread), the supervisor
+  thread (master heartbeat, timeouts, bus reopening), the watch for another master, the fault
+  latch and the thread that logs and calls the listeners;
+* :mod:`.setpoints` and :mod:`.supervision.checks` are the checks, pure functions.
 
 Any fault (drive fault state, a listed EMCY, following error, heartbeat or PDO loss,
 unexpected reboot or NMT state, bus-off or lost bus, another master, enable or homing failure,
@@ -25,38 +28,33 @@ actual positions.
 import queue
 import threading
 import time
-from typing import Iterable, List, Optional, Sequence, Tuple
+from typing import Iterable, Optional, Sequence, Tuple
 
 import can
 import canopen
 
-from ppm_driver import cia402
 from ppm_driver.servo.drive.configure import BringUp
-from ppm_driver.canbus.bus import open_bus
-from ppm_driver.cia402.profile import Command, OperationMode, State
+from ppm_driver.canbus import CanBusError, open_bus
 from ppm_driver.servo.config import ServoConfig, check_servo_values
 from ppm_driver.servo.core import SystemCore
+from ppm_driver.servo.cycle.backend import CycleBackend, uses_cycle_process
+from ppm_driver.servo.cyclic_interface import CyclicInterface
 from ppm_driver.servo.cycle.in_process import CycleProcess
-from ppm_driver.servo.cycle.table import QUEUE_CYCLES
-from ppm_driver.servo.cycle.in_thread import CycleThread, uses_cycle_process
+from ppm_driver.servo.cycle.in_thread import CycleThread
 from ppm_driver.servo.drive.axis import AxisDrive, Phase
-from ppm_driver.servo.errors import (BusError, DriveError, DriveFaultError,
-                                     QuickStopInterruptError, ServoError)
-from ppm_driver.servo.supervision.latch import FaultListener
+from ppm_driver.servo.drive.state_walk import StateWalker
+from ppm_driver.servo.errors import BusError, ServoError
+from ppm_driver.servo.power_stage import PowerStage
+from ppm_driver.servo.status import DriveProbe, SystemStatus
+from ppm_driver.servo.supervision.events import FaultListener
 from ppm_driver.servo.supervision.supervisor import Monitor
-from ppm_driver.servo.setpoints import check_setpoints, check_step
-from ppm_driver.servo.drive.state_walk import StateWalker, with_error_code
-from ppm_driver.servo.status import AxisStatus, DriveProbe, FaultCause, SystemStatus
-from ppm_driver.cia402.profile import FAULT_STATES
 
-#: Cycles to hold controlword 0 before a fault reset, so that bit 7 rises.
-FAULT_RESET_EDGE_CYCLES = 2
 #: Receive timeout of the Notifier thread, bounding how long close() waits for it [s].
 NOTIFIER_CYCLE_S = 0.1
 #: How long close() waits for each thread [s].
 THREAD_JOIN_S = 2.0
 
-__all__ = ['AxisStatus', 'DriveProbe', 'DriveSystem', 'FaultCause', 'SystemStatus']
+__all__ = ['DriveSystem']
 
 
 class DriveSystem:
@@ -68,7 +66,8 @@ class DriveSystem:
         :meth:`open` opens ``config.interface`` / ``config.channel``.
 
     The SYNC cycle runs in a process of its own for the interfaces two processes can open
-    (``socketcan``, ``ppm_ipc``) unless ``cycle_process`` is false (see :mod:`.cyclic`).
+    (``socketcan``, ``ppm_ipc``) unless ``cycle_process`` is false (see
+    :mod:`.cycle.backend`).
     Nothing here changes process-wide settings: ``python_switch_interval`` is for the entry
     points to apply.
     """
@@ -79,8 +78,10 @@ class DriveSystem:
         self._core = SystemCore(config)
         self._walker = StateWalker(self._core)
         self._bringup = BringUp(self._core, self._walker)
-        self._cycle = CycleProcess(self._core) if uses_cycle_process(config, bus is not None) \
-            else CycleThread(self._core)
+        self._power = PowerStage(self._core, self._walker)
+        self._cycle: CycleBackend = CycleProcess(self._core) \
+            if uses_cycle_process(config, bus is not None) else CycleThread(self._core)
+        self._cyclic = CyclicInterface(self._core, self._cycle.table)
         self._monitor = Monitor(self._core, self._cycle, reconnect=bus is None)
         self._supervisor: Optional[threading.Thread] = None
         self._opened_at = 0.0
@@ -97,8 +98,11 @@ class DriveSystem:
         if core.network is not None:
             return
         eds = str(self.config.eds_path())
-        bus = self._given_bus or open_bus(self.config.interface, self.config.channel,
-                                          self.config.bitrate)
+        try:
+            bus = self._given_bus or open_bus(self.config.interface, self.config.channel,
+                                              self.config.bitrate)
+        except CanBusError as exc:
+            raise BusError(str(exc)) from exc
         network = canopen.Network(bus)
         network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
         network.listeners.append(self._monitor.listener)
@@ -202,47 +206,11 @@ class DriveSystem:
         torque off) raises :class:`DriveError` naming the cause, which is latched as a fault
         (all axes stop).
         """
-        core = self._core
-        timeout = self.config.timeouts.enable if timeout is None else timeout
-        deadline = time.monotonic() + timeout
-        self._require_ready('enable')
-        self._raise_if_faulted('enable')
-        with core.lock:
-            since = core.stop_generation
-            if self.config.homing_required:
-                unhomed = [d.label() for d in core.drives if not d.homed]
-                if unhomed:
-                    raise DriveError(f'cannot enable: {", ".join(unhomed)} not homed '
-                                     f'(homing_required is set: home the axes first)')
-            for drive in core.drives:
-                if drive.mode is not OperationMode.CYCLIC_SYNCHRONOUS_POSITION:
-                    raise DriveError(f'cannot enable: {drive.label()} is in mode '
-                                     f'{drive.mode.name}', node_id=drive.node_id,
-                                     axis=drive.name)
-        try:
-            self._walker.enable(core.drives, deadline, since)
-        except QuickStopInterruptError:
-            raise
-        except DriveError as exc:
-            self._latch(exc, ('enable', exc.node_id), FaultCause.ENABLE_FAILED)
-            raise
-        with core.lock:
-            self._walker.check_not_stopped(core.drives, since, 'enable')
-            for drive in core.drives:
-                drive.hold_position()
-                drive.expect_enabled = True
+        self._power.enable(timeout)
 
     def disable(self, timeout: Optional[float] = None) -> None:
         """Disable torque: drives in OPERATION ENABLED go to SWITCHED ON (transition 5)."""
-        core = self._core
-        timeout = self.config.timeouts.state if timeout is None else timeout
-        core.require_open()
-        with core.lock:
-            for drive in core.drives:
-                drive.expect_enabled = False
-            enabled = [d for d in core.drives
-                       if d.phase is Phase.READY and d.state is State.OPERATION_ENABLED]
-        self._walker.walk(enabled, State.SWITCHED_ON, timeout)
+        self._power.disable(timeout)
 
     def quick_stop(self) -> None:
         """Command a quick stop on every drive (does not wait).
@@ -251,12 +219,7 @@ class DriveSystem:
         DISABLED (quick stop option code 2).  Setpoints are refused afterwards until
         :meth:`enable` is called again.
         """
-        with self._core.lock:
-            self._core.stop_generation += 1
-            for drive in self._core.drives:
-                drive.expect_enabled = False
-                drive.controlword = Command.QUICK_STOP.controlword
-            self._core.changed.notify_all()
+        self._power.quick_stop()
 
     def home(self, timeout: Optional[float] = None,
              axes: Optional[Iterable[str]] = None) -> None:
@@ -266,32 +229,7 @@ class DriveSystem:
         :param axes: names of the axes to home together; default all.  Moving one slider
             moves the platform: home together unless the cell's integrator says otherwise.
         """
-        core, walker, timeouts = self._core, self._walker, self.config.timeouts
-        timeout = timeouts.homing if timeout is None else timeout
-        self._require_ready('home')
-        self._raise_if_faulted('home')
-        drives = self._select(axes)
-        with core.lock:
-            since = core.stop_generation
-            if any(d.expect_enabled for d in core.drives):
-                raise DriveError('cannot home while enabled: disable the drives first')
-            for drive in drives:
-                reason = drive.skipped_objects.get((cia402.OD_HOMING_METHOD, 0))
-                if reason is not None:
-                    raise DriveError(f'cannot home {drive.label()}: its homing method 0x6098 '
-                                     f'could not be set ({reason})', node_id=drive.node_id,
-                                     axis=drive.name)
-        walker.walk(drives, State.SWITCHED_ON, timeouts.state, since=since)
-        try:
-            walker.run_homing(drives, timeout, since)
-        except QuickStopInterruptError:
-            for drive in drives:   # back to mode 8 for the next enable; no fault to latch
-                walker.set_mode(drive, OperationMode.CYCLIC_SYNCHRONOUS_POSITION, timeouts.state)
-            raise
-        except DriveError as exc:
-            self._latch(exc, ('homing', exc.node_id), FaultCause.HOMING_FAILED)
-            raise
-        walker.leave_homing(drives)
+        self._power.home(timeout, axes)
 
     def reset_fault(self, timeout: Optional[float] = None) -> None:
         """Clear the latched faults; drives end in SWITCHED ON (fault reset, transition 15).
@@ -302,41 +240,7 @@ class DriveSystem:
         :class:`DriveFaultError` with its error code 0x603F.  Motion then needs
         :meth:`enable`.
         """
-        core = self._core
-        timeout = self.config.timeouts.state if timeout is None else timeout
-        core.require_open()
-        with core.lock:
-            if not core.latch and not any(d.state in FAULT_STATES for d in core.drives):
-                return                                    # nothing to reset
-            if not core.bus_ok:
-                raise BusError(f'cannot reset: bus not usable ({core.bus_error})')
-            for drive in core.drives:
-                if drive.phase is not Phase.READY:
-                    raise DriveFaultError(f'cannot reset: {drive.label()} is not configured '
-                                          f'({drive.phase.value})', node_id=drive.node_id,
-                                          axis=drive.name)
-                if not drive.heartbeat_ok:
-                    raise DriveFaultError(f'cannot reset: {drive.label()} is silent (no '
-                                          f'heartbeat)', node_id=drive.node_id, axis=drive.name)
-            for drive in core.drives:
-                drive.expect_enabled = False
-                drive.controlword = Command.DISABLE_VOLTAGE.controlword
-            faults_before = len(core.latch)
-        core.wait_for_cycle(timeout, cycles=FAULT_RESET_EDGE_CYCLES)
-        try:
-            self._walker.walk(core.drives, State.SWITCHED_ON, timeout, allow_fault_reset=True)
-        except DriveError as exc:
-            drive = next((d for d in core.drives if d.node_id == exc.node_id), None)
-            raise with_error_code(drive, exc) from exc
-        with core.lock:
-            if len(core.latch) > faults_before:
-                raise core.latch.errors[faults_before]
-            core.latch.clear()
-            for drive in core.drives:
-                drive.fault = None
-                drive.warning = None
-                drive.pdo_ok = True
-                drive.hold_position()
+        self._power.reset_fault(timeout)
 
     # ------------------------------------------------------------------------------------
     # SYNC
@@ -360,7 +264,7 @@ class DriveSystem:
 
         Setpoints queued for it or a later SYNC reach the drives (see :meth:`send_setpoints`).
         """
-        return self._cycle.table.syncs_sent + 2
+        return self._cyclic.first_open_sync
 
     @property
     def sync_running(self) -> bool:
@@ -390,39 +294,7 @@ class DriveSystem:
         when queued); the latched fault (:class:`DriveFaultError` / :class:`BusError`) while
         faulted; and :class:`DriveError` when the axes are not enabled.
         """
-        core = self._core
-        values = check_setpoints(self.config.axes, positions)
-        now = time.monotonic()
-        with core.lock:
-            self._raise_if_faulted('send setpoints')
-            for drive in core.drives:
-                if not (drive.expect_enabled and drive.state is State.OPERATION_ENABLED
-                        and drive.mode is OperationMode.CYCLIC_SYNCHRONOUS_POSITION):
-                    raise DriveError(f'{drive.label()} is not enabled in cyclic synchronous '
-                                     f'position mode (state {drive.state.value}); enable the '
-                                     f'drives first', node_id=drive.node_id, axis=drive.name)
-            queue = sync is not None
-            if queue:
-                first = self.first_open_sync
-                if sync - first >= QUEUE_CYCLES - 1:
-                    raise DriveError(f'setpoints for SYNC {sync} are more than {QUEUE_CYCLES} '
-                                     f'cycles ahead of the bus (next SYNC {first - 1})')
-                sync = max(sync, first)          # late: with the next SYNC that can take it
-            period = self.config.cycle_time
-            for drive, value in zip(core.drives, values):
-                previous = drive.last_setpoint_time
-                if queue and drive.last_setpoint_sync is not None and previous is not None:
-                    check_step(drive.axis, period, drive.last_setpoint, 0.0, value,
-                               (sync - drive.last_setpoint_sync) * period)
-                else:
-                    check_step(drive.axis, period, drive.last_setpoint, previous, value, now)
-            for drive, value in zip(core.drives, values):
-                counts = drive.scaling.position_to_counts(value)
-                if not (queue and drive.queue_target(sync, counts)):
-                    drive.target_counts = counts
-                drive.last_setpoint = value
-                drive.last_setpoint_time = now
-                drive.last_setpoint_sync = sync if queue else None
+        self._cyclic.send_setpoints(positions, sync)
 
     def actual_positions(self, sync: Optional[int] = None) -> Tuple[float, float, float]:
         """Latest position actual values [m] (TPDO1); DriveError before the first one.
@@ -430,24 +302,15 @@ class DriveSystem:
         :param sync: a SYNC number: the positions the drives reported answering that SYNC
             (or the last one before it that is kept; the latest when none is that old).
         """
-        with self._core.lock:
-            first, second, third = (
-                _feedback(d, d.position() if sync is None else d.position_at(sync),
-                          'position') for d in self._core.drives)
-        return first, second, third
+        return self._cyclic.actual_positions(sync)
 
     def answered_syncs(self) -> Tuple[Optional[int], ...]:
         """Return per drive the SYNC its newest TPDO1 answered (None: none matched yet)."""
-        with self._core.lock:
-            return tuple(d.positions_by_sync[-1][0] if d.positions_by_sync else None
-                         for d in self._core.drives)
+        return self._cyclic.answered_syncs()
 
     def actual_velocities(self) -> Tuple[float, float, float]:
         """Latest velocity actual values [m/s] (TPDO2, or differences of TPDO1 positions)."""
-        with self._core.lock:
-            first, second, third = (_feedback(d, d.velocity(), 'velocity')
-                                    for d in self._core.drives)
-        return first, second, third
+        return self._cyclic.actual_velocities()
 
     def wait_for_cycle(self, timeout: float, cycles: int = 1) -> int:
         """Wait until ``cycles`` more SYNC cycles were sent; return the cycle count.
@@ -506,44 +369,3 @@ class DriveSystem:
         """
         self._core.require_open()
         return tuple(drive.probe() for drive in self._core.drives)
-
-    # ------------------------------------------------------------------------------------
-    # Internals
-
-    def _require_ready(self, action: str) -> None:
-        core = self._core
-        core.require_open()
-        with core.lock:
-            for drive in core.drives:
-                if drive.phase is not Phase.READY:
-                    raise DriveError(f'cannot {action}: {drive.label()} is not configured '
-                                     f'({drive.phase.value}); configure the drives first',
-                                     node_id=drive.node_id, axis=drive.name)
-
-    def _raise_if_faulted(self, action: str) -> None:
-        with self._core.lock:
-            if self._core.latch:
-                raise self._core.latch.refusal(action)
-
-    def _latch(self, exc: DriveError, key: tuple, cause: FaultCause) -> None:
-        drive = next((d for d in self._core.drives if d.node_id == exc.node_id), None)
-        self._core.report_fault(exc, key, cause, drive)
-
-    def _select(self, axes: Optional[Iterable[str]]) -> List[AxisDrive]:
-        drives = self._core.drives
-        if axes is None:
-            return list(drives)
-        names = list(axes)
-        selected = [d for d in drives if d.name in names]
-        unknown = set(names) - {d.name for d in selected}
-        if unknown or not selected:
-            raise DriveError(f'unknown axes {sorted(unknown)}; axes are '
-                             f'{", ".join(self.config.axis_names)}')
-        return selected
-
-
-def _feedback(drive: AxisDrive, value: Optional[float], what: str) -> float:
-    if value is None:
-        raise DriveError(f'no {what} received from {drive.label()} yet',
-                         node_id=drive.node_id, axis=drive.name)
-    return value

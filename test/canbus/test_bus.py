@@ -1,55 +1,86 @@
-"""Bus helpers: bits of a frame on the wire, error frames, opening a missing bus."""
+"""Opening a bus: send-only endpoints, bit rates, and a message that says what to do."""
+
+import os
+import pathlib
+from typing import Dict
 
 import can
 import pytest
 
-from ppm_driver.servo import BusError
-from ppm_driver.canbus.bus import (bus_off_error_frame, describe_error_frame, frame_bits,
-                                   is_severe_error_frame, open_bus)
-
-#: Classic base frame without stuffing: 44 bits + 8 per data byte + 3 intermission bits.
-NOMINAL_BITS = 47
+from ppm_driver.canbus import BusOpenError, CanBusError, open_bus
+from ppm_driver.canbus.ipc import bus as ipc_bus
 
 
-def test_all_zero_frame_bits_counted_by_hand() -> None:
-    """ID 0, no data: 34 zero bits up to the CRC (CRC of zeros is 0) need 6 stuff bits."""
-    assert frame_bits(can.Message(arbitration_id=0, data=b'', is_extended_id=False)) == 53
-    assert frame_bits(can.Message(arbitration_id=0, data=b'', is_extended_id=False),
-                      stuffing=False) == NOMINAL_BITS
+@pytest.fixture
+def ipc_channel(tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Return a ``ppm_ipc`` channel in a directory of this test alone."""
+    monkeypatch.setenv('PPM_CAN_IPC_DIR', str(tmp_path))
+    return f'open-bus-{os.getpid()}'
 
 
-@pytest.mark.parametrize('length', range(9))
-def test_stuffing_stays_within_the_worst_case(length: int) -> None:
-    """Nominal 47 + 8n bits; stuff bits at most (34 + 8n - 1) // 4."""
-    for arbitration_id, fill in ((0x080, 0x00), (0x181, 0xFF), (0x2AA, 0x55), (0x7FF, 0x0F)):
-        msg = can.Message(arbitration_id=arbitration_id, data=bytes([fill]) * length,
-                          is_extended_id=False)
-        nominal = NOMINAL_BITS + 8 * length
-        assert frame_bits(msg, stuffing=False) == nominal
-        assert nominal <= frame_bits(msg) <= nominal + (34 + 8 * length - 1) // 4
-
-
-def test_extended_frame_is_longer() -> None:
-    """An extended frame carries 20 more header bits than a base frame."""
-    base = can.Message(arbitration_id=0x123, data=b'\x01', is_extended_id=False)
-    extended = can.Message(arbitration_id=0x123, data=b'\x01', is_extended_id=True)
-    assert frame_bits(extended, stuffing=False) - frame_bits(base, stuffing=False) == 20
-
-
-def test_error_frames_classified() -> None:
-    """Bus-off is severe; a protocol violation or an error-passive controller is counted."""
-    assert is_severe_error_frame(bus_off_error_frame())
-    assert 'bus-off' in describe_error_frame(bus_off_error_frame())
-    protocol = can.Message(arbitration_id=0x008, is_error_frame=True, data=bytes(8))
-    assert not is_severe_error_frame(protocol)
-    assert describe_error_frame(protocol) == 'protocol violation'
-    passive = can.Message(arbitration_id=0x004, is_error_frame=True,
-                          data=bytes([0, 0x20, 0, 0, 0, 0, 0, 0]))
-    assert not is_severe_error_frame(passive)
-    assert 'error passive' in describe_error_frame(passive)
-
-
-def test_missing_bus_is_a_bus_error() -> None:
-    """A channel that does not exist gives a BusError naming it (no AF_CAN here either)."""
-    with pytest.raises(BusError, match='ppmnosuch0'):
+def test_missing_socketcan_channel_names_it_and_how_to_bring_it_up() -> None:
+    """A channel that does not exist: BusOpenError naming it, with the `ip link` command."""
+    with pytest.raises(BusOpenError, match='ppmnosuch0') as raised:
         open_bus('socketcan', 'ppmnosuch0', 1_000_000)
+    error = raised.value
+    assert isinstance(error, CanBusError) and not isinstance(error, can.CanError)
+    assert str(error).startswith('cannot open CAN bus socketcan/ppmnosuch0: ')
+    assert (error.interface, error.channel) == ('socketcan', 'ppmnosuch0')
+    assert error.hint == ' (is it up?  `ip link set ppmnosuch0 up type can bitrate 1000000`)'
+    assert str(error).endswith(error.hint) and error.reason in str(error)
+
+
+def test_missing_vcan_says_how_to_create_it() -> None:
+    """For a vcan channel the hint is the modprobe / ip link add sequence."""
+    with pytest.raises(BusOpenError) as raised:
+        open_bus('socketcan', 'vcan97')
+    assert 'ip link add vcan97 type vcan' in raised.value.hint
+
+
+def test_unknown_interface_has_no_hint() -> None:
+    """An interface python-can does not know is an open error too, without a hint."""
+    with pytest.raises(BusOpenError, match='ppm_nosuch_interface') as raised:
+        open_bus('ppm_nosuch_interface', 'x')
+    assert raised.value.hint == ''
+
+
+def test_bitrate_only_for_interfaces_that_take_one(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No bitrate for socketcan and virtual (`ip link` sets it); others get it when given."""
+    seen: Dict[str, Dict[str, object]] = {}
+
+    def fake_bus(**kwargs: object) -> str:
+        seen[str(kwargs['interface'])] = kwargs
+        return 'bus'
+
+    monkeypatch.setattr(can, 'Bus', fake_bus)
+    for interface in ('socketcan', 'virtual', 'pcan', 'kvaser'):
+        assert open_bus(interface, 'ch', 500_000 if interface != 'kvaser' else None) == 'bus'
+    assert 'bitrate' not in seen['socketcan'] and 'bitrate' not in seen['virtual']
+    assert seen['pcan']['bitrate'] == 500_000
+    assert 'bitrate' not in seen['kvaser']
+
+
+def test_send_only_socketcan_gets_an_empty_kernel_filter(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """receive=False: no filter entry, so the kernel queues nothing for the endpoint."""
+    seen: Dict[str, object] = {}
+    monkeypatch.setattr(can, 'Bus', lambda **kwargs: seen.update(kwargs))
+    open_bus('socketcan', 'vcan0', receive=False)
+    assert seen['can_filters'] == [] and 'receive' not in seen
+
+
+def test_send_only_ipc_endpoint_receives_nothing(ipc_channel: str) -> None:
+    """A send-only ppm_ipc endpoint reaches the others; theirs never reach it."""
+    listener = open_bus('ppm_ipc', ipc_channel)
+    sender = open_bus('ppm_ipc', ipc_channel, bitrate=1_000_000, receive=False)
+    try:
+        assert isinstance(sender, ipc_bus.IpcBus)
+        assert any(name.endswith('-tx') for name in ipc_bus.list_peers(ipc_channel))
+        sender.send(can.Message(arbitration_id=0x080, data=b'', is_extended_id=False))
+        received = listener.recv(2.0)
+        assert received is not None and received.arbitration_id == 0x080
+        listener.send(can.Message(arbitration_id=0x181, data=b'\x01', is_extended_id=False))
+        assert sender.recv(0.2) is None
+    finally:
+        sender.shutdown()
+        listener.shutdown()

@@ -10,7 +10,7 @@ import rclpy
 from rclpy.node import Node
 
 from ppm_driver import kinematics
-from ppm_driver.nodes import state_publisher_node
+from ppm_driver.nodes.params import state_publisher
 from ppm_driver.nodes.params.catalog import known_parameter_names
 from ppm_driver.nodes.params.spec import declare_parameters, NODE_OPTIONS, ParamSpec
 
@@ -107,8 +107,8 @@ def test_a_changed_declaration_makes_the_page_stale(monkeypatch, tmp_path, capsy
     monkeypatch.setattr(generator, 'PAGE', page)
     changed = tuple(ParamSpec(spec.name, 12.5, spec.description, value_range=spec.value_range)
                     if spec.name == 'rates.markers_hz' else spec
-                    for spec in state_publisher_node.PARAMETERS)
-    monkeypatch.setattr(state_publisher_node, 'PARAMETERS', changed)
+                    for spec in state_publisher.PARAMETERS)
+    monkeypatch.setattr(state_publisher, 'PARAMETERS', changed)
     assert generator.main(['--check']) == 1
     assert generator.COMMAND in capsys.readouterr().err
     assert generator.main([]) == 0

@@ -56,7 +56,7 @@ def test_quick_stop_and_disable_voltage_are_immediate() -> None:
 
 
 def test_permissive_state_changes_are_instant() -> None:
-    """The permissive profile (the fake of old) switches at once."""
+    """The permissive profile switches at once."""
     drive = model(PROFILES['permissive'])
     drive.apply_controlword(Command.SHUTDOWN.controlword, now=0.0)
     assert drive.state is State.READY_TO_SWITCH_ON
@@ -159,7 +159,7 @@ def test_strict_refuses_unsupported_homing_method() -> None:
     """A homing method the drive lacks is refused at the write (SDO abort in the node)."""
     with pytest.raises(ValueError):
         model(PROFILES['strict']).set_param(0x6098, 0, 1)
-    model(PROFILES['permissive']).set_param(0x6098, 0, 1)   # old fake: error at start
+    model(PROFILES['permissive']).set_param(0x6098, 0, 1)   # taken; fails at homing start
 
 
 def test_local_control_ignores_the_controlword_and_clears_bit_9() -> None:

@@ -1,9 +1,10 @@
 """solve_inverse_checked: joints only for poses the configured assembly mode gives back.
 
-Issue 8's repros: with Table 3 as printed, {y: 0, z: 0.7, beta: -0.785398} has real joints in
-the configured working mode, but those joints put the platform at beta = 0.0667 in the
-configured assembly mode; paper_example's {0, 0, 0} lies below the rail blocks (m = -1) and
-the configured m = +1 gives z = 0.2. Also the bound on coordinates far outside the mechanism.
+Two poses of another assembly mode: with Table 3 as printed, {y: 0, z: 0.7, beta: -0.785398}
+has real joints in the configured working mode, but those joints put the platform at
+beta = 0.0667 in the configured assembly mode; paper_example's {0, 0, 0} lies below the rail
+blocks (m = -1) and the configured m = +1 gives z = 0.2. Also the bound on coordinates far
+outside the mechanism.
 """
 
 from hypothesis import assume, given, HealthCheck, settings, strategies as st
@@ -24,7 +25,7 @@ SETTINGS = settings(max_examples=300, deadline=None,
                     suppress_health_check=[HealthCheck.filter_too_much])
 
 
-def test_issue_repro_printed_cell(printed) -> None:
+def test_printed_cell_pose_of_another_assembly_mode(printed) -> None:
     """-45 deg at z = 0.7 m: real joints, but another assembly mode; the error names it."""
     pose = Pose(0.0, 0.7, -0.785398)
     joints = solve_inverse(printed, pose)                         # real in the working mode
@@ -39,7 +40,7 @@ def test_issue_repro_printed_cell(printed) -> None:
     assert pose_distance(printed, back, pose) <= MODE_ROUND_TRIP_TOLERANCE
 
 
-def test_issue_repro_paper_example(paper) -> None:
+def test_paper_example_pose_below_the_rail_blocks(paper) -> None:
     """{0, 0, 0} is below B2 (m = -1): the configured m = +1 would end at z = 0.2 m."""
     pose = Pose(0.0, 0.0, 0.0)
     back = solve_forward(paper, solve_inverse(paper, pose))

@@ -152,7 +152,7 @@ def test_unreachable_single_pose(capsys) -> None:
     ('paper_example', ('0', '0', '0'), '(m=-1, n=-1, q=-1)'),
 ])
 def test_pose_of_another_assembly_mode(capsys, geometry, pose, mode) -> None:
-    """Issue 8's repros: exit 1, the reason (with the mode the pose needs) on stderr."""
+    """Poses of another assembly mode: exit 1, the reason (with the mode needed) on stderr."""
     y, z, beta = pose
     status, out, err = run(capsys, 'ik', '--geometry', geometry, '--y', y, '--z', z,
                            '--beta', beta)

@@ -13,8 +13,8 @@ import pytest
 import yaml
 
 from ppm_driver.config_paths import resolve_named_or_path
-from ppm_driver.kinematics import (classify, classify_batch, Geometry, jacobians, Joints,
-                                   MARGIN_FIELDS, Pose, singularity_margins,
+from ppm_driver.kinematics import (classify, classify_batch, geometry_from_mapping, jacobians,
+                                   Joints, MARGIN_FIELDS, Pose, singularity_margins,
                                    singularity_margins_batch, SingularityMargins,
                                    solve_inverse, solve_inverse_batch, WorkingMode)
 
@@ -113,7 +113,7 @@ def test_knee_stretched_is_not_in_the_jacobians() -> None:
     data['links']['l2'] = 150.0          # 2 l2 = 300 mm < l4 = 400 mm
     data['named_poses'] = {name: {'y': 0.0, 'z': 300.0, 'beta': 0.15}
                            for name in ('home', 'pick', 'chute_left', 'chute_right')}
-    geometry = Geometry.from_mapping(data, source='short_knee.yaml')
+    geometry = geometry_from_mapping(data, source='short_knee.yaml')
     check(geometry, Pose(0.0, geometry.l1 + 2 * geometry.l2, 0.15), 'knee', 'none')
 
 

@@ -41,7 +41,7 @@ def test_rejected_plan_is_an_answer_not_a_crash(capsys):
 
 @pytest.mark.parametrize('option', ['--to-pose', '--from-pose'])
 def test_pose_of_another_assembly_mode_is_refused(capsys, option):
-    """Issue 8's repro as a target or a start: refused (exit 2) naming the mode it needs."""
+    """A pose of another assembly mode as target or start: exit 2, naming the mode it needs."""
     other = '--from-pose' if option == '--to-pose' else '--to-pose'
     code, out, err = _run(capsys, '--geometry', 'sorting_cell_as_printed', other, 'pick',
                           option, '0,0.7,-0.785398')

@@ -15,7 +15,8 @@ from ppm_driver.motion.errors import (
     InvalidTargetError, MotionConfigError, PlanRejectedError, RuckigError)
 from ppm_driver.motion.generator import sample
 from ppm_driver.motion.guards import ViolationKind
-from ppm_driver.motion.planner import Planner, Waypoint
+from ppm_driver.motion.plan import Waypoint
+from ppm_driver.motion.planner import Planner
 from ppm_driver.motion.spaces import MotionSpace
 
 from .motion_fixtures import config, guard_report, joints_of, lower_loop_geometry
@@ -197,7 +198,7 @@ def test_joint_move_into_the_other_working_mode_is_rejected(paper):
 
 
 def test_cartesian_move_that_needs_another_assembly_mode_is_rejected():
-    """Issue 8's repro as a Cartesian goal: refused; its path fails the assembly-mode guard."""
+    """A Cartesian goal of another assembly mode: refused; its path fails the mode guard."""
     printed = load_geometry('sorting_cell_as_printed')
     # -45 deg is the paper's right chute; with B3 at l1 it needs C3 below B3 (n = -1).
     target = Pose(0.0, 0.7, -0.785398)
@@ -227,7 +228,7 @@ def test_joint_position_limits_are_guarded(paper):
 
 
 def test_drive_software_limits_are_intersected_with_the_strokes():
-    """Issue 8's repro: y2 = 0.809 m passes the +-1.5 m strokes, not the drives' +-0.8 m."""
+    """y2 = 0.809 m passes the +-1.5 m strokes, not the drives' +-0.8 m software limits."""
     printed = load_geometry('sorting_cell_as_printed')
     software = ((-0.8, 0.8),) * 3
     start, goal = joints_of(printed, 'pick'), Pose(0.1, 0.65, 0.2)
@@ -311,7 +312,7 @@ def test_ruckig_refusal_is_reported_by_result_name(sorting):
     assert caught.value.result_name == 'ErrorInvalidInput'
 
 
-# ---------------------------------------------------------------- issue 8: what a goal may ask
+# ---------------------------------------------------------------- what a goal may ask
 
 def test_speed_scaling_below_the_minimum_is_refused(sorting):
     """min_speed_scaling of the config bounds a goal's scaling (refused before planning)."""
@@ -349,7 +350,8 @@ def test_plans_longer_than_max_plan_duration_are_refused_before_sampling(sorting
 def test_guards_sample_in_chunks_and_give_the_same_report(sorting, monkeypatch):
     """Chunked checking sees every sample (the same report) with bounded arrays."""
     import ppm_driver.motion.guards as guards
-    from ppm_driver.motion.guards import check_path, sample_path
+    from ppm_driver.motion.guards import check_path
+    from ppm_driver.motion.sampling import sample_path
     planner = Planner(sorting, config())
     start = joints_of(sorting, 'pick')
     whole = planner.plan(start, ['chute_right_3'], 'cartesian', speed_scaling=0.1)

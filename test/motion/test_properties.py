@@ -12,7 +12,9 @@ from ppm_driver.motion.axes import SimulatedAxes
 from ppm_driver.motion.clock import SimulatedClock
 from ppm_driver.motion.errors import PlanRejectedError
 from ppm_driver.motion.planner import Planner
-from ppm_driver.motion.streamer import ResultCode, run_until_idle, TrajectoryStreamer
+from ppm_driver.motion.results import ResultCode
+from ppm_driver.motion.runner import run_until_idle
+from ppm_driver.motion.streamer import TrajectoryStreamer
 
 from .motion_fixtures import (
     assert_setpoints_pass_guards, assert_within_joint_limits, config, joints_of)

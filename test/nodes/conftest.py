@@ -186,8 +186,8 @@ def spin_past_destroyed_entities(executor: MultiThreadedExecutor) -> None:
 
     A test that destroys a subscription (``Supervisor.recording``) while this thread builds
     its wait set makes rclpy raise InvalidHandle here ("cannot use Destroyable because
-    destruction was requested"); without this loop the spin thread died and every later call
-    of the module timed out (CI, test_motion_e2e).
+    destruction was requested"); this loop keeps the spin thread alive, so the later calls of
+    the module are still answered.
     """
     while True:
         try:

@@ -1,4 +1,4 @@
-"""End to end: what a goal may ask, and what the driver does with it (issue 8, items 2-4, 6).
+"""End to end: what a goal may ask, and what the driver does with it (bounds, limits, scaling).
 
 One bringup of a cell whose y2 drive has a software limit of 0.85 m (inside the geometry's
 1.5 m stroke) and whose geometry keeps only the middle chutes (the others need y2 > 0.85 m,

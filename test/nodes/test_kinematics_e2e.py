@@ -1,7 +1,7 @@
 """End to end: ``bringup --sim --geometry paper_example`` answers the paper's Tables 1 and 2.
 
 One bringup process for the module, in the default namespace ``ppm``; the test process is the
-client (rclpy over loopback DDS). Also: the names of the issue exist, bad requests are answered
+client (rclpy over loopback DDS). Also: the driver's ROS names exist, bad requests are answered
 with a reason, and a node with a bad parameter refuses to start naming it.
 """
 
@@ -134,8 +134,8 @@ def test_unreachable_fk_request_answers_with_a_reason(supervisor):
     assert math.isnan(response.y)
 
 
-def test_issue_names_exist(supervisor):
-    """The services, action and topics of the issue are there under /ppm."""
+def test_the_interface_names_exist(supervisor):
+    """The driver's services, action and topics are there under /ppm."""
     services = {name for name, _ in supervisor.node.get_service_names_and_types()}
     topics = {name for name, _ in supervisor.node.get_topic_names_and_types()}
     assert set(ISSUE_NAMES['services']) <= services, set(ISSUE_NAMES['services']) - services

@@ -49,12 +49,12 @@ MAX_ACCELERATION = 4.5
 #: ... and the slack allowed for sampling over DDS when checking continuity.
 ACCELERATION_SLACK = 3.0
 MOTION_TIMEOUT = 30.0
-#: [s] longest wait for the fake drives to stand still after a goal ended (they lag; CI once
-#: took over 5 s after a stop).
+#: [s] longest wait for the fake drives to stand still after a goal ended (they lag; on a
+#: loaded machine more than 5 s after a stop).
 SETTLE_TIMEOUT = 15.0
 #: [s] positions stamped this long before a delayed start must still be the start.
 DELAYED_START_MARGIN = 0.1
-#: Longest wait for a message published after the call [s] (CI once saw none in 10 s).
+#: Longest wait for a message published after the call [s] (a loaded machine may take 10 s).
 FRESH_TIMEOUT = 30.0
 #: How the driver logs the end of a joint_trajectory goal.
 TOPIC_GOAL_END = re.compile(r'joint_trajectory goal \d+ (done|ended: [a-z_]+)')

@@ -1,9 +1,7 @@
 """In-process tests of the node helpers: parameters, parameter files, message conversions."""
 
-import dataclasses
 import math
 import pathlib
-import types
 from types import SimpleNamespace
 
 import pytest
@@ -11,18 +9,18 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.parameter import Parameter
 
-from ppm_driver import kinematics, servo
-from ppm_driver.servo import FaultCause
+from ppm_driver import kinematics
+from ppm_driver.cell.hub import DriveHub
 from ppm_driver.nodes import bringup
-from ppm_driver.nodes.params.catalog import known_parameter_names
 from ppm_driver.nodes.convert import quaternion_about_y
-from ppm_driver.nodes.topic_drives import (_SentSetpoints, DriveHub, drive_states_from_status,
-                                           SyncClock)
-from ppm_driver.nodes.state_publisher_node import drive_diagnosis
-from ppm_driver.nodes.params.spec import (NODE_OPTIONS, ParamSpec, check_overrides,
-                                          check_parameter_file, declare_parameters,
-                                          parameter_file_names, shipped_parameter_file)
 from ppm_driver.nodes.errors import ParameterError
+from ppm_driver.nodes.params.catalog import known_parameter_names
+from ppm_driver.nodes.params.spec import (check_overrides, check_parameter_file,
+                                          declare_parameters, NODE_OPTIONS, ParamSpec,
+                                          parameter_file_names, shipped_parameter_file)
+from ppm_driver.nodes.state_publisher_node import drive_diagnosis
+from ppm_driver.nodes.topic_drives import drive_states_from_status, drive_states_of
+from ppm_driver.servo import FaultCause
 
 RATE = ParamSpec('rates.state_hz', 50.0, 'rate [Hz]', value_range=(1.0, 1000.0))
 IDS = ParamSpec('drives.node_ids', [1, 2, 3], 'node IDs', value_range=(1, 127), length=3)
@@ -130,39 +128,16 @@ def test_drive_states_mark_the_faulted_drive():
     assert drive_states_from_status(healthy).enabled
 
 
-def _cell(geometry, homing_offsets, control_rate=500.0, max_velocity=(0.4,) * 3):
-    config = servo.load_servo_config('servo_sim')
-    axes = tuple(dataclasses.replace(axis, homing_offset=float(offset))
-                 for axis, offset in zip(config.axes, homing_offsets))
-    servo_node = SimpleNamespace(config=dataclasses.replace(config, axes=axes,
-                                                            cycle_time=0.002))
-    limits = SimpleNamespace(max_velocity=max_velocity, max_acceleration=(4.0,) * 3)
-    streamer = SimpleNamespace(geometry=geometry, config=SimpleNamespace(
-        control_rate=control_rate, joint_limits=limits))
-    return streamer, servo_node
-
-
-def test_bringup_refuses_a_stream_rate_other_than_the_sync_rate():
-    """Streaming below the SYNC rate or above the drives' limits is refused by name."""
-    geometry = kinematics.load_geometry('sorting_cell')
-    home = kinematics.solve_inverse(geometry, geometry.named_poses['home']).as_array()
-    with pytest.raises(ParameterError, match="'rates.stream_hz'"):
-        bringup.check_consistency(*_cell(geometry, home, control_rate=250.0))
-    bringup.check_consistency(*_cell(geometry, home))
-    with pytest.raises(ParameterError, match="'limits.max_velocity'"):
-        bringup.check_consistency(*_cell(geometry, home, max_velocity=(0.4, 9.0, 0.4)))
-
-
-@pytest.mark.parametrize('offsets, fragment', [
-    ((0.0, 1.4, 0.0), 'no configuration of geometry'),
-    ((0.0, 0.0, 0.0), 'not in the working mode'),
-    ((-0.16, 0.67, 0.3), 'not in the working mode'),
-])
-def test_bringup_refuses_homing_offsets_that_are_no_usable_configuration(offsets, fragment):
-    """Where homing ends, motion starts: the offsets must be a configuration of the modes."""
-    geometry = kinematics.load_geometry('sorting_cell')
-    with pytest.raises(ParameterError, match=fragment):
-        bringup.check_consistency(*_cell(geometry, offsets))
+def test_the_hub_snapshot_is_enabled_only_while_motion_is_allowed():
+    """In-process: no system, no snapshot; enabled drives count only while servo is active."""
+    hub = DriveHub()
+    assert drive_states_of(hub) is None
+    healthy = SimpleNamespace(axes=(_axis('y1', 1), _axis('y2', 2), _axis('y3', 3)),
+                              faulted=False, faults=(), bus_ok=True)
+    hub.attach(SimpleNamespace(status=lambda: healthy, add_fault_listener=lambda listener: None))
+    assert len(drive_states_of(hub).drives) == 3 and not drive_states_of(hub).enabled
+    hub.set_motion_allowed(True)
+    assert drive_states_of(hub).enabled
 
 
 def test_overrides_nobody_declares_are_refused(make_node):
@@ -210,126 +185,3 @@ def test_diagnostics_levels_follow_the_fault_causes(axes, bus_ok, levels):
 def test_the_demo_cycle_runs_only_in_simulation_or_when_asked(flags, demo):
     """A real cell (no --sim) never moves by itself: the demo needs --demo-cycle there."""
     assert bringup.parse_arguments(flags).demo_cycle is demo
-
-
-def test_sent_setpoints_give_the_setpoint_in_force_at_a_sync():
-    """By SYNC: the one queued for it, else the last before it (held); none before the first."""
-    sent = _SentSetpoints()
-    assert sent.for_sync(10) is None
-    sent.add(10, [0.1, 0.2, 0.3])
-    sent.add(11, [0.2, 0.3, 0.4])
-    sent.add(15, [0.6, 0.7, 0.8])              # the clock skipped SYNCs 12..14
-    assert sent.for_sync(9) is None
-    assert sent.for_sync(11) == (0.2, 0.3, 0.4)
-    assert sent.for_sync(13) == (0.2, 0.3, 0.4)   # the drives held 11's setpoint
-    assert sent.for_sync(20) == (0.6, 0.7, 0.8)
-    assert sent.for_sync(15 + _SentSetpoints.MAX_HOLD_SYNCS + 1) is None   # streaming paused
-    sent.add(3, [1.0, 1.0, 1.0])               # SYNC numbers restarted: forget the old ones
-    assert sent.for_sync(11) == (1.0, 1.0, 1.0) and sent.for_sync(2) is None
-    last = 100 + 3 * _SentSetpoints.KEPT - 1
-    for sync in range(100, last + 1):
-        sent.add(sync, [sync, 0.0, 0.0])
-    assert sent.for_sync(last)[0] == last
-    assert sent.for_sync(100) is None          # bounded: the oldest are gone
-    sent.clear()
-    assert sent.for_sync(last) is None
-
-
-class BusAhead:
-    """A DriveSystem's SYNC view for the SyncClock: the bus runs at ``sent`` SYNCs."""
-
-    sync_running = True
-    sync_period = 0.002
-    config = types.SimpleNamespace(master_thread_priority=0)    # no SCHED_FIFO here
-
-    def __init__(self) -> None:
-        self.sent = 100
-
-    @property
-    def first_open_sync(self) -> int:
-        """The first SYNC whose frames are not taken."""
-        return self.sent + 2
-
-    def wait_for_cycle(self, timeout: float, cycles: int = 0) -> int:
-        """Return the SYNC count (the bus waits for nobody here)."""
-        return self.sent
-
-
-class HubOf:
-    """The part of DriveHub a SyncClock uses."""
-
-    def __init__(self, system: BusAhead) -> None:
-        self.system = system
-
-    def set_clock(self, clock: SyncClock) -> None:
-        """Nothing to remember."""
-
-    def attached_system(self) -> BusAhead:
-        """Return the system."""
-        return self.system
-
-
-def test_sync_clock_counts_the_syncs_it_could_not_reach_once():
-    """Late by less than the lead: nothing missed; later: the skipped SYNCs, reported once."""
-    bus = BusAhead()
-    clock = SyncClock(HubOf(bus))
-    clock.sleep_until(clock.now())                   # attaches at the first open SYNC
-    while clock.tag_for(bus) < bus.sent + 1 + SyncClock.LEAD_CYCLES:
-        clock.sleep_until(clock.now() + bus.sync_period)     # runs ahead to its lead
-    start = clock.tag_for(bus)
-    bus.sent += SyncClock.LEAD_CYCLES - 10           # late, but within the lead
-    clock.sleep_until(clock.now() + bus.sync_period)
-    assert clock.take_missed() == 0 and clock.tag_for(bus) == start + 1
-    bus.sent += SyncClock.LEAD_CYCLES + 20           # stalled longer than the lead
-    tag = clock.tag_for(bus)
-    clock.sleep_until(clock.now() + bus.sync_period)
-    missed = bus.first_open_sync - (tag + 1)
-    assert missed > 0 and clock.take_missed() == missed and clock.take_missed() == 0
-    assert clock.tag_for(bus) == bus.first_open_sync and clock.skipped_cycles == missed
-
-
-class AnsweringSystem(BusAhead):
-    """BusAhead whose drives answered up to ``answered`` and report the SYNC asked for."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.answered = (None, None, None)
-        self.asked: list = []
-
-    def answered_syncs(self) -> tuple:
-        """Per drive the SYNC its newest TPDO answered."""
-        return self.answered
-
-    def actual_positions(self, sync=None) -> tuple:
-        """Positions that name the SYNC they answer (x 1e-3 m)."""
-        self.asked.append(sync)
-        return (sync * 1e-3,) * 3
-
-    def send_setpoints(self, positions, sync=None) -> None:
-        """Accept anything."""
-
-
-def test_hub_hands_out_only_positions_that_came_and_their_setpoint():
-    """Late TPDOs (5 SYNCs): the hub goes back to the last SYNC all drives answered."""
-    system = AnsweringSystem()
-    hub = DriveHub()
-    clock = SyncClock(hub)
-    hub.attach(system)
-    hub.set_motion_allowed(True)
-    clock.sleep_until(clock.now())
-    for cycle in range(2 * SyncClock.LEAD_CYCLES):
-        hub.send_setpoints([clock.tag_for(system) * 1e-3] * 3)    # setpoint names its SYNC
-        if cycle >= SyncClock.LEAD_CYCLES:
-            system.sent += 1                                      # the bus goes on
-        clock.sleep_until(clock.now() + system.sync_period)
-    tag = clock.tag_for(system)
-    on_time = tag - SyncClock.LEAD_CYCLES - 1
-    system.answered = (on_time, on_time + 1, on_time)
-    assert hub.actual_positions()[0] == pytest.approx(on_time * 1e-3)
-    assert hub.answered_setpoint()[0] == pytest.approx((on_time - 1) * 1e-3)
-    system.answered = (on_time - 5, on_time - 4, on_time - 5)     # late drives
-    assert system.asked[-1] == on_time and hub.actual_positions()[0] == pytest.approx(
-        (on_time - 5) * 1e-3)
-    assert system.asked[-1] == on_time - 5
-    assert hub.answered_setpoint()[0] == pytest.approx((on_time - 6) * 1e-3)
-    assert f'positions of SYNC {on_time - 5} ' in hub.describe_feedback()

@@ -61,7 +61,7 @@ def test_motion_is_refused_until_the_lifecycle_activates_the_drives(solo):
     with solo.recording(DriveStates, 'servo/drive_states') as drive_states:
         assert change_state(solo, Transition.TRANSITION_ACTIVATE)
         # The streamer, another process, learns it from this topic: the next goal waits for
-        # the snapshot that says so (CI: a goal 21 ms after activation met the one before).
+        # the snapshot that says so (a goal sent at once may still meet the one before).
         assert drive_states.wait_for(lambda m: m.enabled, 10.0) is not None
     assert solo.call(GetState, 'servo_interface/get_state').current_state.label == 'active'
 

@@ -1,10 +1,9 @@
 """End to end under load: a quick stop and the state topics never wait for the goals' planning.
 
-(issue 9 item 3, issue 8 item 2) The supervisor floods the cell with slow, far goals (each
-preempting the one before, every one planned in full) and solve_ik requests from another
-thread, then calls ``stop``: the answer must come while the goals are still pending, every
-goal ends without success, and joint_states keeps flowing. And the demo cycle yields to
-another client's goal (issue 8 item 5).
+The supervisor floods the cell with slow, far goals (each preempting the one before, every one
+planned in full) and solve_ik requests from another thread, then calls ``stop``: the answer must
+come while the goals are still pending, every goal ends without success, and joint_states keeps
+flowing. And the demo cycle yields to another client's goal.
 """
 
 import threading

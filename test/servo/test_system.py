@@ -59,7 +59,7 @@ def test_scenario_across_processes(ipc_results: dict, name: str) -> None:
 
 def test_open_leaves_the_process_switch_interval_alone(config: ServoConfig,
                                                        fakes: FakeDriveSet) -> None:
-    """python_switch_interval is the entry points' to apply, not the library's (issue 12)."""
+    """python_switch_interval is the entry points' to apply, not the library's."""
     before = sys.getswitchinterval()
     sys.setswitchinterval(0.0123)
     drive_system = DriveSystem(dataclasses.replace(config, python_switch_interval=0.0005))

@@ -1,4 +1,4 @@
-"""No thread of the servo layer dies from an exception (issue 10, item 1).
+"""No thread of the servo layer dies from an exception.
 
 An exception is injected into each thread's work: the SYNC cycle, the CAN receive callbacks,
 the supervisor, the event dispatcher (a fault listener), the late bring-up worker and the
@@ -18,7 +18,7 @@ from ppm_driver.servo import (DriveError, DriveSystem, FaultCause, ServoConfig, 
                               State)
 from ppm_driver.servo.cycle import in_thread
 from ppm_driver.servo.drive import axis, configure
-from ppm_driver.servo.supervision import supervisor
+from ppm_driver.servo.supervision import callbacks, supervisor
 from ppm_driver.cia402.emcy import EMCY_HEARTBEAT_ERROR
 from support.can_capture import wait_until
 from .vcan_scenarios import NODE_IDS, TEST_TIME_SCALE
@@ -80,8 +80,8 @@ def test_cycle_thread_survives(monkeypatch: pytest.MonkeyPatch, enabled: DriveSy
 def test_receive_thread_survives_a_failing_callback(monkeypatch: pytest.MonkeyPatch,
                                                     enabled: DriveSystem) -> None:
     """A TPDO check that raises: internal fault; the receive thread keeps taking TPDOs."""
-    monkeypatch.setattr(supervisor, 'check_feedback',
-                        once(supervisor.check_feedback, KeyError('statusword')))
+    monkeypatch.setattr(callbacks, 'check_feedback',
+                        once(callbacks.check_feedback, KeyError('statusword')))
     assert wait_until(lambda: internal_fault(enabled, 'TPDO1 handler'), WAIT_S)
     tpdo_time = enabled._core.drives[0].last_tpdo
     assert wait_until(lambda: enabled._core.drives[0].last_tpdo != tpdo_time, WAIT_S)

@@ -5,7 +5,6 @@ The defaults of the limits, tolerances and goal bounds come from the motion conf
 the geometry file.
 """
 
-import dataclasses
 from typing import Tuple
 
 from ppm_driver import kinematics, motion
@@ -13,6 +12,7 @@ from ppm_driver.motion.config import MAX_CONTROL_RATE_HZ
 from ppm_driver.nodes.params.spec import GEOMETRY, ParamSpec, STATE_RATE
 from ppm_driver.nodes.errors import ParameterError
 
+NODE_NAME = 'trajectory_streamer'
 
 BASE_PARAMETERS = (
     GEOMETRY,
@@ -89,6 +89,6 @@ def with_named_poses(geometry: 'kinematics.Geometry', values: dict) -> 'kinemati
     if poses == dict(geometry.named_poses):
         return geometry
     try:
-        return dataclasses.replace(geometry, named_poses=poses)
+        return kinematics.with_named_poses(geometry, poses)
     except kinematics.GeometryError as error:
         raise ParameterError(f'parameter {error}') from error

@@ -39,13 +39,14 @@ from rclpy.executors import (Executor, ExternalShutdownException, MultiThreadedE
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from ppm_driver.nodes.runtime.ros_logging import install_library_logging
-from ppm_driver.nodes.params.spec import check_command_line_parameters, parameter_file_names
 from ppm_driver.nodes.errors import NodeError, StartupError
+from ppm_driver.nodes.params.spec import check_command_line_parameters, parameter_file_names
+from ppm_driver.nodes.runtime.ros_logging import install_library_logging
 
 #: Exceptions that mean "this configuration cannot start": reported in one line, exit code 1.
-#: (The libraries' configuration errors, e.g. GeometryError and ServoConfigError, are
-#: ValueErrors, and so is UnicodeDecodeError; a missing file is an OSError.)
+#: (The libraries' configuration errors, e.g. GeometryError, ServoConfigError and
+#: CellConfigError, are ValueErrors, and so is UnicodeDecodeError; a missing file is an
+#: OSError.)
 STARTUP_ERRORS = (NodeError, ValueError, OSError)
 #: Longest wait of one spin_once [s]: how late a spin thread notices that it should stop.
 SPIN_SLICE_S = 0.1

@@ -1,14 +1,12 @@
 """The simulated cell of servo_interface (``sim.enabled``): fake drives in a process of their own.
 
 The fake CiA 402 drives (``ppm-fake-drive``, :class:`~ppm_driver.fake_drives.FakeDriveProcess`)
-run in a child process, joined to the driver by a CAN bus that crosses processes: a free
-SocketCAN ``vcan`` interface where the kernel has one (a real Linux box; it is claimed with a
-lock file, so two simulations never share it), else the ``ppm_ipc`` bus of
-:mod:`ppm_driver.canbus.ipc.bus` on a channel of this process alone
-(``ppm_sim_<namespace>_<pid>``).  The driver's SYNC cycle runs in a process of its own too
-(:mod:`ppm_driver.servo.cycle.in_process`), so the simulation runs the cell's servo
-configuration unchanged: ``servo_sim.yaml`` differs from ``servo.yaml`` only in the bus and in
-what the fakes model.  Nothing listens on a network port; the children end with this process.
+run in a child process, joined to the driver by a CAN bus that crosses processes
+(:mod:`ppm_driver.nodes.sim.bus`: a free vcan interface, else ppm_ipc). The driver's SYNC cycle
+runs in a process of its own too (:mod:`ppm_driver.servo.cycle.in_process`), so the simulation
+runs the cell's servo configuration unchanged: ``servo_sim.yaml`` differs from ``servo.yaml``
+only in the bus and in what the fakes model. Nothing listens on a network port; the children end
+with this process.
 
 The fakes start at the joints of the named pose ``sim.initial_pose``; their homing (method 35:
 the current position becomes the home offset) therefore ends where they started, a
@@ -18,13 +16,7 @@ makes one misbehave; ``sim/drive_positions`` (sensor_msgs/JointState) publishes 
 """
 
 import dataclasses
-import fcntl
-import os
-import pathlib
-import re
-import socket
-import tempfile
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Dict, Optional
 
 from ppm_interfaces.srv import InjectFault
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -32,111 +24,21 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from ppm_driver import fake_drives, kinematics, servo
-from ppm_driver.nodes.params.spec import ParamSpec
 from ppm_driver.nodes.errors import ParameterError, StartupError
+from ppm_driver.nodes.sim.bus import release_vcan
 
 JOINT_NAMES = ('slider_1', 'slider_2', 'slider_3')
 
 #: The fakes' mechanical end stops lie this far beyond the widest software limit [m].
 END_STOP_MARGIN_M = 0.05
-#: python-can interface of the simulation where no vcan interface is free.
-IPC_INTERFACE = 'ppm_ipc'
-#: Set to ``ppm_ipc`` to keep the simulation off vcan interfaces that exist.
-BUS_ENVIRONMENT = 'PPM_SIM_BUS'
-#: Linux ARPHRD_CAN: the type of a CAN network interface in /sys/class/net/<name>/type.
-ARPHRD_CAN = 280
 #: SCHED_FIFO priority of the fake drives' process, under the SYNC cycle's (servo_sim: 50):
 #: they stand for drives, which answer every SYNC in time whatever the PC does (where the
 #: priority is not permitted they run at the normal scheduler; ppm-fake-drive warns).
 FAKE_DRIVE_PRIORITY = 40
 #: An injected slow boot delays the boot-up by this many boot timeouts, SLOW_BOOT_MIN_S [s]
-#: at least: late beyond doubt, however loaded the machine (a delay equal to the timeout
-#: raced it).
+#: at least: late beyond doubt, however loaded the machine.
 SLOW_BOOT_FACTOR = 2.5
 SLOW_BOOT_MIN_S = 5.0
-
-SIM_PARAMETERS = (
-    ParamSpec('sim.enabled', False,
-              'Simulation: fake CiA 402 drives in a child process, on a free vcan interface '
-              'or the ppm_ipc bus, with the servo_sim configuration unless servo_config names '
-              'another.'),
-    ParamSpec('sim.initial_pose', 'home',
-              'Simulation: named pose of the geometry at whose joints the fake drives start '
-              '(and where their homing ends).'),
-)
-
-#: vcan interfaces this process has claimed (name -> open lock file descriptor).
-_CLAIMED: Dict[str, int] = {}
-
-
-def simulation_config(config: 'servo.ServoConfig', values: Dict[str, Any],
-                      namespace: str) -> 'servo.ServoConfig':
-    """Return ``config`` on the simulation's bus (bus.* parameters, a free vcan, or ppm_ipc)."""
-    interface, channel = values['bus.interface'], values['bus.channel']
-    if not interface:
-        interface, channel = simulation_bus(namespace, channel)
-    elif not channel:
-        channel = ipc_channel(namespace) if interface == IPC_INTERFACE else config.channel
-    return config.with_bus(interface, channel)
-
-
-def ipc_channel(namespace: str) -> str:
-    """Return the ppm_ipc channel of this process's simulation in ``namespace``."""
-    slug = re.sub(r'[^A-Za-z0-9_]', '_', namespace.strip('/')) or 'root'
-    return f'ppm_sim_{slug[:40]}_{os.getpid()}'
-
-
-def simulation_bus(namespace: str, channel: str = '') -> Tuple[str, str]:
-    """Return (interface, channel): a vcan interface this process claims, else ppm_ipc."""
-    if os.environ.get(BUS_ENVIRONMENT, '') != IPC_INTERFACE:
-        for name in vcan_interfaces():
-            if (not channel or name == channel) and claim_vcan(name):
-                return 'socketcan', name
-    return IPC_INTERFACE, channel or ipc_channel(namespace)
-
-
-def vcan_interfaces(sys_net: pathlib.Path = pathlib.Path('/sys/class/net')) -> list:
-    """Return the names of the vcan interfaces of this host that are up, if AF_CAN works."""
-    try:
-        socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW).close()
-    except (AttributeError, OSError):
-        return []                        # no kernel CAN (this project's CI machines)
-    names = []
-    for path in sorted(sys_net.glob('vcan*')):
-        try:
-            is_can = int((path / 'type').read_text()) == ARPHRD_CAN
-            up = int((path / 'flags').read_text(), 16) & 0x1
-        except (OSError, ValueError):
-            continue
-        if is_can and up:
-            names.append(path.name)
-    return names
-
-
-def claim_vcan(name: str, lock_dir: Optional[pathlib.Path] = None) -> bool:
-    """Claim vcan interface ``name`` for this process (a lock file); False if taken."""
-    if name in _CLAIMED:
-        return False
-    path = (lock_dir or pathlib.Path(tempfile.gettempdir())) / \
-        f'ppm-sim-{os.getuid()}-{name}.lock'
-    try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
-    except OSError:
-        return False
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        os.close(fd)
-        return False
-    _CLAIMED[name] = fd
-    return True
-
-
-def release_vcan(name: str) -> None:
-    """Give a claimed vcan interface back (no-op if this process does not hold it)."""
-    fd = _CLAIMED.pop(name, None)
-    if fd is not None:
-        os.close(fd)
 
 
 class SimulatedDrives:

@@ -3,7 +3,7 @@
 :class:`CycleProcess` (master side) starts ``python -m ppm_driver.servo.cycle.in_process`` when
 the bus opens; the child opens its own, send-only connection to the same bus and, while the
 master lets it (the table's ``run`` flag), sends SYNC on its deadline and then the RPDO1
-frames the master wrote into the shared table (:mod:`.cycle_table`, a ``memfd`` both map).
+frames the master wrote into the shared table (:mod:`.table`, a ``memfd`` both map).
 Its interpreter runs nothing else: no ROS executor, planner, logging or lock of the master
 can hold its GIL, and its thread alone takes ``cycle_thread_priority`` (SCHED_FIFO).
 
@@ -22,19 +22,19 @@ import argparse
 import logging
 import mmap
 import os
-import select
 import signal
-import subprocess
 import sys
-import tempfile
 import time
 from typing import List, Optional, Sequence
 
 import can
 
+from ppm_driver.canbus import CanBusError, open_bus
+from ppm_driver.child_process import ChildStartError, LifelineChild
 from ppm_driver.servo.core import SystemCore
-from ppm_driver.rt import PeriodicThread
-from ppm_driver.servo.cycle.table import CycleTable, SyncCycle, table_size
+from ppm_driver.rt import PeriodicThread, set_switch_interval
+from ppm_driver.servo.cycle.step import SyncCycle
+from ppm_driver.servo.cycle.table import CycleTable, table_size
 from ppm_driver.servo.errors import BusError, ServoError
 from ppm_driver.servo.status import FaultCause
 
@@ -67,8 +67,7 @@ class CycleProcess:
         os.ftruncate(self._fd, table_size(slots))
         self._map = mmap.mmap(self._fd, table_size(slots))
         self.table = CycleTable(self._map, slots)
-        self._child: Optional[subprocess.Popen] = None
-        self._stderr = None
+        self._child: Optional[LifelineChild] = None
         self._ready = False
         self._want_running = False
         self._next_restart = 0.0
@@ -81,22 +80,20 @@ class CycleProcess:
 
     def launch(self) -> None:
         """Start the child (it opens the bus; :meth:`start` waits until it has)."""
-        if self._child is not None and self._child.poll() is None:
+        if self._child is not None and self._child.running:
             return
         config = self.core.config
-        self._stderr = tempfile.TemporaryFile(mode='w+')
-        command = [sys.executable, '-m', 'ppm_driver.servo.cycle.in_process',
-                   '--table-fd', str(self._fd), '--slots', str(self.table.slots),
-                   '--interface', config.interface, '--channel', config.channel,
-                   '--bitrate', str(config.bitrate), '--period', repr(config.cycle_time),
-                   '--priority', str(config.cycle_thread_priority),
-                   '--switch-interval', repr(config.python_switch_interval)]
+        arguments = ['--table-fd', str(self._fd), '--slots', str(self.table.slots),
+                     '--interface', config.interface, '--channel', config.channel,
+                     '--bitrate', str(config.bitrate), '--period', repr(config.cycle_time),
+                     '--priority', str(config.cycle_thread_priority),
+                     '--switch-interval', repr(config.python_switch_interval)]
         try:
-            self._child = subprocess.Popen(
-                command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr,
-                pass_fds=(self._fd,), start_new_session=True)
-        except OSError as exc:
-            raise BusError(f'cannot start the SYNC cycle process: {exc}') from exc
+            self._child = LifelineChild('ppm_driver.servo.cycle.in_process', arguments,
+                                        'the SYNC cycle process', pass_fds=(self._fd,),
+                                        exit_timeout=EXIT_TIMEOUT_S)
+        except ChildStartError as exc:
+            raise BusError(str(exc)) from exc
         self._ready = False
 
     def start(self) -> None:
@@ -115,48 +112,22 @@ class CycleProcess:
         """Stop the child and wait for it (killed if it does not exit)."""
         self.stop()
         child, self._child = self._child, None
-        if child is None:
-            return
-        try:
-            child.stdin.close()
-        except OSError:
-            pass
-        try:
-            child.wait(EXIT_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
-            child.kill()
-            child.wait()
-        child.stdout.close()
-        if self._stderr is not None:
-            self._stderr.close()
-            self._stderr = None
+        if child is not None:
+            child.close()
 
     def _wait_ready(self) -> None:
-        child = self._child
         if self._ready:
             return
-        deadline = time.monotonic() + START_TIMEOUT_S
-        line = ''
-        while time.monotonic() < deadline and child.poll() is None:
-            ready, _, _ = select.select([child.stdout], [], [], 0.1)
-            if ready:
-                line = child.stdout.readline().decode(errors='replace').strip()
-                break
-        if line == READY_LINE:
-            self._ready = True
-            return
-        reason = self._child_error() or (f'no ready line within {START_TIMEOUT_S:g} s'
-                                         if child.poll() is None else 'it exited')
-        self.close()
-        raise BusError(f'SYNC cycle process for {self.core.config.interface}/'
-                       f'{self.core.config.channel} did not start: {reason}')
+        try:
+            self._child.wait_ready(READY_LINE, START_TIMEOUT_S)
+        except ChildStartError as exc:
+            self.close()
+            raise BusError(f'SYNC cycle process for {self.core.config.interface}/'
+                           f'{self.core.config.channel} did not start: {exc.reason}') from exc
+        self._ready = True
 
     def _child_error(self) -> str:
-        if self._stderr is None:
-            return ''
-        self._stderr.seek(0)
-        lines = [line.strip() for line in self._stderr.read().splitlines() if line.strip()]
-        return lines[-1] if lines else ''
+        return self._child.last_error() if self._child is not None else ''
 
     # ------------------------------------------------------------------------------------
     # State
@@ -164,7 +135,7 @@ class CycleProcess:
     @property
     def running(self) -> bool:
         """Whether the child runs and sends SYNC."""
-        return self._want_running and self._child is not None and self._child.poll() is None
+        return self._want_running and self._child is not None and self._child.running
 
     @property
     def overruns(self) -> int:
@@ -197,7 +168,7 @@ class CycleProcess:
                 core.bus_ok = core.network is not None
                 core.bus_error = None
             core.notice(logging.INFO, 'CAN sending works again')
-        code = child.poll()
+        code = child.returncode
         if code is None:
             return
         now = time.monotonic()
@@ -221,14 +192,6 @@ class CycleProcess:
 # The child
 
 
-def _open_send_only_bus(interface: str, channel: str, bitrate: int) -> can.BusABC:
-    """Open the child's bus: it sends only (no frame is queued for it)."""
-    if interface == 'ppm_ipc':
-        return can.Bus(interface=interface, channel=channel, receive=False)
-    # socketcan: a kernel filter list without entries receives nothing.
-    return can.Bus(interface=interface, channel=channel, can_filters=[])
-
-
 def run_child(argv: Optional[Sequence[str]] = None) -> int:
     """Run the cycle until standard input closes; return the exit status."""
     parser = argparse.ArgumentParser(prog='ppm_driver.servo.cycle.in_process')
@@ -243,15 +206,17 @@ def run_child(argv: Optional[Sequence[str]] = None) -> int:
     args = parser.parse_args(argv)
     for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(signum, signal.SIG_IGN)    # the master decides: stdin closes
-    if args.switch_interval > 0:
-        sys.setswitchinterval(args.switch_interval)      # an entry point may
+    set_switch_interval(args.switch_interval)      # an entry point may
     try:
         table = CycleTable(mmap.mmap(args.table_fd, table_size(args.slots)), args.slots,
                            create=False)
-        bus = _open_send_only_bus(args.interface, args.channel, args.bitrate)
-    except (OSError, ValueError, can.CanError, ImportError) as exc:
-        print(f'cannot open CAN bus {args.interface}/{args.channel}: {exc}', file=sys.stderr,
-              flush=True)
+    except (OSError, ValueError) as exc:
+        print(f'cannot map the cycle table: {exc}', file=sys.stderr, flush=True)
+        return 1
+    try:
+        bus = open_bus(args.interface, args.channel, args.bitrate or None, receive=False)
+    except CanBusError as exc:
+        print(exc, file=sys.stderr, flush=True)
         return 1
 
     def send(cob_id: int, data: bytes) -> None:

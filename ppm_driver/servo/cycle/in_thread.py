@@ -1,19 +1,10 @@
-"""The SYNC cycle: every ``cycle_time``, SYNC on the deadline, then RPDO1 of each drive.
+"""The SYNC cycle as a thread of the master's process (:class:`CycleThread`).
 
-The drives answer the SYNC with their TPDOs and apply the RPDO at the next SYNC (CiA 402
-cyclic synchronous position).  A late cycle never sends two SYNCs closer than half a period
-(drives locked to SYNC report a lost synchronisation): the cycle is skipped and counted.
-
-The cycle reads the frames from a :class:`~ppm_driver.servo.cycle.table.CycleTable` that the
-master writes (:class:`~ppm_driver.servo.drive.axis.AxisDrive` on every change) and records there
-the targets each SYNC applies; nothing on its path takes a lock of the master.  It runs
-
-* in a process of its own (:class:`~ppm_driver.servo.cycle.in_process.CycleProcess`, the
-  default where the bus can be opened by two processes: ``socketcan``, ``ppm_ipc``): no
-  thread of the master's interpreter (ROS executors, planner, logging) can delay it; or
-* as a thread of the master (:class:`CycleThread`): for a bus object given to the
-  DriveSystem, python-can's in-process ``virtual`` bus, interfaces one process holds
-  exclusively, or ``cycle_process: false``.
+Used where a second process cannot open the bus (see
+:func:`~ppm_driver.servo.cycle.backend.uses_cycle_process`); each period the thread runs one
+:class:`~ppm_driver.servo.cycle.step.SyncCycle` step and sends through the master's canopen
+network.  A send failure latches a bus fault once; the first SYNC sent after it clears the bus
+state again.
 """
 
 import logging
@@ -23,18 +14,10 @@ import can
 
 from ppm_driver.servo.core import SystemCore
 from ppm_driver.rt import PeriodicThread
-from ppm_driver.servo.cycle.table import CycleTable, SyncCycle, table_size
+from ppm_driver.servo.cycle.step import SyncCycle
+from ppm_driver.servo.cycle.table import CycleTable, table_size
 from ppm_driver.servo.errors import BusError
 from ppm_driver.servo.status import FaultCause
-
-#: Interfaces that two processes can open at once (the cycle process needs its own).
-SHAREABLE_INTERFACES = ('socketcan', 'ppm_ipc')
-
-
-def uses_cycle_process(config, bus_given: bool) -> bool:
-    """Return whether the SYNC cycle of ``config`` runs in a process of its own."""
-    return bool(config.cycle_process) and not bus_given \
-        and config.interface in SHAREABLE_INTERFACES
 
 
 class CycleThread:

@@ -1,14 +1,15 @@
 """Tell the SYNCs our cycle process sent from another master's, by the time each left.
 
-Our SYNC cycle (:mod:`.cycle_process`) records each SYNC's number and time in the cycle
+Our SYNC cycle process (:mod:`.in_process`) records each SYNC's number and time in the cycle
 table's ring *before* it sends it, so the frame's timestamp (``ppm_ipc``: the time it was
 sent; SocketCAN: when the kernel received it) falls after that SYNC's record and before the
 next one's.  Each of our SYNC numbers is therefore claimed by exactly one received frame; a
 second frame in the same interval, or one before our first SYNC, came from someone else.
 
-Counting received against sent SYNCs is not enough: frames still queued for the receive
-thread when the count is reset (a reconnect, a configure) arrive later and push the count
-past the SYNCs sent, so a loaded machine saw "another master" where there was none.
+The match is by time, not by counting received against sent SYNCs: frames still queued for
+the receive thread when a count would be reset (a reconnect, a configure) arrive later and
+would push such a count past the SYNCs sent on a loaded machine.  Only a frame without a
+timestamp is judged by counting.
 """
 
 from typing import Optional

@@ -2,7 +2,7 @@
 
 One fixed layout over a buffer: a ``bytearray`` when the cycle is a thread of the master's
 process, a shared memory file (``memfd``) mapped by both when it is a process of its own
-(:mod:`.cycle_process`).  Each side writes its own fields only, so no lock crosses the
+(:mod:`.in_process`).  Each side writes its own fields only, so no lock crosses the
 processes:
 
 * the master writes the **slots**: per drive the RPDO1 frame sent after every SYNC (COB-ID,
@@ -16,21 +16,20 @@ processes:
   the last :data:`RING_CYCLES` cycles: SYNC number, its time, and the target each drive got
   just before it (the one it applies at that SYNC).
 
-Each cycle the frames to send after SYNC n are taken *before* SYNC n leaves; the target in
-them is the queued one for SYNC n + 1 of the slot's generation, else the slot's new immediate
-target, else the last one sent (hold).  A slot is written under a sequence counter (odd while
-the master writes it; the cycle reads again until it sees the same even value twice, and keeps
-the last good frame if the master is preempted mid-write), the cycle's counters likewise, a
-queue or ring entry under its SYNC number (0 while it is rewritten; read before and after the
-rest).  ``struct.pack_into`` writes a number byte by byte, so the other process can see half of
-one; these sequences make a half-written value look rewritten, never valid.  x86 keeps stores
-(and loads) in order.
+Each cycle (:class:`~ppm_driver.servo.cycle.step.SyncCycle`) the frames to send after SYNC n
+are taken *before* SYNC n leaves; the target in them is the queued one for SYNC n + 1 of the
+slot's generation, else the slot's new immediate target, else the last one sent (hold).  A slot
+is written under a sequence counter (odd while the master writes it; the cycle reads again
+until it sees the same even value twice, and keeps the last good frame if the master is
+preempted mid-write), the cycle's counters likewise, a queue or ring entry under its SYNC
+number (0 while it is rewritten; read before and after the rest).  ``struct.pack_into``
+writes a number byte by byte, so the other process can see half of one; these sequences make
+a half-written value look rewritten, never valid.  x86 keeps stores (and loads) in order.
 """
 
 import struct
 import threading
-import time
-from typing import Callable, Optional, Sequence, Tuple
+from typing import Optional, Sequence, Tuple
 
 #: Header: magic, slots, run flag, flags of the cycle, SYNCs sent, cycles skipped, send
 #: errors, the time [s, time.monotonic()] the cycle last ran, the counters' sequence (odd
@@ -50,7 +49,7 @@ QUEUE_CYCLES = 64
 ENTRY_HEAD = struct.Struct('<QdI4x')
 TARGET = struct.Struct('<i')
 #: Cycles kept in the ring: the following error check matches a TPDO processed up to this
-#: late (0.5 s at 500 Hz: servo.monitor.MAX_RECEIVE_LAG_S).
+#: late (0.5 s at 500 Hz: :data:`~ppm_driver.servo.supervision.callbacks.MAX_RECEIVE_LAG_S`).
 RING_CYCLES = 256
 #: A TPDO stamp older than the ring by up to this much [s] is a late TPDO (not judged); older
 #: still, another clock (judged against every target of the ring).
@@ -310,90 +309,3 @@ class CycleTable:
         _COUNTERS.pack_into(self.buffer, _COUNTERS_OFFSET, syncs, skipped, errors, now)
         _SEQUENCE.pack_into(self.buffer, _COUNTERS_SEQUENCE_OFFSET,
                             (writing + 1) & 0xFFFFFFFF)
-
-
-Sender = Callable[[int, bytes], None]
-
-
-class SyncCycle:
-    """One cycle step over a table, the same in a thread and in the cycle process.
-
-    :param table: the shared table.
-    :param send: ``send(cob_id, data)`` puts one frame on the bus (raises on failure).
-    :param period: SYNC period [s]; a SYNC less than half of it after the last is skipped.
-    """
-
-    #: Shortest interval between two SYNCs, in periods.
-    MIN_SPACING_PERIODS = 0.5
-
-    def __init__(self, table: CycleTable, send: Sender, period: float) -> None:
-        self.table = table
-        self._send = send
-        self._min_spacing = self.MIN_SPACING_PERIODS * period
-        self._last_sync: Optional[float] = None
-        self._pending: list = [None] * table.slots       # targets sent after the last SYNC
-        self._current: list = [None] * table.slots       # target each drive holds
-        self._generations: list = [None] * table.slots   # generation of each slot seen
-        syncs, self.skipped, self.errors, _ = table.counters()
-        self.syncs = syncs
-
-    def step(self, overruns: int = 0) -> bool:
-        """Run one cycle if the master lets it; return whether a SYNC was sent.
-
-        ``overruns``: deadlines the periodic thread skipped so far (added to the count).
-        Raises what ``send`` raises (after counting it).
-        """
-        table = self.table
-        now = time.monotonic()
-        if not table.running:
-            self._last_sync = None
-            self._pending = [None] * table.slots
-            table.set_counters(self.syncs, self.skipped + overruns, self.errors, now)
-            return False
-        if self._last_sync is not None and now - self._last_sync < self._min_spacing:
-            self.skipped += 1
-            table.set_counters(self.syncs, self.skipped + overruns, self.errors, now)
-            return False
-        number = self.syncs + 1
-        # The frames sent after this SYNC are taken before it leaves: a master woken by this
-        # SYNC writes the next ones, always for the next cycle (never raced mid-cycle).
-        frames = [self._frame(slot, number + 1) for slot in range(table.slots)]
-        # Recorded before SYNC leaves, so that a TPDO answering it (stamped later) always
-        # finds its target, even if this thread is preempted right after sending.
-        table.record_sync(number, time.time(), self._pending)
-        self.syncs = number
-        table.set_counters(number, self.skipped + overruns, self.errors, now)
-        self._pending = [None] * table.slots
-        try:
-            self._send(0x080, b'')
-            self._last_sync = time.monotonic()
-            for slot, frame in enumerate(frames):
-                if frame is not None:
-                    cob_id, data, target = frame
-                    self._send(cob_id, data)
-                    self._pending[slot] = target
-        except Exception:   # noqa: B902 - counted, then the caller reports it
-            self.errors += 1
-            table.set_counters(self.syncs, self.skipped + overruns, self.errors, now)
-            raise
-        return True
-
-    def _frame(self, slot: int, applied_at: int) -> Optional[Tuple[int, bytes, int]]:
-        """Return (COB-ID, data, target) of the RPDO a drive applies at SYNC ``applied_at``."""
-        entry = self.table.read_slot(slot)
-        if entry is None:
-            self._current[slot] = None
-            return None
-        cob_id, data, immediate, generation, target_offset = entry
-        if generation != self._generations[slot] or self._current[slot] is None:
-            self._generations[slot] = generation       # a new immediate target
-            self._current[slot] = immediate
-        if target_offset < 0:
-            return cob_id, data, immediate
-        queued = self.table.queued_target(slot, applied_at, generation)
-        if queued is not None:
-            self._current[slot] = queued
-        target = self._current[slot]
-        if target != immediate:
-            data = data[:target_offset] + TARGET.pack(target) + data[target_offset + 4:]
-        return cob_id, data, target

@@ -26,6 +26,7 @@ from ppm_driver.servo.cycle.table import CycleTable
 from ppm_driver.servo.errors import (BusError, DriveError, DriveObjectError, DriveTimeoutError,
                                      ServoError)
 from ppm_driver.cia402.emcy import format_emcy
+from ppm_driver.cia402.pdo import PdoPacker
 from ppm_driver.servo.scaling import AxisScaling
 from ppm_driver.servo.status import AxisStatus, DriveProbe, FaultCause
 
@@ -46,25 +47,6 @@ FEEDBACK_HISTORY = 64
 #: NMT states as canopen reports them.
 NMT_OPERATIONAL = 'OPERATIONAL'
 NMT_PRE_OPERATIONAL = 'PRE-OPERATIONAL'
-
-#: A struct packing a PDO's variables and the object indices they come from, in order.
-PdoPacker = Tuple[struct.Struct, Tuple[int, ...]]
-
-
-def pdo_packer(pdo_map: canopen.pdo.PdoMap) -> Optional[PdoPacker]:
-    """Return a struct for the map's byte-aligned variables (from canopen's mapping), or None.
-
-    The cyclic paths pack PDOs with it instead of setting each variable through canopen,
-    which costs several times more per frame; the mapping itself stays canopen's.
-    """
-    formats, indices = [], []
-    for var in pdo_map.map:
-        layout = var.od.STRUCT_TYPES.get(var.od.data_type)
-        if not isinstance(layout, struct.Struct) or var.length != layout.size * 8:
-            return None
-        formats.append(layout.format.lstrip('<'))
-        indices.append(var.index)
-    return struct.Struct('<' + ''.join(formats)), tuple(indices)
 
 
 class Phase(enum.Enum):
@@ -109,7 +91,7 @@ class AxisDrive:
         self._slot = 0
         self._controlword = cia402.Command.DISABLE_VOLTAGE.controlword
         self._target_counts = 0
-        self._generation = 0              # of the immediate target (see cycle_table)
+        self._generation = 0              # of the immediate target (see cycle.table)
         self.rpdo1_packer: Optional[PdoPacker] = None   # set when the PDOs are mapped
         # Bring-up.
         self._phase = Phase.ABSENT

@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from typing import Dict, Tuple
 
 from ppm_driver import cia402
-from ppm_driver.servo.drive.axis import (COB_RPDO1, COB_TPDO1, COB_TPDO2, AxisDrive, pdo_packer)
+from ppm_driver.cia402.pdo import pdo_packer
+from ppm_driver.servo.drive.axis import COB_RPDO1, COB_TPDO1, COB_TPDO2, AxisDrive
 from ppm_driver.servo.errors import DriveObjectError
 from ppm_driver.servo.drive.parameters import ABORT_OBJECT_DOES_NOT_EXIST
 

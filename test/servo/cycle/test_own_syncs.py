@@ -1,4 +1,4 @@
-"""Our SYNCs are told from another master's by the time each left (issue 12, two cells)."""
+"""Our SYNCs are told from another master's by the time each left."""
 
 import pytest
 
@@ -36,7 +36,7 @@ def test_each_of_our_syncs_is_ours_once(table: CycleTable) -> None:
 
 
 def test_frames_still_queued_at_a_restart_stay_ours(table: CycleTable) -> None:
-    """The false alarm of the two-cell test: echoes received after a reset are not foreign."""
+    """Echoes of our SYNCs received after a restart (a configure) are ours, not foreign."""
     own = OwnSyncs(table)
     times = send_syncs(table, 10)
     for sync_time in times[:4]:
@@ -83,7 +83,7 @@ def test_without_timestamps_syncs_are_counted(table: CycleTable) -> None:
 def test_a_late_frame_while_the_oldest_entry_is_rewritten_is_ours(table: CycleTable) -> None:
     """A frame older than the ring, judged while the cycle records over the oldest entry.
 
-    The benchmark's false alarm: the next SYNC is recorded before it is counted.
+    The next SYNC is recorded before it is counted, so the oldest entry may already be its.
     """
     own = OwnSyncs(table)
     times = send_syncs(table, RING_CYCLES + 10)

@@ -2,71 +2,9 @@
 
 import struct
 
-import pytest
-
-from ppm_driver.servo.cycle.table import (CycleTable, QUEUE_CYCLES, RING_CYCLES, SyncCycle,
-                                          table_size)
-
-COB_RPDO1 = 0x201
-
-
-def rpdo1(target: int, controlword: int = 0x0F) -> bytes:
-    """Return RPDO1 data: controlword (16 bit) and target (32 bit, at byte 2)."""
-    return struct.pack('<Hi', controlword, target)
-
-
-class Bus:
-    """Records the frames a cycle sends."""
-
-    def __init__(self) -> None:
-        self.frames = []
-
-    def send(self, cob_id: int, data: bytes) -> None:
-        """Keep one frame."""
-        self.frames.append((cob_id, bytes(data)))
-
-    def targets(self) -> list:
-        """Return the target of every RPDO1 sent, in order."""
-        return [struct.unpack('<Hi', data)[1] for cob_id, data in self.frames
-                if cob_id == COB_RPDO1]
-
-
-@pytest.fixture
-def table() -> CycleTable:
-    """Return a table for one drive, running, with an immediate target 100 (generation 1)."""
-    table = CycleTable(bytearray(table_size(1)), 1)
-    table.write_slot(0, COB_RPDO1, rpdo1(100), 100, 1, 2, True)
-    table.set_running(True)
-    return table
-
-
-def run(table: CycleTable, bus: Bus, cycles: int) -> SyncCycle:
-    """Run ``cycles`` cycles (no spacing: period 0)."""
-    cycle = SyncCycle(table, bus.send, 0.0)
-    for _ in range(cycles):
-        assert cycle.step()
-    return cycle
-
-
-def test_sync_then_the_frames_and_nothing_while_not_running(table: CycleTable) -> None:
-    """Each cycle: SYNC first, then RPDO1; a table not running sends nothing."""
-    bus = Bus()
-    run(table, bus, 2)
-    assert [cob for cob, _ in bus.frames] == [0x080, COB_RPDO1] * 2
-    table.set_running(False)
-    assert not SyncCycle(table, bus.send, 0.0).step()
-    assert len(bus.frames) == 4 and table.syncs_sent == 2
-
-
-def test_queued_targets_go_out_for_their_sync_then_the_last_is_held(table: CycleTable) -> None:
-    """A target queued for SYNC n is in the RPDO after SYNC n - 1; after the queue: hold."""
-    bus = Bus()
-    cycle = run(table, bus, 2)                          # SYNCs 1, 2
-    for number in range(5, 9):
-        table.queue_target(0, number, 1000 + number, 1)
-    for _ in range(8):
-        cycle.step()                                    # SYNCs 3..10
-    assert bus.targets() == [100, 100, 100, 1005, 1006, 1007, 1008, 1008, 1008, 1008]
+from ppm_driver.servo.cycle.step import SyncCycle
+from ppm_driver.servo.cycle.table import CycleTable, QUEUE_CYCLES, RING_CYCLES
+from .frames import Bus, run
 
 
 def test_the_ring_records_what_each_sync_applied(table: CycleTable) -> None:
@@ -79,34 +17,6 @@ def test_the_ring_records_what_each_sync_applied(table: CycleTable) -> None:
     assert table.targets_at(0, None, lag_cycles=0) == (100, 300, 300)
     assert table.target_change(0, 2, 3) == 200
     assert table.target_change(0, 1, 3) == 0            # SYNC 1 applied nothing recorded
-
-
-def test_an_immediate_target_drops_the_queue(table: CycleTable) -> None:
-    """A new generation (hold the actual position) ends the targets queued before it."""
-    bus = Bus()
-    cycle = run(table, bus, 1)
-    for number in range(3, 10):
-        table.queue_target(0, number, 5000 + number, 1)
-    cycle.step()                                        # SYNC 2: sends the target for 3
-    table.write_slot(0, COB_RPDO1, rpdo1(42), 42, 2, 2, True)
-    for _ in range(3):
-        cycle.step()
-    assert bus.targets()[-4:] == [5003, 42, 42, 42]
-
-
-def test_frames_are_taken_before_the_sync_leaves(table: CycleTable) -> None:
-    """A master woken by SYNC n writes for the next cycle: never into the frames of SYNC n."""
-    bus = Bus()
-
-    def send(cob_id: int, data: bytes) -> None:
-        bus.send(cob_id, data)
-        if cob_id == 0x080:          # the master reacts to the SYNC at once
-            table.write_slot(0, COB_RPDO1, rpdo1(777), 777, 3, 2, True)
-
-    cycle = SyncCycle(table, send, 0.0)
-    cycle.step()
-    cycle.step()
-    assert bus.targets() == [100, 777]
 
 
 def test_a_slot_mid_write_keeps_the_last_good_frame(table: CycleTable) -> None:

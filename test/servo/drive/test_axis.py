@@ -5,7 +5,8 @@ import pytest
 
 from ppm_driver.servo import FaultCause, load_servo_config
 from ppm_driver.servo.cycle.table import CycleTable, RING_CYCLES, table_size
-from ppm_driver.servo.drive.axis import AxisDrive, Phase, pdo_packer
+from ppm_driver.cia402.pdo import pdo_packer
+from ppm_driver.servo.drive.axis import AxisDrive, Phase
 
 CONFIG = load_servo_config('servo_sim')
 

@@ -19,7 +19,7 @@ from ppm_driver.servo.scaling import parse_drive_unit
 from support.can_capture import Capture, wait_until
 from ..vcan_scenarios import NODE_IDS, profile_config
 
-SHIPPED_EDS = pathlib.Path(__file__).resolve().parents[2] / 'config' / 'ppm_fake_drive.eds'
+SHIPPED_EDS = pathlib.Path(__file__).resolve().parents[3] / 'config' / 'ppm_fake_drive.eds'
 
 
 def eds_without(tmp_path: pathlib.Path, index: int, data_type: str = '') -> str:

@@ -1,4 +1,8 @@
-"""A quick stop during homing or enable ends it at once: no fault latched, nothing overridden."""
+"""The power stage: a quick stop during homing or enable ends it at once.
+
+No fault is latched and nothing overrides the quick stop; run through DriveSystem against the
+in-process fake drives.
+"""
 
 import dataclasses
 import threading

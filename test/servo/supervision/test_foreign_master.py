@@ -1,4 +1,4 @@
-"""A second CANopen master on the bus is detected and refused (issue 9, item 4).
+"""A second CANopen master on the bus is detected and refused.
 
 Before its SYNC and heartbeat start, configure() listens for a SYNC (COB-ID 0x080) or a
 heartbeat of the master's node ID from someone else and refuses with SecondMasterError; while

@@ -1,0 +1,6 @@
+"""Parameters of the ``kinematics`` node."""
+
+from ppm_driver.nodes.params.spec import GEOMETRY
+
+NODE_NAME = 'kinematics'
+PARAMETERS = (GEOMETRY,)
