@@ -15,6 +15,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.eds')),
         ('share/' + PACKAGE + '/config/geometry', glob('config/geometry/*.yaml')),
+        ('share/' + PACKAGE + '/config/drives', glob('config/drives/*.yaml')),
     ],
     # PyPI names of package.xml's non-ROS dependencies (and tools/requirements.txt's); the ROS
     # ones (rclpy, ament_index_python, the messages) come from the ROS install.

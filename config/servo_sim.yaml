@@ -23,6 +23,9 @@ cycle_thread_priority: 50   # 1..99: SCHED_FIFO of the SYNC cycle (CAP_SYS_NICE;
 master_thread_priority: 40  # 1..99: SCHED_FIFO of CAN receive, supervision, bringup's streamer
 python_switch_interval: 0.0005  # s, sys.setswitchinterval of the processes running the master
 eds: ppm_fake_drive.eds     # object dictionary with the standard CiA 402 objects used
+# drive_preset: maxon_epos4   # the drives' velocity/acceleration units (config/drives/);
+#                             # none: counts/s and counts/s^2 (velocity_unit and
+#                             # acceleration_unit per axis win over a preset)
 latched_emcy_codes: []      # EMCY codes that stop the cell even while the drive stays operational
 timeouts:                   # s
   boot: 10.0                # NMT reset -> boot-up message
@@ -47,8 +50,6 @@ axes:
     quick_stop_deceleration: 10.0 # m/s^2 (0x6085)
     following_error_limit: 0.005  # m (0x6065 and the driver's own check)
     following_error_timeout: 0.01 # s (0x6066)
-    velocity_unit: counts/s       # unit of 0x606C/0x607F/0x6099 (rpm, 0.1 counts/s, ...: see docs)
-    acceleration_unit: counts/s^2 # unit of 0x609A/0x60C5/0x6085
   - name: y2                # slider of chain B (joint y2)
     node_id: 2
     counts_per_metre: 1000000
@@ -64,8 +65,6 @@ axes:
     quick_stop_deceleration: 10.0
     following_error_limit: 0.005
     following_error_timeout: 0.01
-    velocity_unit: counts/s
-    acceleration_unit: counts/s^2
   - name: y3                # slider of loop II (joint y3)
     node_id: 3
     counts_per_metre: 1000000
@@ -81,5 +80,3 @@ axes:
     quick_stop_deceleration: 10.0
     following_error_limit: 0.005
     following_error_timeout: 0.01
-    velocity_unit: counts/s
-    acceleration_unit: counts/s^2

@@ -18,8 +18,8 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 PACKAGE = 'ppm_driver'
 
 #: The layers of the package, lowest first: the first part of a module's name below the package.
-LAYER_ORDER = ('config_paths', 'rt', 'child_process', 'cia402', 'canbus', 'kinematics',
-               'motion', 'servo', 'fake_drives', 'cell', 'nodes')
+LAYER_ORDER = ('config_paths', 'rt', 'child_process', 'cia402', 'canbus', 'device_file',
+               'kinematics', 'motion', 'servo', 'fake_drives', 'cell', 'nodes')
 
 #: The layers each layer may import (its own always); every entry lies lower in LAYER_ORDER.
 MAY_IMPORT: Dict[str, FrozenSet[str]] = {
@@ -28,10 +28,13 @@ MAY_IMPORT: Dict[str, FrozenSet[str]] = {
     'child_process': frozenset({'rt'}),
     'cia402': frozenset(),
     'canbus': frozenset({'config_paths', 'rt', 'child_process'}),
+    'device_file': frozenset({'cia402'}),
     'kinematics': frozenset({'config_paths'}),
     'motion': frozenset({'config_paths', 'rt', 'kinematics'}),
-    'servo': frozenset({'config_paths', 'rt', 'child_process', 'cia402', 'canbus'}),
-    'fake_drives': frozenset({'config_paths', 'rt', 'child_process', 'cia402', 'canbus'}),
+    'servo': frozenset({'config_paths', 'rt', 'child_process', 'cia402', 'canbus',
+                        'device_file'}),
+    'fake_drives': frozenset({'config_paths', 'rt', 'child_process', 'cia402', 'canbus',
+                              'device_file'}),
     'cell': frozenset({'config_paths', 'rt', 'cia402', 'kinematics', 'motion', 'servo'}),
     'nodes': frozenset(LAYER_ORDER[:-1]),
 }

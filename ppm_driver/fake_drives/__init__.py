@@ -10,7 +10,10 @@ builds on the drive profile (:mod:`ppm_driver.cia402`), the CAN bus layer
 * :class:`FakeDrive`: one drive, :class:`FaultKind` the faults it can be told to have;
 * :data:`PROFILES` / :class:`DriveProfile`: how strictly the drives behave, each modelled on
   documented behaviour of real drives (:mod:`ppm_driver.fake_drives.profiles`); the default
-  is :data:`DEFAULT_PROFILE` (``strict``), ``permissive`` forgives what real drives refuse.
+  is :data:`DEFAULT_PROFILE` (``strict``), ``permissive`` forgives what real drives refuse;
+* ``drive_file=``: drives built from a vendor's EDS/DCF file, which then decides their
+  objects, access, limits, PDOs, modes and velocity unit
+  (:mod:`ppm_driver.fake_drives.drive_file`).
 """
 
 from ppm_driver.fake_drives.drive import FakeDrive

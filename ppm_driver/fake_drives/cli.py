@@ -7,6 +7,13 @@ Example::
 ``--profile NAME`` chooses how strictly the drives behave (default ``strict``; see
 :mod:`ppm_driver.fake_drives.profiles`, ``--list-profiles`` prints them).
 
+``--drive-file PATH`` builds the drives from a vendor's EDS/DCF file: its objects, access,
+limits, PDOs, supported modes and velocity unit (0x60A9), the profile's behaviour otherwise
+(:mod:`ppm_driver.fake_drives.drive_file`).  Units the file does not state come from the
+vendor's manual: ``--velocity-unit-counts`` (counts/s in one velocity unit, e.g. 0.1),
+``--acceleration-unit-counts`` (counts/s^2 in one acceleration unit, e.g. 10) and
+``--counts-per-revolution`` (for revolution-based units such as rpm).
+
 It prints one ready line, ``ppm-fake-drive ready: nodes 1,2,3 on socketcan/vcan0``, then runs
 until SIGTERM or SIGINT (or ``--duration``) and prints ``ppm-fake-drive stopped``.
 
@@ -28,6 +35,7 @@ Fault injection into the running process:
 """
 
 import argparse
+import dataclasses
 import json
 import os
 import signal
@@ -39,7 +47,7 @@ from ppm_driver.fake_drives.drive_set import FakeDriveSet
 from ppm_driver.fake_drives.errors import FakeDriveError
 from ppm_driver.fake_drives.model import DEFAULT_STROKE_COUNTS
 from ppm_driver.fake_drives.faults import FaultKind
-from ppm_driver.fake_drives.profiles import DEFAULT_PROFILE, PROFILES
+from ppm_driver.fake_drives.profiles import DEFAULT_PROFILE, DriveProfile, PROFILES
 
 _INT_KEYS = ('code', 'amount')
 _FLOAT_KEYS = ('delay', 'duration')
@@ -100,6 +108,26 @@ def parse_stroke(text: str) -> Tuple[int, int]:
     return stroke
 
 
+def positive_float(text: str) -> float:
+    """Parse a number above zero."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = 0.0
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f'{text!r}: expected a number above 0')
+    return value
+
+
+def profile_from_arguments(args: argparse.Namespace) -> DriveProfile:
+    """Return the named profile with the units given on the command line."""
+    units = {name: value for name, value in (
+        ('velocity_unit_counts', args.velocity_unit_counts),
+        ('acceleration_unit_counts', args.acceleration_unit_counts),
+        ('counts_per_revolution', args.counts_per_revolution)) if value is not None}
+    return dataclasses.replace(PROFILES[args.profile], **units)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``ppm-fake-drive``."""
     parser = argparse.ArgumentParser(prog='ppm-fake-drive', description='Fake CiA 402 slider '
@@ -112,6 +140,15 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f'how strictly the drives behave (default {DEFAULT_PROFILE})')
     parser.add_argument('--list-profiles', action='store_true',
                         help='print the drive profiles and exit')
+    parser.add_argument('--drive-file', default=None, metavar='PATH',
+                        help='build the drives from a vendor\'s EDS/DCF file')
+    parser.add_argument('--velocity-unit-counts', type=positive_float, default=None,
+                        metavar='COUNTS_PER_S', help='counts/s in one velocity unit of the '
+                        'drives (default 1; rpm where the file says so)')
+    parser.add_argument('--acceleration-unit-counts', type=positive_float, default=None,
+                        metavar='COUNTS_PER_S2', help='counts/s^2 in one acceleration unit')
+    parser.add_argument('--counts-per-revolution', type=int, default=None, metavar='COUNTS',
+                        help='encoder counts per motor revolution (revolution-based units)')
     parser.add_argument('--boot-delay', type=parse_node_value, action='append', default=[],
                         metavar='NODE:SECONDS', help='boot-up message this late')
     parser.add_argument('--initial-position', type=parse_node_value, action='append',
@@ -160,7 +197,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             args.channel, args.node_id, interface=args.interface,
             boot_delays={node: value for node, value in args.boot_delay},
             initial_positions={node: round(value) for node, value in args.initial_position},
-            stroke=args.stroke, profile=args.profile)
+            stroke=args.stroke, profile=profile_from_arguments(args),
+            drive_file=args.drive_file)
     except FakeDriveError as exc:
         print(f'ppm-fake-drive: {type(exc).__name__}: {exc}', file=sys.stderr)
         return 1
@@ -168,7 +206,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         for at, kind, node_id, options in args.fault_at:
             fakes.schedule_fault(at, node_id, kind, **options)
         print(f'ppm-fake-drive ready: nodes {",".join(map(str, args.node_id))} on '
-              f'{args.interface}/{args.channel}, profile {args.profile}', flush=True)
+              f'{args.interface}/{args.channel}, profile {fakes.profile.name}', flush=True)
         if args.stdin_control:
             threading.Thread(target=_control_loop, args=(fakes, stop), daemon=True).start()
         stop.wait(args.duration)
@@ -212,14 +250,15 @@ def handle_command(fakes: FakeDriveSet, words: List[str]) -> Dict[str, object]:
                 fakes[node_id].clear_fault(kind)
             return {'ok': True, 'command': command, 'kind': kind.value, 'node': node_id}
         if command == 'status':
-            return {'ok': True, 'command': 'status', 'profile': fakes.profile.name, 'drives': {
-                str(drive.node_id): {'state': drive.state.value, 'nmt': drive.nmt_state,
-                                     'position': drive.position, 'online': drive.online,
-                                     'error_code': drive.error_code,
-                                     'statusword': drive.statusword,
-                                     'mode': drive.mode_display,
-                                     'controlword': drive.controlword}
-                for drive in fakes}}
+            drives = {str(drive.node_id): {
+                'state': drive.state.value, 'nmt': drive.nmt_state, 'position': drive.position,
+                'online': drive.online, 'error_code': drive.error_code,
+                'statusword': drive.statusword, 'mode': drive.mode_display,
+                'controlword': drive.controlword} for drive in fakes}
+            return {'ok': True, 'command': 'status', 'profile': fakes.profile.name,
+                    'counts_per_velocity_unit': fakes.profile.counts_per_velocity_unit,
+                    'counts_per_acceleration_unit': fakes.profile.counts_per_acceleration_unit,
+                    'drives': drives}
         if command == 'positions':
             return {'ok': True, 'command': 'positions',
                     'positions': {str(drive.node_id): drive.position for drive in fakes}}

@@ -1,11 +1,13 @@
 """One fake CiA 402 drive on canopen's LocalNode: NMT, SDO server, PDOs, EMCY, heartbeats.
 
 It speaks what a real drive would: the boot-up message after an NMT reset, heartbeats at the
-producer time 0x1017, an SDO server over its object dictionary (``config/ppm_fake_drive.eds``),
-RPDOs applied and TPDOs sent at each SYNC (transmission types 1..240), and EMCY messages.  It
-consumes the master's heartbeat (0x1016) and faults itself when the master goes silent.  How
-strictly it does all that is its :class:`~ppm_driver.fake_drives.profiles.DriveProfile`;
-faults are injected with :meth:`FakeDrive.inject_fault`.
+producer time 0x1017, an SDO server over its object dictionary (``config/ppm_fake_drive.eds``
+or a vendor's file, :mod:`~ppm_driver.fake_drives.drive_file`), RPDOs applied and TPDOs sent
+at each SYNC (transmission types 1..240), and EMCY messages.  It
+consumes the master's heartbeat (0x1016), or answers node guarding (:mod:`.guarding`), and
+faults itself when the master goes silent.  How strictly it does all that is its
+:class:`~ppm_driver.fake_drives.profiles.DriveProfile`; faults are injected with
+:meth:`FakeDrive.inject_fault`.
 
 What the objects answer and refuse is :mod:`~ppm_driver.fake_drives.dictionary`, the PDO
 exchange :mod:`~ppm_driver.fake_drives.process_data`, what a fault does
@@ -15,19 +17,20 @@ exchange :mod:`~ppm_driver.fake_drives.process_data`, what a fault does
 import logging
 import threading
 import time
-from typing import Optional, Tuple
+from typing import Optional, Tuple, Union
 
 import canopen
 
 from ppm_driver import cia402
 from ppm_driver.canbus.frames import CAN_ERR_BUSOFF
 from ppm_driver.cia402.profile import State
-from ppm_driver.fake_drives.dictionary import ObjectRules
+from ppm_driver.fake_drives.dictionary import model_defaults, ObjectRules
 from ppm_driver.fake_drives.errors import FakeDriveConfigError
 from ppm_driver.fake_drives.faults import (DEFAULT_BUS_OFF_S, FaultKind, LinkFaults,
                                            clear_fault, inject_fault)
+from ppm_driver.fake_drives.guarding import COB_NODE_GUARDING, NodeGuarding
 from ppm_driver.fake_drives.model import (DEFAULT_STROKE_COUNTS, ERROR_REGISTER_COMMUNICATION,
-                                          PARAMETERS, DriveModel)
+                                          DriveModel)
 from ppm_driver.fake_drives.network import FakeNetwork
 from ppm_driver.fake_drives.process_data import ProcessData, apply_rpdo_values
 from ppm_driver.fake_drives.profiles import DriveProfile
@@ -46,7 +49,8 @@ class FakeDrive:
     """One fake CiA 402 drive: a canopen LocalNode with a :class:`DriveModel` behind it.
 
     :param node_id: CANopen node ID (1..127).
-    :param eds: object dictionary file.
+    :param eds: object dictionary: a file, or one loaded for this node (a vendor's file, see
+        :mod:`~ppm_driver.fake_drives.drive_file`, whose profile has ``file_dictionary``).
     :param profile: how strictly it behaves.
     :param initial_position: physical slider position at power-on [counts].
     :param stroke: mechanical end stops (low, high) [counts].
@@ -55,7 +59,8 @@ class FakeDrive:
     :param boot_delay: time from power-on / NMT reset to the boot-up message [s].
     """
 
-    def __init__(self, node_id: int, eds: str, profile: DriveProfile,
+    def __init__(self, node_id: int, eds: Union[str, canopen.ObjectDictionary],
+                 profile: DriveProfile,
                  initial_position: int = 0, stroke: Tuple[int, int] = DEFAULT_STROKE_COUNTS,
                  home_switch: Optional[int] = None, boot_delay: float = 0.0) -> None:
         if not 1 <= node_id <= 127:
@@ -67,19 +72,19 @@ class FakeDrive:
         self.node.add_read_callback(self._on_sdo_read)
         self.lock = threading.RLock()
         self.boot_delay = boot_delay
-        od = self.node.object_dictionary
-        defaults = {(index, sub): (od[index].default if not sub else od[index][sub].default)
-                    for index, sub in PARAMETERS}
         self.model = DriveModel(
-            profile, defaults, initial_position, stroke,
+            profile, model_defaults(self.node.object_dictionary, profile),
+            initial_position, stroke,
             home_switch if home_switch is not None else stroke[0] + (stroke[1] - stroke[0]) // 100,
             seed=node_id)
         self._network: Optional[FakeNetwork] = None
         self._boot_at: Optional[float] = time.monotonic() + boot_delay
         self._booted = False
         self.link = LinkFaults()
+        self.guarding = NodeGuarding(self.node)
         self._master_heartbeat_seen: Optional[float] = None
         self._last_step = time.monotonic()
+        self._last_sync: Optional[float] = None
         self.objects = ObjectRules(self.node, profile, self.model)
         self.objects.write_factory_pdos()
         self.process_data = ProcessData(self.node, self.objects)
@@ -261,6 +266,7 @@ class FakeDrive:
                 del self.node.data_store[index]
         self.objects.write_factory_pdos()
         self._master_heartbeat_seen = None
+        self.guarding.reset()
         self._boot_at = time.monotonic() + self.boot_delay
 
     def housekeeping(self, now: float) -> None:
@@ -287,10 +293,12 @@ class FakeDrive:
                 if self._master_silent(now):
                     lost = True
                     self._master_heartbeat_seen = None
+                    self.guarding.disarm()
                     model.enter_fault(cia402.EMCY_HEARTBEAT_ERROR, ERROR_REGISTER_COMMUNICATION)
         self._send_emcys()
         if lost:
-            LOGGER.warning('node %d: master heartbeat lost, stopping', self.node_id)
+            LOGGER.warning('node %d: master lost (heartbeat or life guarding), stopping',
+                           self.node_id)
 
     def _boot_due(self, now: float) -> bool:
         return (not self._booted and self._boot_at is not None and now >= self._boot_at
@@ -299,8 +307,9 @@ class FakeDrive:
     def _master_silent(self, now: float) -> bool:
         time_ms = self.model.params[(cia402.OD_CONSUMER_HEARTBEAT_TIME, 1)] & 0xFFFF
         seen = self._master_heartbeat_seen
-        return (self._booted and bool(time_ms) and seen is not None
-                and now - seen > time_ms / 1000.0 and self.node.nmt.state == _OPERATIONAL
+        heartbeat_lost = bool(time_ms) and seen is not None and now - seen > time_ms / 1000.0
+        return (self._booted and (heartbeat_lost or self.guarding.life_time_over(now))
+                and self.node.nmt.state == _OPERATIONAL
                 and self.model.state not in (State.FAULT, State.FAULT_REACTION_ACTIVE))
 
     def _boot(self) -> None:
@@ -316,6 +325,15 @@ class FakeDrive:
     def _start_operational(self) -> None:
         self.node.nmt.send_command(_NMT_START)
         self.process_data.take_configuration(self._on_rpdo)   # what the master wrote
+
+    def on_guarding_request(self) -> None:
+        """Answer a node guarding request (RTR on 0x700 + node ID), see :mod:`.guarding`."""
+        with self.lock:
+            if not self._receiving() or not self._booted:
+                return
+            answer = self.guarding.answer(time.monotonic())
+        if answer is not None and self._network is not None:
+            self._network.send_message(COB_NODE_GUARDING + self.node_id, answer)
 
     def on_master_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         """Heartbeat of a producer this drive consumes (0x1016)."""
@@ -349,7 +367,7 @@ class FakeDrive:
         value = od.decode_raw(data)
         now = time.monotonic()
         with self.lock:
-            self.objects.take_write(index, subindex, value, now)
+            self.objects.take_write(index, subindex, value, now, od)
         self._send_emcys()
 
     def _on_sdo_read(self, index: int, subindex: int,
@@ -384,6 +402,9 @@ class FakeDrive:
                     or self.node.nmt.state != _OPERATIONAL:
                 return
             now = time.monotonic()
+            if self._last_sync is not None:
+                model.measure_sync(now - self._last_sync)
+            self._last_sync = now
             model.tick(now)
             values = self.process_data.on_sync()
             frames = self.process_data.sample_tpdos() if self.profile.transport_lag else []

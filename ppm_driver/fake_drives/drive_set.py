@@ -12,12 +12,15 @@ import time
 from typing import Dict, Iterable, Iterator, List, Mapping, Optional, Tuple, Union
 
 import can
+import canopen
 
 from ppm_driver.canbus import BusOpenError, open_bus
 from ppm_driver.config_paths import find_config
 from ppm_driver.fake_drives.drive import FakeDrive
+from ppm_driver.fake_drives.drive_file import file_object_dictionary, file_profile
 from ppm_driver.fake_drives.errors import FakeBusError, FakeDriveConfigError
 from ppm_driver.fake_drives.faults import FaultKind
+from ppm_driver.fake_drives.guarding import RemoteRequestListener
 from ppm_driver.fake_drives.model import DEFAULT_STROKE_COUNTS
 from ppm_driver.fake_drives.network import FakeNetwork
 from ppm_driver.fake_drives.profiles import DriveProfile, get_profile
@@ -43,6 +46,9 @@ class FakeDriveSet:
     :param stroke: mechanical stroke of every fake slider [counts].
     :param profile: how strictly the drives behave: a name of
         :data:`~ppm_driver.fake_drives.profiles.PROFILES` or a profile; default ``strict``.
+    :param drive_file: a vendor's EDS/DCF file: the drives then have its objects, access,
+        limits, PDOs, modes and velocity unit, and the profile's behaviour otherwise (see
+        :mod:`~ppm_driver.fake_drives.drive_file`); ``eds`` must then be None.
     """
 
     def __init__(self, bus_or_channel: Union[can.BusABC, str], node_ids: Iterable[int],
@@ -50,16 +56,24 @@ class FakeDriveSet:
                  boot_delays: Optional[Mapping[int, float]] = None,
                  initial_positions: Optional[Mapping[int, int]] = None,
                  stroke: Tuple[int, int] = DEFAULT_STROKE_COUNTS,
-                 profile: Union[str, DriveProfile, None] = None) -> None:
+                 profile: Union[str, DriveProfile, None] = None,
+                 drive_file: Optional[str] = None) -> None:
         ids = list(node_ids)
         if not ids or len(set(ids)) != len(ids):
             raise FakeDriveConfigError(f'node IDs must be unique and not empty, got {ids}')
+        if eds is not None and drive_file is not None:
+            raise FakeDriveConfigError('give the fake drives an eds or a drive_file, not both')
         self.profile = get_profile(profile)
         eds_path = eds or str(find_config(DEFAULT_EDS) or DEFAULT_EDS)
+        dictionaries: Dict[int, Union[str, canopen.ObjectDictionary]] = {
+            node_id: eds_path if drive_file is None else file_object_dictionary(
+                drive_file, node_id) for node_id in ids}
+        if drive_file is not None:
+            self.profile = file_profile(self.profile, dictionaries[ids[0]])
         boot_delays = boot_delays or {}
         initial_positions = initial_positions or {}
         self.drives: Dict[int, FakeDrive] = {
-            node_id: FakeDrive(node_id, eds_path, self.profile,
+            node_id: FakeDrive(node_id, dictionaries[node_id], self.profile,
                                initial_positions.get(node_id, 0), stroke,
                                boot_delay=boot_delays.get(node_id, 0.0))
             for node_id in ids}
@@ -76,6 +90,7 @@ class FakeDriveSet:
             if can_id - 0x700 not in self.drives:
                 self.network.subscribe(can_id, self._on_heartbeat)
         self.network.connect()
+        self.network.notifier.add_listener(RemoteRequestListener(self.drives))
         self._stop = threading.Event()
         self._schedule: List[Tuple[float, int, FaultKind, dict]] = []
         self._schedule_lock = threading.Lock()

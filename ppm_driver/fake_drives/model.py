@@ -1,15 +1,20 @@
 """The CiA 402 state machine and the slider of one fake drive (no bus involved).
 
 Units inside: counts, counts/s, counts/s^2, seconds.  Velocity and acceleration parameters
-are kept as written (in the profile's units) and converted when used.  In cyclic synchronous
-position mode the slider follows the target within the velocity (0x607F) and acceleration
-(0x60C5) limits, clamped to the software position limits (0x607D) and to its mechanical
+are kept as written (in the profile's units) and converted when used.  A parameter whose
+object the drive lacks, or which its file gives no value, takes its :data:`NEUTRAL_VALUES`
+entry: no limit, no ramp, no homing offset, no master to watch.
+
+In cyclic synchronous position mode the slider follows the target within the velocity
+(0x607F) and acceleration (0x60C5) limits, clamped to the software position limits (0x607D;
+a range without room, such as EPOS4's factory 0 and 0, is no limit) and to its mechanical
 stroke; quick stop and fault reaction ramp down with 0x6085 (quick stop option 0x605A: 0
 stops at once, 1..4 then SWITCH ON DISABLED, 5..8 stay in QUICK STOP ACTIVE); homing (mode 6)
 supports methods 35/37 (the current position becomes the home offset 0x607C) and 17/18
 (negative/positive limit switch, here a switch at a fixed physical position), after which the
 position actual value is the home offset.  The following error (0x60F4) trips a fault (EMCY
-0x8611) when it stays above the window 0x6065 for the time 0x6066.
+0x8611) when it stays above the window 0x6065 for the time 0x6066.  Without an interpolation
+period 0x60C2 the model steps by the SYNC period the drive measures.
 """
 
 import math
@@ -51,6 +56,31 @@ PARAMETERS = tuple(sorted(VELOCITY_PARAMETERS | ACCELERATION_PARAMETERS | {
     (cia402.OD_SOFTWARE_POSITION_LIMIT, 2), (cia402.OD_INTERPOLATION_TIME_PERIOD, 1),
     (cia402.OD_INTERPOLATION_TIME_PERIOD, 2), (cia402.OD_CONSUMER_HEARTBEAT_TIME, 1)}))
 
+_NO_LIMIT_U32 = 0xFFFFFFFF
+#: Value of each parameter for a drive without the object or without a value for it: limits
+#: off (velocity, acceleration, software limits), quick stop and homing ramps that stop
+#: within one cycle, the following error window off (CiA 402: 0xFFFFFFFF), quick stop option
+#: 2 (CiA 402's default: ramp, then SWITCH ON DISABLED), no homing method (0) and homing
+#: offset 0, no interpolation period (then the SYNC period the drive measures), no master
+#: heartbeat consumed.
+NEUTRAL_VALUES: Dict[Tuple[int, int], int] = {
+    (cia402.OD_MAX_PROFILE_VELOCITY, 0): _NO_LIMIT_U32,
+    (cia402.OD_MAX_ACCELERATION, 0): _NO_LIMIT_U32,
+    (cia402.OD_QUICK_STOP_DECELERATION, 0): _NO_LIMIT_U32,
+    (cia402.OD_HOMING_ACCELERATION, 0): _NO_LIMIT_U32,
+    (cia402.OD_HOMING_SPEEDS, 1): 0, (cia402.OD_HOMING_SPEEDS, 2): 0,
+    (cia402.OD_FOLLOWING_ERROR_WINDOW, 0): _NO_LIMIT_U32,
+    (cia402.OD_FOLLOWING_ERROR_TIMEOUT, 0): 0,
+    (cia402.OD_HOME_OFFSET, 0): 0, (cia402.OD_HOMING_METHOD, 0): 0,
+    (cia402.OD_QUICK_STOP_OPTION_CODE, 0): cia402.QUICK_STOP_OPTION_RAMP_THEN_DISABLE,
+    (cia402.OD_SOFTWARE_POSITION_LIMIT, 1): -(1 << 31),
+    (cia402.OD_SOFTWARE_POSITION_LIMIT, 2): (1 << 31) - 1,
+    (cia402.OD_INTERPOLATION_TIME_PERIOD, 1): 0, (cia402.OD_INTERPOLATION_TIME_PERIOD, 2): -3,
+    (cia402.OD_CONSUMER_HEARTBEAT_TIME, 1): 0,
+}
+#: Interpolation period used before the drive has measured the SYNC period [s].
+DEFAULT_PERIOD_S = 0.001
+
 
 def signed(value: int, bits: int) -> int:
     """Interpret an unsigned ``bits``-wide value as two's complement."""
@@ -62,8 +92,8 @@ class DriveModel:
     """State machine, parameters and motion of one fake drive (guarded by its node's lock).
 
     :param profile: how strictly it behaves.
-    :param defaults: the object dictionary's default value of each of :data:`PARAMETERS`,
-        velocities and accelerations in counts/s and counts/s^2.
+    :param defaults: the object dictionary's default value of each of :data:`PARAMETERS`
+        (in the drive's units), None or missing for :data:`NEUTRAL_VALUES`.
     :param initial_position: physical slider position at power-on [counts].
     :param stroke: mechanical end stops (low, high) [counts].
     :param home_switch: physical position of the homing switch [counts].
@@ -74,7 +104,9 @@ class DriveModel:
                  initial_position: int, stroke: Tuple[int, int], home_switch: int,
                  seed: int) -> None:
         self.profile = profile
-        self._defaults = dict(defaults)
+        self._defaults = {key: NEUTRAL_VALUES[key] if defaults.get(key) is None
+                          else defaults[key] for key in PARAMETERS}
+        self.sync_period = 0.0          # SYNC period the drive measured [s]; 0: not yet
         self._random = random.Random(seed)
         self.stroke = stroke
         self.home_switch = home_switch
@@ -111,10 +143,7 @@ class DriveModel:
         self._quick_stop_cycles = 0
         params: Dict[Tuple[int, int], int] = {}
         for key in PARAMETERS:
-            value = self._defaults[key]
-            if key in VELOCITY_PARAMETERS or key in ACCELERATION_PARAMETERS:
-                value = round(value / self.profile.counts_per_velocity_unit)
-            params[key] = self.profile.read_only_values.get(key, value)
+            params[key] = self.profile.read_only_values.get(key, self._defaults[key])
         self.params = params     # one assignment: lock-free readers never see it half built
 
     def param(self, index: int, subindex: int = 0) -> int:
@@ -123,6 +152,8 @@ class DriveModel:
 
     def _counts(self, index: int, subindex: int = 0) -> float:
         """Return a velocity or acceleration parameter in counts/s or counts/s^2."""
+        if (index, subindex) in ACCELERATION_PARAMETERS:
+            return self.params[(index, subindex)] * self.profile.counts_per_acceleration_unit
         return self.params[(index, subindex)] * self.profile.counts_per_velocity_unit
 
     def set_param(self, index: int, subindex: int, value: int) -> None:
@@ -138,11 +169,20 @@ class DriveModel:
         return round(self.velocity / self.profile.counts_per_velocity_unit)
 
     def interpolation_period(self) -> float:
-        """Return the interpolation period 0x60C2 [s] (1 ms if unset)."""
+        """Return the interpolation period 0x60C2 [s]; if unset the measured SYNC period."""
         value = self.param(cia402.OD_INTERPOLATION_TIME_PERIOD, 1)
         exponent = signed(self.param(cia402.OD_INTERPOLATION_TIME_PERIOD, 2), 8)
         period = value * 10.0 ** exponent
-        return period if period > 0 else 0.001
+        if period > 0:
+            return period
+        return self.sync_period if self.sync_period > 0 else DEFAULT_PERIOD_S
+
+    def measure_sync(self, interval: float) -> None:
+        """Take the time since the previous SYNC [s] into the measured SYNC period."""
+        if not 0.0001 <= interval <= 0.1:
+            return                              # the first SYNC, or a pause of the master
+        self.sync_period = interval if self.sync_period <= 0 else (
+            0.9 * self.sync_period + 0.1 * interval)
 
     # ------------------------------------------------------------------------------------
     # Mode of operation
@@ -334,7 +374,7 @@ class DriveModel:
     def _follow_target(self, dt: float) -> None:
         low = signed(self.param(cia402.OD_SOFTWARE_POSITION_LIMIT, 1), 32)
         high = signed(self.param(cia402.OD_SOFTWARE_POSITION_LIMIT, 2), 32)
-        target = min(max(self.target, low), high)
+        target = min(max(self.target, low), high) if low < high else self.target
         self._limit_active = target != self.target
         vmax = self._counts(cia402.OD_MAX_PROFILE_VELOCITY)
         amax = self._counts(cia402.OD_MAX_ACCELERATION)

@@ -34,6 +34,10 @@ class FakeDriveProcess:
     :param channel: its channel.
     :param node_ids: node IDs of the drives.
     :param profile: drive profile name (default: the CLI's, ``strict``).
+    :param drive_file: a vendor's EDS/DCF file the drives are built from (``--drive-file``).
+    :param units: ``--velocity-unit-counts``, ``--acceleration-unit-counts`` and
+        ``--counts-per-revolution`` of the drives' units (e.g. Copley's 0.1 and 10), by name
+        without the dashes (``{'velocity-unit-counts': 0.1}``).
     :param initial_positions: per node ID, physical position at power-on [counts].
     :param stroke: mechanical end stops (low, high) [counts] of every slider.
     :param env: environment of the child (default: this process's).
@@ -47,12 +51,18 @@ class FakeDriveProcess:
                  initial_positions: Optional[Mapping[int, int]] = None,
                  stroke: Optional[Tuple[int, int]] = None,
                  env: Optional[Mapping[str, str]] = None,
-                 ready_timeout: float = READY_TIMEOUT_S, priority: int = 0) -> None:
+                 ready_timeout: float = READY_TIMEOUT_S, priority: int = 0,
+                 drive_file: Optional[str] = None,
+                 units: Optional[Mapping[str, float]] = None) -> None:
         arguments = ['--interface', interface, '--channel', channel, '--stdin-control']
         for node_id in node_ids:
             arguments += ['--node-id', str(node_id)]
         if profile is not None:
             arguments += ['--profile', profile]
+        if drive_file is not None:
+            arguments += ['--drive-file', str(drive_file)]
+        for name, value in (units or {}).items():
+            arguments.append(f'--{name}={value:g}')
         for node_id, counts in (initial_positions or {}).items():
             arguments += ['--initial-position', f'{node_id}:{int(counts)}']
         if priority:

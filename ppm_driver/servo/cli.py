@@ -3,15 +3,17 @@
 Commands (each opens the bus, and all but ``status`` reset and configure the drives, which
 loses a previous homing):
 
-* ``status``: read every drive by SDO (state, mode, position, error code); changes nothing.
+* ``status``: read every drive by SDO (state, mode, position, and where the drive has them
+  the error code 0x603F and what it reports of its units: 0x60A9, 0x60AA, the factor group);
+  changes nothing.
 * ``disable``: configure; the drives end in SWITCHED ON, torque off.
 * ``enable``: configure, enable, hold position until Ctrl-C (or ``--hold`` seconds), disable.
 * ``home``: configure, home (mode 6), report the positions, leave the drives switched on.
 * ``move AXIS POS``: configure, [home with ``--home``], enable, ramp one axis to POS (the
   others hold), disable.
 
-Exit status: 0 on success, 1 on a servo error (message on stderr, no traceback), 2 on bad
-usage, 130 on Ctrl-C.
+Exit status: 0 on success, 1 on a servo error (one line on stderr, no traceback: e.g. an EDS
+that cannot be loaded names the file and the line), 2 on bad usage, 130 on Ctrl-C.
 """
 
 import argparse
@@ -200,10 +202,13 @@ def _print_probe(system: DriveSystem, units: str, unit: float) -> int:
             rows.append(f'{probe.name:4} node {probe.node_id:3}  not reachable: {probe.error}')
             continue
         ok = ok and probe.error is None
+        error_code = '-' if probe.error_code is None else f'0x{probe.error_code:04X}'
         rows.append(f'{probe.name:4} node {probe.node_id:3}  {probe.state:22} '
                     f'mode {probe.mode:2}  position {probe.position / unit:12.6f} {units}  '
-                    f'error code 0x{probe.error_code:04X}'
+                    f'error code {error_code}'
+                    + (f'  units {probe.units}' if probe.units else '')
                     + (f'  ({probe.error})' if probe.error else ''))
+        rows.extend(f'{probe.name:4} note: {note}' for note in probe.unit_notes)
     print('\n'.join(rows))
     return 0 if ok else 1
 

@@ -4,9 +4,11 @@ Loaded from YAML (``config/servo.yaml`` for the cell, ``config/servo_sim.yaml`` 
 simulation).  Lengths are metres unless the file has a top-level ``length_unit: mm``; times
 are seconds.  Each axis says how its drive encodes velocities and accelerations
 (``velocity_unit``, ``acceleration_unit``, default counts/s and counts/s^2; see
-:mod:`ppm_driver.servo.scaling`).  Every key is checked, and every value the master writes to a
-drive must fit its object's type; an unknown or bad key raises
-:class:`~ppm_driver.servo.errors.ServoConfigError` naming it.
+:mod:`ppm_driver.servo.scaling`); ``drive_preset`` selects a vendor's documented units for
+every axis (:mod:`ppm_driver.servo.presets`).  Every key is checked, and every value the master
+writes to a drive must fit its object's type and, where the drives' EDS/DCF file (``eds``) is
+found, what that file says the drive has and accepts (:mod:`ppm_driver.servo.drive.eds_check`);
+an unknown or bad key raises :class:`~ppm_driver.servo.errors.ServoConfigError` naming it.
 """
 
 import dataclasses
@@ -19,8 +21,10 @@ import yaml
 
 from ppm_driver.config_paths import config_dirs, ConfigNotFoundError, find_config
 from ppm_driver.servo.errors import ServoConfigError
+from ppm_driver.servo.drive.eds_check import check_against_eds
 from ppm_driver.servo.drive.parameters import (INTERPOLATION_INDEX_MS, INTERPOLATION_INDICES,
                                                check_parameter_ranges, interpolation_period_value)
+from ppm_driver.servo.presets import load_axis_defaults, merge_axis
 from ppm_driver.servo.scaling import (COUNTS_PER_SECOND, COUNTS_PER_SECOND_SQUARED, INT32_MAX,
                                       AxisScaling, DriveUnit, parse_drive_unit)
 
@@ -117,6 +121,7 @@ class ServoConfig:
     latched_emcy_codes: Tuple[int, ...] = ()          # EMCY codes that latch a fault anyway
     timeouts: ServoTimeouts = ServoTimeouts()
     eds: str = DEFAULT_EDS                            # object dictionary of the drives
+    drive_preset: str = ''                            # vendor units merged under the axes
     source: str = '<mapping>'
 
     @property
@@ -259,6 +264,10 @@ def _parse_servo(data: Any, source: str) -> ServoConfig:
     axes = data['axes']
     if not isinstance(axes, list) or len(axes) != AXIS_COUNT:
         raise ServoConfigError(f'{source}: axes must be a list of {AXIS_COUNT} axes')
+    if 'drive_preset' in data:
+        kwargs['drive_preset'] = _string(data, 'drive_preset', source)
+        defaults = load_axis_defaults(kwargs['drive_preset'], source, frozenset(_AXIS_FIELDS))
+        axes = [merge_axis(defaults, axis) for axis in axes]
     kwargs['axes'] = tuple(_parse_axis(axis, index, unit, source)
                            for index, axis in enumerate(axes))
     config = ServoConfig(**kwargs)
@@ -352,6 +361,7 @@ def _check_consistency(config: ServoConfig) -> None:
 def check_servo_values(config: ServoConfig) -> None:
     """Check what the master will write: the cycle time in 0x60C2 and every value's type.
 
+    Where the drives' EDS/DCF is found, also what it says (objects, limits, CSP support).
     Also called for a configuration built with ``dataclasses.replace`` (which skips the
     checks of the loader) before it is used.
     """
@@ -362,6 +372,13 @@ def check_servo_values(config: ServoConfig) -> None:
         except ServoConfigError as exc:
             raise ServoConfigError(f'{config.source}: {prefix[:-1]}: {exc}') from None
         check_parameter_ranges(axis, config, prefix)
+    try:
+        eds = config.eds_path()
+    except (ServoConfigError, ConfigNotFoundError):
+        if config.eds != DEFAULT_EDS:
+            raise
+        return          # the shipped EDS is not installed: DriveSystem.open says so
+    check_against_eds(config, eds)
 
 
 def _reject_unknown(data: Mapping[str, Any], known: set, source: str, prefix: str) -> None:

@@ -1,7 +1,8 @@
 """What the parts of a :class:`~ppm_driver.servo.system.DriveSystem` share.
 
 One :class:`SystemCore` holds the configuration, the lock (with a condition notified on every
-change), the canopen network and the drives, the fault latch and the event dispatcher.  The
+change), the canopen network and the drives, the node guarding of the drives that have no
+consumer heartbeat, the fault latch and the event dispatcher.  The
 bring-up (:mod:`.drive.configure`), the state walker (:mod:`.drive.state_walk`), the SYNC
 cycle (:mod:`.cycle`) and the supervision (:mod:`.supervision`) each get it; every shared
 field is read and written with ``core.lock`` held, except on the cycle path, which reads only
@@ -11,7 +12,7 @@ the cycle table (see :mod:`.cycle.backend`).
 import logging
 import queue
 import threading
-from typing import Optional, Tuple
+from typing import Dict, Optional, Tuple
 
 import can
 import canopen
@@ -22,6 +23,7 @@ from ppm_driver.servo.drive.axis import AxisDrive
 from ppm_driver.servo.errors import (BusError, DriveFaultError, SecondMasterError,
                                      ServoError)
 from ppm_driver.servo.supervision.events import EventDispatcher
+from ppm_driver.servo.supervision.guarding import NodeGuard
 from ppm_driver.servo.supervision.latch import FaultLatch
 from ppm_driver.servo.status import FaultCause
 
@@ -56,6 +58,8 @@ class SystemCore:
         self.pickup_enabled = False      # a boot-up message brings a drive up
         self.master_active = False       # our SYNC and heartbeat are on the bus
         self.foreign_master: Optional[SecondMasterError] = None   # first sign of another
+        #: Drives supervised by node guarding instead of heartbeats, by node ID.
+        self.guards: Dict[int, NodeGuard] = {}
 
     # ------------------------------------------------------------------------------------
     # Faults

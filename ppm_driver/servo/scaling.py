@@ -108,13 +108,15 @@ def decode_si_velocity(code: int) -> Optional[DriveUnit]:
 
 @dataclass(frozen=True)
 class AxisScaling:
-    """Linear scaling of one axis: ``counts = direction * counts_per_metre * metres``.
+    """Linear scaling of one axis: ``counts = direction * counts_per_metre * metres + zero``.
 
     :param counts_per_metre: encoder counts per metre of slider travel (> 0).
     :param direction: +1 if the drive counts up when the slider moves towards +y, else -1.
     :param velocity_unit: unit of the drive's velocities (0x606C, 0x607F, 0x6099).
     :param acceleration_unit: unit of the drive's accelerations (0x609A, 0x60C5, 0x6085).
     :param counts_per_revolution: encoder counts per motor revolution (revolution units).
+    :param zero_counts: drive counts at 0 m: the home offset the master applies itself after
+        homing a drive that has no home offset 0x607C (0 otherwise).
     """
 
     counts_per_metre: float
@@ -122,6 +124,7 @@ class AxisScaling:
     velocity_unit: DriveUnit = COUNTS_PER_SECOND
     acceleration_unit: DriveUnit = COUNTS_PER_SECOND_SQUARED
     counts_per_revolution: Optional[float] = None
+    zero_counts: int = 0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.counts_per_metre) and self.counts_per_metre > 0):
@@ -136,18 +139,18 @@ class AxisScaling:
         """Convert a position [m] to drive counts (rounded to the nearest count)."""
         if not math.isfinite(metres):
             raise LimitError(f'position {metres!r} m is not a finite number')
-        counts = round(self.direction * self.counts_per_metre * metres)
+        counts = round(self.direction * self.counts_per_metre * metres) + self.zero_counts
         if not INT32_MIN <= counts <= INT32_MAX:
             raise LimitError(f'{metres!r} m is {counts} counts, outside the 32-bit range')
         return counts
 
     def counts_to_position(self, counts: int) -> float:
         """Convert drive counts to a position [m]."""
-        return self.direction * counts / self.counts_per_metre
+        return self.direction * (counts - self.zero_counts) / self.counts_per_metre
 
     def magnitude_to_counts(self, metres: float) -> int:
         """Convert an unsigned length (a window [m]) to counts."""
-        return abs(self.position_to_counts(metres))
+        return abs(self.position_to_counts(metres) - self.zero_counts)
 
     def speed_to_drive(self, metres_per_second: float) -> int:
         """Convert an unsigned speed [m/s] to the drive's velocity unit (rounded)."""
@@ -171,3 +174,24 @@ class AxisScaling:
     def resolution(self) -> float:
         """Size of one count [m]."""
         return 1.0 / self.counts_per_metre
+
+
+def velocity_unit_refusal(code: int, unit: DriveUnit, where: str) -> Optional[str]:
+    """Return why an axis's ``unit`` disagrees with the drive's 0x60A9 ``code``, else None.
+
+    The message says what to write in the servo configuration.  A code that is no
+    revolution unit cannot be compared with a counts-based unit and passes.
+    """
+    reported = decode_si_velocity(code)
+    if reported == unit or (reported is None and unit.base == 'counts'):
+        return None
+    if reported is None:
+        return (f'{where}: velocity_unit is {unit}, but the drive reports 0x60A9 (SI unit '
+                f'velocity) = 0x{code:08X}, which is not a unit of revolutions: write the '
+                f'drive\'s velocity_unit from its manual (counts/s or a power of ten of it)')
+    acceleration = 'rpm/s' if reported.name == 'rpm' else 'rev/s^2'
+    prefix = '' if not reported.exponent else f'{10.0 ** reported.exponent:g} '
+    return (f'{where}: velocity_unit is {unit}, but the drive reports 0x60A9 (SI unit '
+            f'velocity) = 0x{code:08X} ({reported}): write velocity_unit: {reported} (with '
+            f'acceleration_unit: {prefix}{acceleration} or what the manual says, and '
+            f'counts_per_revolution: encoder increments per motor revolution)')

@@ -90,4 +90,6 @@ class DriveProbe:
     state: Optional[str] = None          # decoded CiA 402 state
     mode: Optional[int] = None           # 0x6061
     position: Optional[float] = None     # 0x6064 converted [m]
-    error_code: Optional[int] = None     # 0x603F
+    error_code: Optional[int] = None     # 0x603F, None where the drive has none
+    units: str = ''                      # what it reports: 0x60A9, 0x60AA, factor group
+    unit_notes: Tuple[str, ...] = ()     # factors that make the configured units others

@@ -43,6 +43,7 @@ from ppm_driver.servo.cycle.in_process import CycleProcess
 from ppm_driver.servo.cycle.in_thread import CycleThread
 from ppm_driver.servo.drive.axis import AxisDrive, Phase
 from ppm_driver.servo.drive.state_walk import StateWalker
+from ppm_driver.servo.drive.eds_check import load_drive_dictionary
 from ppm_driver.servo.errors import BusError, ServoError
 from ppm_driver.servo.power_stage import PowerStage
 from ppm_driver.servo.status import DriveProbe, SystemStatus
@@ -98,6 +99,8 @@ class DriveSystem:
         if core.network is not None:
             return
         eds = str(self.config.eds_path())
+        dictionaries = [load_drive_dictionary(self.config.eds_path(), axis.node_id)
+                        for axis in self.config.axes]       # ServoConfigError naming the line
         try:
             bus = self._given_bus or open_bus(self.config.interface, self.config.channel,
                                               self.config.bitrate)
@@ -108,7 +111,7 @@ class DriveSystem:
         network.listeners.append(self._monitor.listener)
         drives = []
         for slot, axis in enumerate(self.config.axes):
-            node = canopen.RemoteNode(axis.node_id, eds)
+            node = canopen.RemoteNode(axis.node_id, dictionaries[slot])
             network.add_node(node)
             drive = AxisDrive(axis, self.config, node, eds)
             drive.attach_cycle(self._cycle.table, slot)

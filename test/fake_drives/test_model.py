@@ -10,18 +10,19 @@ import pytest
 
 from ppm_driver.config_paths import find_config
 from ppm_driver.fake_drives import PROFILES
-from ppm_driver.fake_drives.model import DriveModel, PARAMETERS
+from ppm_driver.fake_drives.dictionary import model_defaults
+from ppm_driver.fake_drives.model import DriveModel
 from ppm_driver.fake_drives.profiles import DriveProfile
 from ppm_driver.cia402.profile import Command, ControlBit, OperationMode, State, StatusBit
 
 OD = canopen.objectdictionary.import_od(str(find_config('ppm_fake_drive.eds')), 1)
-DEFAULTS = {(i, s): (OD[i].default if not s else OD[i][s].default) for i, s in PARAMETERS}
 CYCLE_S = 0.002
 
 
 def model(profile: DriveProfile, position: int = 0) -> DriveModel:
     """Return a booted drive model of ``profile``, in SWITCH ON DISABLED."""
-    drive = DriveModel(profile, DEFAULTS, position, (-1_000_000, 1_000_000), -990_000, seed=1)
+    drive = DriveModel(profile, model_defaults(OD, profile), position,
+                       (-1_000_000, 1_000_000), -990_000, seed=1)
     drive.boot()
     return drive
 

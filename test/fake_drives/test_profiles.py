@@ -62,25 +62,38 @@ def test_registry_default_and_unknown_profile() -> None:
 
 def test_strict_boots_with_valid_factory_pdos_and_guards_them(
         channel: str, network: canopen.Network) -> None:
-    """Factory RPDO1/TPDO1 valid; mapping while valid, COB-ID change, RTR allowed refused."""
+    """Factory RPDO1/TPDO1 valid (remote requests allowed); mapping while valid refused."""
     with FakeDriveSet(channel, [NODE_ID]) as fakes:
         assert fakes.wait_booted(2.0)
         node = remote(network)
         assert node.sdo[0x1400][1].raw == 0x201                      # valid: bit 31 = 0
         assert node.sdo[0x1600][0].raw == 1 and node.sdo[0x1600][1].raw == 0x60400010
-        assert node.sdo[0x1800][1].raw == 0x40000181                 # valid, no RTR
+        assert node.sdo[0x1800][1].raw == 0x181                      # valid, RTR allowed
         assert node.sdo[0x1A00][1].raw == 0x60410010
         assert abort_code(lambda: setattr(node.sdo[0x1600][0], 'raw', 0)) == ABORT_DEVICE_STATE
         assert abort_code(lambda: setattr(node.sdo[0x1400][1], 'raw', 0x301)) \
             == ABORT_VALUE_RANGE
         node.sdo[0x1800][1].raw = 0xC0000181                         # invalid: then allowed
-        assert abort_code(lambda: setattr(node.sdo[0x1800][1], 'raw', 0x181)) \
-            == ABORT_VALUE_RANGE                                     # RTR allowed: refused
         node.sdo[0x1A00][0].raw = 0
         node.sdo[0x1A00][1].raw = 0x60640020
         node.sdo[0x1A00][0].raw = 1
-        node.sdo[0x1800][1].raw = 0x40000181
+        node.sdo[0x1800][1].raw = 0x181                              # RTR allowed: taken
         assert node.sdo[0x1A00][1].raw == 0x60640020
+
+
+def test_drive_without_remote_requests_refuses_a_tpdo_that_allows_them(
+        channel: str, network: canopen.Network) -> None:
+    """tpdo_rtr_refused: factory TPDO1 without RTR, a COB-ID with bit 30 = 0 aborts."""
+    no_rtr = dataclasses.replace(PROFILES['strict'], name='no_rtr', tpdo_rtr_refused=True)
+    with FakeDriveSet(channel, [NODE_ID], profile=no_rtr) as fakes:
+        assert fakes.wait_booted(2.0)
+        node = remote(network)
+        assert node.sdo[0x1800][1].raw == 0x40000181
+        node.sdo[0x1800][1].raw = 0xC0000181
+        assert abort_code(lambda: setattr(node.sdo[0x1800][1], 'raw', 0x181)) \
+            == ABORT_VALUE_RANGE
+        node.sdo[0x1800][1].raw = 0x40000181
+        assert node.sdo[0x1800][1].raw == 0x40000181
 
 
 def test_strict_refuses_pdo_configuration_in_operational(
@@ -136,13 +149,20 @@ def test_strict_answers_sdo_late_and_not_in_stopped(
 
 
 def test_optional_objects_absent_or_read_only(channel: str, network: canopen.Network) -> None:
-    """minimal_objects lacks 0x60C5 and 0x6066; rpm_units fixes 0x60C2:02 at -3, reports rpm."""
+    """minimal_objects lacks what real drives lack; rpm_units fixes 0x60C2:02, reports rpm."""
+    assert PROFILES['minimal_objects'].absent_objects == {
+        0x607C, 0x607F, 0x60C2, 0x603F, 0x60A9}                 # 0x1016: see Copley's file
     with FakeDriveSet(channel, [NODE_ID], profile='minimal_objects') as fakes:
         assert fakes.wait_booted(2.0)
         node = remote(network)
-        assert abort_code(lambda: node.sdo[0x60C5].raw) == ABORT_DOES_NOT_EXIST
-        assert abort_code(lambda: setattr(node.sdo[0x6066], 'raw', 10)) == ABORT_DOES_NOT_EXIST
-        assert abort_code(lambda: node.sdo[0x60A9].raw) == ABORT_DOES_NOT_EXIST
+        for index in (0x607C, 0x607F, 0x603F, 0x60A9):
+            assert abort_code(lambda: node.sdo[index].raw) == ABORT_DOES_NOT_EXIST, hex(index)
+        assert abort_code(lambda: node.sdo[0x60C2][1].raw) == ABORT_DOES_NOT_EXIST
+        assert abort_code(lambda: setattr(node.sdo[0x607F], 'raw', 1000)) \
+            == ABORT_DOES_NOT_EXIST
+        node.sdo[0x60C5].raw = 1000                    # present on every drive's file
+        node.sdo[0x6066].raw = 10
+        assert node.sdo[0x60C5].raw == 1000 and node.sdo[0x6066].raw == 10
         network.nodes.pop(NODE_ID)
     with FakeDriveSet(channel, [NODE_ID], profile='rpm_units') as fakes:
         assert fakes.wait_booted(2.0)
@@ -150,6 +170,21 @@ def test_optional_objects_absent_or_read_only(channel: str, network: canopen.Net
         assert node.sdo[0x60C2][2].raw == -3
         assert abort_code(lambda: setattr(node.sdo[0x60C2][2], 'raw', -3)) == ABORT_READ_ONLY
         assert node.sdo[0x60A9].raw == 0x00B44700
+
+
+def test_unit_factors_and_the_axis_keys_they_need() -> None:
+    """rpm: counts per revolution / 60 for both; Copley-like 0.1 counts/s and 10 counts/s^2."""
+    rpm = PROFILES['rpm_units']
+    assert rpm.counts_per_velocity_unit == rpm.counts_per_acceleration_unit == 4096 / 60
+    assert rpm.servo_axis_keys() == {'velocity_unit': 'rpm', 'acceleration_unit': 'rpm/s',
+                                     'counts_per_revolution': 4096}
+    copley_like = dataclasses.replace(PROFILES['strict'], velocity_unit_counts=0.1,
+                                      acceleration_unit_counts=10.0)
+    assert (copley_like.counts_per_velocity_unit, copley_like.counts_per_acceleration_unit) \
+        == (0.1, 10.0)
+    assert copley_like.servo_axis_keys() == {'velocity_unit': '0.1 counts/s',
+                                             'acceleration_unit': '10 counts/s^2'}
+    assert PROFILES['strict'].servo_axis_keys() == {}
 
 
 def test_self_starting_drive_goes_operational_by_itself(

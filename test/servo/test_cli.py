@@ -1,14 +1,19 @@
 """``ppm-servo``: commands against in-process fake drives; clear errors, exit codes."""
 
+import pathlib
+import re
 import subprocess
 import sys
 from typing import List
 
 import pytest
+import yaml
 
+from ppm_driver.config_paths import find_config
 from ppm_driver.fake_drives import FakeDriveSet
 from ppm_driver.servo import cli
 from support.can_capture import Capture
+from support.vendor_files import SHIPPED_EDS
 
 
 def run_cli(capsys: pytest.CaptureFixture, channel: str, args: List[str]) -> tuple:
@@ -102,3 +107,68 @@ def test_trapezoid_ends_at_goal_within_limits() -> None:
     steps = [b - a for a, b in zip([0.0] + path, path)]
     assert all(step <= 1e-12 for step in steps)
     assert max(abs(step) for step in steps) <= 0.02 * dt * (1 + 1e-9)
+
+
+def config_with_eds(tmp_path: pathlib.Path, eds_text: str) -> str:
+    """Write servo_sim.yaml with an EDS of the given text beside it; return the YAML path."""
+    (tmp_path / 'drive.eds').write_text(eds_text)
+    data = yaml.safe_load(find_config('servo_sim.yaml').read_text())
+    data['eds'] = 'drive.eds'
+    path = tmp_path / 'servo.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+def test_status_of_drives_without_an_error_code_object(
+        capsys: pytest.CaptureFixture, channel: str, tmp_path: pathlib.Path,
+        fakes: FakeDriveSet) -> None:
+    """An EDS without 0x603F: status reports every drive, 'error code -', exit 0."""
+    text = re.sub(r'^\[603F\]\n(?:[^\[\n].*\n|\n)*', '', SHIPPED_EDS.read_text(), flags=re.M)
+    assert '[603F]' not in text
+    assert fakes.wait_booted(2.0)
+    code, out, err = cli_with_config(capsys, channel, config_with_eds(tmp_path, text),
+                                     ['status'])
+    assert code == 0, err
+    assert out.count('error code -') == 3 and 'not reachable' not in out
+
+
+def test_an_unloadable_eds_is_one_line(capsys: pytest.CaptureFixture, channel: str,
+                                       tmp_path: pathlib.Path) -> None:
+    """An EDS canopen cannot load: exit 1, one line naming the file and the line."""
+    text = SHIPPED_EDS.read_text().replace('DataType=0x0007', 'DataType=seven', 1)
+    line = text.splitlines().index('DataType=seven') + 1
+    code, _, err = cli_with_config(capsys, channel, config_with_eds(tmp_path, text), ['status'])
+    assert code == 1 and 'Traceback' not in err
+    assert err.count('\n') == 1 and f'drive.eds:{line}: ' in err and 'ServoConfigError' in err
+
+
+def cli_with_config(capsys: pytest.CaptureFixture, channel: str, config: str,
+                    args: List[str]) -> tuple:
+    """Run ppm-servo with a config file on the test's virtual channel; (rc, out, err)."""
+    code = cli.main(['--config', config, '--interface', 'virtual', '--channel', channel]
+                    + args)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+#: Every object the master can do without (CiA 402 optional, and 0x603F, 0x60A9, 0x6502).
+OPTIONAL_OBJECTS = (0x603F, 0x605A, 0x6065, 0x6066, 0x607C, 0x607D, 0x607F, 0x6085, 0x6098,
+                    0x6099, 0x609A, 0x60A9, 0x60C2, 0x60C5, 0x6502)
+
+
+def test_commissioning_without_any_optional_object(
+        capsys: pytest.CaptureFixture, channel: str, tmp_path: pathlib.Path,
+        fakes: FakeDriveSet) -> None:
+    """An EDS with none of the optional objects: status, disable, enable and move all work."""
+    text = SHIPPED_EDS.read_text()
+    for index in OPTIONAL_OBJECTS:
+        text = re.sub(rf'^\[{index:04X}(sub\d+)?\]\n(?:[^\[\n].*\n|\n)*', '', text, flags=re.M)
+    assert not any(f'[{index:04X}]' in text for index in OPTIONAL_OBJECTS)
+    config = config_with_eds(tmp_path, text)
+    assert fakes.wait_booted(2.0)
+    for args in (['status'], ['disable'], ['enable', '--hold', '0.2'],
+                 ['--units', 'mm', 'move', 'y1', '5', '--speed', '0.05']):
+        code, out, err = cli_with_config(capsys, channel, config, args)
+        assert code == 0, f'{args}: {err}'
+        assert 'not reachable' not in out
+    assert abs(fakes[1].position - 5_000) <= 20

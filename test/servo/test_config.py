@@ -2,6 +2,7 @@
 
 import copy
 import pathlib
+import re
 from typing import Any, Dict
 
 import pytest
@@ -160,3 +161,70 @@ def test_unreadable_file_is_one_clear_error(tmp_path: pathlib.Path) -> None:
     path.write_bytes(b'interface: \xff\xfe socketcan\n')
     with pytest.raises(ServoConfigError, match='servo.yaml: cannot read'):
         load_servo_config(str(path))
+
+
+def test_a_drive_preset_sets_the_units_of_every_axis() -> None:
+    """drive_preset: copley_accelnet gives each axis 0.1 counts/s and 10 counts/s^2."""
+    data = sim_mapping()
+    data['drive_preset'] = 'copley_accelnet'
+    for axis in data['axes']:
+        axis.pop('velocity_unit', None)
+        axis.pop('acceleration_unit', None)
+    config = ServoConfig.from_mapping(data, str(SIM))
+    assert config.drive_preset == 'copley_accelnet'
+    assert {str(a.velocity_unit) for a in config.axes} == {'0.1 counts/s'}
+    assert {str(a.acceleration_unit) for a in config.axes} == {'10 counts/s^2'}
+
+
+def test_an_axis_key_wins_over_its_preset() -> None:
+    """An axis that gives velocity_unit itself keeps it; the preset fills in the rest."""
+    data = sim_mapping()
+    data['drive_preset'] = 'maxon_epos4'
+    for axis in data['axes']:
+        axis.pop('acceleration_unit', None)
+        axis.update(velocity_unit='0.001 rpm', counts_per_revolution=4096)
+    config = ServoConfig.from_mapping(data, str(SIM))
+    assert str(config.axes[0].velocity_unit) == '0.001 rpm'
+    assert str(config.axes[0].acceleration_unit) == 'rpm/s'
+
+
+def test_rpm_preset_without_counts_per_revolution_is_refused() -> None:
+    """maxon_epos4 needs each axis's counts_per_revolution (the motor's, not the vendor's)."""
+    data = sim_mapping()
+    data['drive_preset'] = 'maxon_epos4'
+    for axis in data['axes']:
+        axis.pop('velocity_unit', None)
+        axis.pop('acceleration_unit', None)
+    with pytest.raises(ServoConfigError, match=r'axes\[0\]\.counts_per_revolution'):
+        ServoConfig.from_mapping(data, str(SIM))
+
+
+@pytest.mark.parametrize('preset, text, words', [
+    ('no_such_vendor', None, "no preset 'no_such_vendor'"),
+    ('bad.yaml', 'axis_defaults:\n  node_id: 4\n', 'axis_defaults.node_id'),
+    ('bad.yaml', 'axis_defaults: {}\nvendor: x\n', 'unknown key vendor'),
+    ('missing.yaml', None, 'no file missing.yaml'),
+])
+def test_bad_presets_are_named(tmp_path: pathlib.Path, preset: str, text: str,
+                               words: str) -> None:
+    """An unknown preset, a preset setting a per-axis key or an unknown key: named."""
+    if text is not None:
+        (tmp_path / preset).write_text(text)
+    data = sim_mapping()
+    data['drive_preset'] = preset
+    with pytest.raises(ServoConfigError, match=re.escape(words)):
+        ServoConfig.from_mapping(data, str(tmp_path / 'servo.yaml'))
+
+
+def test_shipped_presets_are_valid() -> None:
+    """Every shipped preset loads over servo_sim.yaml's axes."""
+    presets = sorted((SIM.parent / 'drives').glob('*.yaml'))
+    assert {p.stem for p in presets} >= {'maxon_epos4', 'copley_accelnet'}
+    for preset in presets:
+        data = sim_mapping()
+        data['drive_preset'] = preset.stem
+        for axis in data['axes']:
+            axis.pop('velocity_unit', None)
+            axis.pop('acceleration_unit', None)
+            axis['counts_per_revolution'] = 4096
+        assert ServoConfig.from_mapping(data, str(SIM)).drive_preset == preset.stem

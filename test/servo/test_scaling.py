@@ -6,7 +6,7 @@ from hypothesis import given, strategies as st
 import pytest
 
 from ppm_driver.servo import AxisScaling, LimitError, ServoConfigError
-from ppm_driver.servo.scaling import decode_si_velocity, parse_drive_unit
+from ppm_driver.servo.scaling import decode_si_velocity, parse_drive_unit, velocity_unit_refusal
 
 COUNTS_PER_METRE = st.floats(min_value=1e3, max_value=1e7)
 DIRECTION = st.sampled_from([1, -1])
@@ -92,3 +92,17 @@ def test_si_unit_velocity_codes() -> None:
     assert decode_si_velocity(0x00010300) is None                 # m/s: not ours
     assert parse_drive_unit('0.001 rpm', False).si_velocity_code() == 0xFDB44700
     assert parse_drive_unit('counts/s', False).si_velocity_code() is None
+
+
+def test_a_velocity_unit_mismatch_says_what_to_write() -> None:
+    """0x60A9 = rpm or 0.001 rpm against counts/s: the message names the unit to write."""
+    counts = parse_drive_unit('counts/s', False)
+    message = velocity_unit_refusal(0x00B44700, counts, 'y1')
+    assert message is not None and 'write velocity_unit: rpm' in message
+    milli = velocity_unit_refusal(0xFDB44700, counts, 'y1')
+    assert milli is not None and 'write velocity_unit: 0.001 rpm' in milli
+    assert 'acceleration_unit: 0.001 rpm/s' in milli
+    assert velocity_unit_refusal(0x00B44700, parse_drive_unit('rpm', False), 'y1') is None
+    assert velocity_unit_refusal(0, counts, 'y1') is None      # no revolution code: unchecked
+    refused = velocity_unit_refusal(0, parse_drive_unit('rpm', False), 'y1')
+    assert refused is not None and 'not a unit of revolutions' in refused

@@ -23,8 +23,8 @@ from ppm_driver import cia402
 from ppm_driver.cia402.profile import OperationMode, State
 from ppm_driver.servo.config import AxisConfig, ServoConfig
 from ppm_driver.servo.cycle.table import CycleTable
-from ppm_driver.servo.errors import (BusError, DriveError, DriveObjectError, DriveTimeoutError,
-                                     ServoError)
+from ppm_driver.servo.drive.probe import probe_drive
+from ppm_driver.servo.errors import BusError, DriveError, DriveObjectError, DriveTimeoutError
 from ppm_driver.cia402.emcy import format_emcy
 from ppm_driver.cia402.pdo import PdoPacker
 from ppm_driver.servo.scaling import AxisScaling
@@ -297,23 +297,8 @@ class AxisDrive:
             axis=self.name, index=index, subindex=subindex, abort_code=exc.code)
 
     def probe(self) -> DriveProbe:
-        """Read device type, statusword, mode, position and error code by SDO."""
-        try:
-            device_type = self.sdo_read(cia402.OD_DEVICE_TYPE)
-            statusword = self.sdo_read(cia402.OD_STATUSWORD)
-            return DriveProbe(
-                name=self.name, node_id=self.node_id, reachable=True,
-                error=None if device_type & 0xFFFF == cia402.DEVICE_PROFILE_402
-                else f'device type 0x{device_type:08X} is not CiA 402',
-                device_type=device_type, statusword=statusword,
-                state=cia402.state_from_statusword(statusword).value,
-                mode=self.sdo_read(cia402.OD_MODES_OF_OPERATION_DISPLAY),
-                position=self.scaling.counts_to_position(
-                    self.sdo_read(cia402.OD_POSITION_ACTUAL_VALUE)),
-                error_code=self.sdo_read(cia402.OD_ERROR_CODE))
-        except ServoError as exc:
-            return DriveProbe(name=self.name, node_id=self.node_id, reachable=False,
-                              error=str(exc))
+        """Read state, mode, position, error code and units by SDO (see :mod:`.probe`)."""
+        return probe_drive(self)
 
     def check_device_type(self) -> None:
         """Read 0x1000 and refuse a device that is not a CiA 402 drive."""
@@ -343,6 +328,16 @@ class AxisDrive:
         if self.position_counts is None:
             return None
         return self.scaling.counts_to_position(self.position_counts)
+
+    def forget_home(self) -> None:
+        """Not homed (reset, reboot, a new homing): positions in the drive's counts again.
+
+        Drops the home offset the master applies for a drive without 0x607C (see
+        :meth:`~ppm_driver.servo.drive.state_walk.StateWalker.apply_home_offset`).  Call with
+        the system lock held.
+        """
+        self.homed = False
+        self.scaling = self.axis.scaling
 
     def hold_position(self) -> None:
         """Make the commanded target the actual position (called with the lock held).

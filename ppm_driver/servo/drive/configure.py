@@ -3,13 +3,17 @@
 For each drive, in its own thread (each drive has its own SDO channel):
 
 1. NMT enter pre-operational (a self-starting drive may have gone operational by itself, and
-   drives refuse PDO configuration in operational), producer heartbeat 0x1017, and a
-   heartbeat that shows pre-operational;
-2. device type 0x1000 must be CiA 402; the velocity unit 0x60A9 must match the axis's
-   ``velocity_unit`` where the drive reports it;
-3. the parameters of :func:`~ppm_driver.servo.drive.parameters.parameter_writes`: each read
-   first and written only if it differs; an optional object the EDS or the drive lacks, or that is
-   read-only, is skipped with a warning (its value is then the drive's own, unchecked);
+   drives refuse PDO configuration in operational), the drive's life signs (heartbeats or
+   node guarding) and a state report that shows pre-operational (:mod:`.supervision_setup`);
+2. device type 0x1000 must be CiA 402; where the drive has them, its supported modes 0x6502
+   must list CSP (mode 8), and its velocity unit 0x60A9 must match the axis's
+   ``velocity_unit`` (the refusal says what to write); a factor group that makes the
+   configured units mean something else is reported (:mod:`.drive_units`);
+3. the parameters of :func:`~ppm_driver.servo.drive.parameters.parameter_writes`, fitted to
+   the EDS (:mod:`.eds_check`, which refused what cannot be before anything was written):
+   each read first and written only if it differs; an optional object the EDS or the drive
+   lacks, that is read-only, or whose range does not hold the value is skipped (or clamped
+   into the range) with a warning; the master's own checks keep the configured values;
 4. the mode display 0x6061 must show 8 (cyclic synchronous position);
 5. the PDO mapping (:mod:`.pdo_mapping`), NMT start, the first TPDO, CiA 402 transitions to
    SWITCHED ON.
@@ -24,22 +28,34 @@ import threading
 import time
 from typing import Callable, List, Optional, Sequence
 
+from ppm_driver import cia402
 from ppm_driver.cia402.profile import Command, OperationMode, State
-from ppm_driver.servo.core import (NMT_ENTER_PRE_OPERATIONAL, NMT_RESET_NODE, NMT_START,
-                                   SystemCore)
-from ppm_driver.servo.drive.axis import NMT_OPERATIONAL, NMT_PRE_OPERATIONAL, AxisDrive, Phase
+from ppm_driver.device_file import DeviceCapabilities
+from ppm_driver.servo.core import NMT_RESET_NODE, NMT_START, SystemCore
+from ppm_driver.servo.drive.axis import NMT_OPERATIONAL, AxisDrive, Phase
 from ppm_driver.servo.errors import (DriveError, DriveObjectError, DriveTimeoutError,
                                      ServoError)
-from ppm_driver.servo.drive.parameters import (ABORT_WRITE_ONLY, Need, parameter_writes,
-                                               ParameterWrite, PRODUCER_HEARTBEAT,
+from ppm_driver.servo.drive.parameters import (ABORT_WRITE_ONLY, FOLLOWING_ERROR_TIMEOUT,
+                                               FOLLOWING_ERROR_WINDOW, LIMIT_HIGH, LIMIT_LOW,
+                                               Need, parameter_writes, ParameterWrite,
                                                SI_UNIT_VELOCITY, SKIPPABLE_ABORTS)
+from ppm_driver.servo.drive.drive_units import factor_notes, read_factor_group, read_if_present
+from ppm_driver.servo.drive.eds_check import Fit, FittedWrite, csp_refusal, fitted_writes
 from ppm_driver.servo.drive.pdo_mapping import configure_pdos
-from ppm_driver.servo.scaling import decode_si_velocity
+from ppm_driver.servo.scaling import velocity_unit_refusal
 from ppm_driver.servo.drive.state_walk import StateWalker
+from ppm_driver.servo.drive.supervision_setup import SupervisionSetup
 from ppm_driver.cia402.profile import FAULT_STATES
 
 #: Pause between NMT commands to different drives (some drives drop NMT bursts) [s].
 NMT_COMMAND_GAP_S = 0.002
+#: Objects whose configured values the master also checks itself, by (index, sub-index).
+OWN_CHECKS = {
+    (FOLLOWING_ERROR_WINDOW.index, 0): 'following-error check',
+    (FOLLOWING_ERROR_TIMEOUT.index, 0): 'following-error check',
+    (LIMIT_LOW.index, LIMIT_LOW.subindex): 'software-limit check',
+    (LIMIT_HIGH.index, LIMIT_HIGH.subindex): 'software-limit check',
+}
 
 
 class BringUp:
@@ -48,6 +64,7 @@ class BringUp:
     def __init__(self, core: SystemCore, walker: StateWalker) -> None:
         self.core = core
         self.walker = walker
+        self.supervision = SupervisionSetup(core, self._write)
         self._worker: Optional[threading.Thread] = None
 
     # ------------------------------------------------------------------------------------
@@ -79,7 +96,7 @@ class BringUp:
             for drive in core.drives:
                 drive.phase = Phase.BOOTING
                 drive.booted = False
-                drive.homed = False
+                drive.forget_home()
                 drive.expect_enabled = False
         for drive in core.drives:
             core.send_nmt(drive, NMT_RESET_NODE)
@@ -173,12 +190,22 @@ class BringUp:
             drive.fault = None
             drive.warning = None
             drive.skipped_objects.clear()
-        self._enter_pre_operational(drive)
+        index = config.axes.index(drive.axis)
+        fitted = {(f.write.obj.index, f.write.obj.subindex): f for f in fitted_writes(
+            config, index, DeviceCapabilities(drive.node.object_dictionary, drive.eds))}
+        self.supervision.enter_pre_operational(drive)
         drive.check_device_type()
+        self._check_drive_modes(drive)
         self._check_velocity_unit(drive)
-        prefix = f'axes[{config.axes.index(drive.axis)}].'
-        for write in parameter_writes(drive.axis, config, prefix):
-            self._write(drive, write)
+        self._report_factors(drive)
+        for write in parameter_writes(drive.axis, config, f'axes[{index}].'):
+            fit = fitted.get((write.obj.index, write.obj.subindex))
+            if self.supervision.handles(write):
+                self.supervision.write_parameter(drive, write)
+            elif fit is not None:
+                self._apply(drive, fit)
+            else:
+                self._write(drive, write)
         self.walker.confirm_mode(drive, OperationMode.CYCLIC_SYNCHRONOUS_POSITION,
                                  config.timeouts.state)
         kept = configure_pdos(drive, config.velocity_pdo)
@@ -186,47 +213,60 @@ class BringUp:
             core.notice(logging.DEBUG, f'{drive.label()}: {", ".join(kept)} already mapped')
         self._start(drive)
 
-    def _enter_pre_operational(self, drive: AxisDrive) -> None:
-        """NMT enter pre-operational, 0x1017, and wait for a pre-operational heartbeat."""
-        core, config = self.core, self.core.config
-        with core.lock:
-            seen = drive.heartbeats
-        core.send_nmt(drive, NMT_ENTER_PRE_OPERATIONAL)
-        self._write(drive, ParameterWrite(PRODUCER_HEARTBEAT,
-                                          round(config.heartbeat_period * 1000),
-                                          'heartbeat_period'))
-        deadline = max(config.timeouts.state, 3 * config.heartbeat_period)
-        with core.lock:
-            if not core.changed.wait_for(lambda: drive.heartbeats > seen
-                                         and drive.nmt_state == NMT_PRE_OPERATIONAL,
-                                         deadline):
-                raise DriveTimeoutError(
-                    f'{drive.label()}: no heartbeat in NMT PRE-OPERATIONAL within '
-                    f'{deadline:g} s after NMT enter pre-operational (last state '
-                    f'{drive.nmt_state})', node_id=drive.node_id, axis=drive.name)
+    def _check_drive_modes(self, drive: AxisDrive) -> None:
+        """Refuse a drive whose supported drive modes 0x6502 do not list CSP (mode 8)."""
+        modes = read_if_present(drive, cia402.OD_SUPPORTED_DRIVE_MODES)
+        refusal = csp_refusal(modes, drive.label())
+        if refusal:
+            raise DriveObjectError(refusal, node_id=drive.node_id, axis=drive.name,
+                                   index=cia402.OD_SUPPORTED_DRIVE_MODES)
 
     def _check_velocity_unit(self, drive: AxisDrive) -> None:
         """Compare the axis's velocity unit with what the drive reports in 0x60A9."""
         unit = drive.axis.velocity_unit
-        if not drive.in_eds(SI_UNIT_VELOCITY.index):
-            return
-        try:
-            code = drive.sdo_read(SI_UNIT_VELOCITY.index)
-        except DriveObjectError as exc:
-            if exc.abort_code not in SKIPPABLE_ABORTS:
-                raise
+        code = read_if_present(drive, SI_UNIT_VELOCITY.index)
+        if code is None:
             self.core.notice(logging.INFO, f'{drive.label()}: the drive does not report its '
-                             f'velocity unit (0x60A9); velocity_unit {unit} is unchecked')
+                             f'velocity unit (no 0x60A9); velocity_unit {unit} is as the '
+                             f'configuration says, unchecked')
             return
-        reported = decode_si_velocity(code)
-        if reported == unit or (reported is None and unit.base == 'counts'):
+        index = self.core.config.axes.index(drive.axis)
+        refusal = velocity_unit_refusal(code, unit, f'{drive.label()}: axes[{index}]')
+        if refusal:
+            raise DriveObjectError(refusal, node_id=drive.node_id, axis=drive.name,
+                                   index=SI_UNIT_VELOCITY.index)
+
+    def _report_factors(self, drive: AxisDrive) -> None:
+        """Warn when the drive's factor group makes the configured units mean other units."""
+        for note in factor_notes(read_factor_group(drive)):
+            self.core.notice(logging.WARNING, f'{drive.label()}: {note}')
+
+    def _apply(self, drive: AxisDrive, fitted: FittedWrite) -> None:
+        """Do one write as the EDS allows it: write, clamp, read only, or skip."""
+        write = fitted.write
+        if fitted.fit is Fit.SKIP:
+            self._skip(drive, write, fitted.reason)
+        elif fitted.fit is Fit.CLAMP:
+            self.core.notice(logging.WARNING, f'{drive.label()}: {fitted.reason}')
+            self._write(drive, write)
+        elif fitted.fit is Fit.READ_ONLY:
+            self._check_read_only(drive, write, fitted.reason)
+        else:
+            self._write(drive, write)
+
+    def _check_read_only(self, drive: AxisDrive, write: ParameterWrite, access: str) -> None:
+        """Read an object the EDS makes read-only: it must hold the value, unless optional."""
+        obj = write.obj
+        current = read_if_present(drive, obj.index, obj.subindex)
+        if current == write.value:
             return
-        said = f'{reported}' if reported is not None else 'a unit that is not revolutions'
+        if obj.need is Need.OPTIONAL:
+            self._skip(drive, write, f'{access}, the drive holds {current}')
+            return
         raise DriveObjectError(
-            f'{drive.label()}: the drive reports its velocity unit 0x60A9 = 0x{code:08X} '
-            f'({said}), but the servo configuration says velocity_unit {unit}: set the '
-            f'axis\'s velocity_unit (and acceleration_unit, counts_per_revolution) to match',
-            node_id=drive.node_id, axis=drive.name, index=SI_UNIT_VELOCITY.index)
+            f'{drive.label()}: {obj.label()} is {access} and holds {current}, but '
+            f'{write.key} needs {write.value}', node_id=drive.node_id, axis=drive.name,
+            index=obj.index, subindex=obj.subindex)
 
     def _write(self, drive: AxisDrive, write: ParameterWrite) -> None:
         """Read the object; write it when it differs; skip an optional one the drive lacks."""
@@ -264,9 +304,11 @@ class BringUp:
         obj = write.obj
         with self.core.lock:
             drive.skipped_objects[(obj.index, obj.subindex)] = reason
+        own = OWN_CHECKS.get((obj.index, obj.subindex))
+        kept = f'; the master\'s own {own} keeps the configured value' if own else ''
         self.core.notice(logging.WARNING, f'{drive.label()}: optional {obj.label()} skipped '
                          f'({reason}): {write.key} ({write.value} in the drive\'s units) is '
-                         f'not applied, the drive\'s own value is unchecked')
+                         f'not applied, the drive\'s own value is unchecked{kept}')
 
     @staticmethod
     def _named(exc: DriveObjectError, write: ParameterWrite) -> DriveObjectError:

@@ -4,13 +4,15 @@ CiA 402 makes only a few objects mandatory for cyclic synchronous position mode 
 controlword 0x6040, statusword 0x6041, modes of operation 0x6060 and its display 0x6061,
 position actual value 0x6064 and target position 0x607A.  The master also needs the CiA 301
 communication objects it supervises with (producer heartbeat 0x1017, consumer heartbeat
-0x1016) and the PDO parameters.  Everything else it writes is optional: a drive may lack it,
-or have it read-only at a fixed value.  Such an object is skipped with a warning (its value is
-then the drive's own) instead of failing the bring-up.
+0x1016, or node guarding) and the PDO parameters.  Everything else it writes is optional
+(the interpolation period 0x60C2 too): a drive may lack it, have it read-only at a fixed
+value, or accept a narrower range than the configured value.  Such an object is skipped (or
+clamped into its range, :mod:`.eds_check`) with a warning instead of failing the bring-up;
+its value is then the drive's own, and the master's own checks keep the configured values.
 
 The writes are built here from the configuration, in drive units (see
 :mod:`ppm_driver.servo.scaling`); :func:`check_parameter_ranges` refuses at config load a value
-that does not fit its object's type.
+that does not fit its object's type, :mod:`.eds_check` what the drive's EDS does not allow.
 """
 
 import enum
@@ -25,7 +27,8 @@ from ppm_driver.servo.errors import ServoConfigError
 if TYPE_CHECKING:   # config imports this module to check the ranges
     from ppm_driver.servo.config import AxisConfig, ServoConfig
 
-#: Interpolation time index (0x60C2:02) of milliseconds, which every drive supports.
+#: Interpolation time index (0x60C2:02) of milliseconds, the default.  0x60C2 is optional:
+#: a drive without it takes its interpolation period from the SYNC period.
 INTERPOLATION_INDEX_MS = -3
 #: Interpolation time indices a configuration may choose per axis.
 INTERPOLATION_INDICES = (-3, -4)

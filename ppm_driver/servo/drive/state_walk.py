@@ -7,6 +7,8 @@ refused transition 4 (safe torque off, enable input), a mode display 0x6061 that
 the mode, or a drive that does not follow the target (bit 12 in mode 8).
 """
 
+import dataclasses
+import logging
 import time
 from typing import Optional, Sequence
 
@@ -127,14 +129,18 @@ class StateWalker:
             self.check_not_stopped(drives, since, 'homing')
             start_cycle = core.cycle_count
             for drive in drives:
-                drive.homed = False
+                drive.forget_home()
                 drive.expect_enabled = True
                 drive.controlword = Command.ENABLE_OPERATION.controlword \
                     | ControlBit.HOMING_START
         self.wait_homing(drives, start_cycle, HOMING_ACK_CYCLES, timeout, since)
 
     def leave_homing(self, drives: Sequence[AxisDrive]) -> None:
-        """After homing: back to SWITCHED ON and mode 8, homed, holding the new position."""
+        """After homing: back to SWITCHED ON and mode 8, homed, holding the new position.
+
+        The home offset is the master's where the drive has no 0x607C
+        (:meth:`apply_home_offset`).
+        """
         core, timeouts = self.core, self.core.config.timeouts
         with core.lock:
             for drive in drives:
@@ -143,10 +149,45 @@ class StateWalker:
         self.walk(drives, State.SWITCHED_ON, timeouts.state)
         for drive in drives:
             self.set_mode(drive, OperationMode.CYCLIC_SYNCHRONOUS_POSITION, timeouts.state)
+            self.apply_home_offset(drive)
         with core.lock:
             for drive in drives:
                 drive.homed = True
                 drive.hold_position()
+
+    def apply_home_offset(self, drive: AxisDrive) -> None:
+        """Make the home read ``homing_offset`` where the drive could not take 0x607C.
+
+        CiA 402 homing makes the home position the drive's position ``home offset``, 0 without
+        the object: the master then keeps the offset in the axis's scaling (drive counts at
+        0 m) and writes the software limits 0x607D again in the drive's counts, so that
+        neither positions nor limits shift.  DriveError (not homed) if the limits cannot be
+        written.
+        """
+        if (cia402.OD_HOME_OFFSET, 0) not in drive.skipped_objects:
+            return
+        axis = drive.axis
+        if not axis.homing_offset:
+            return
+        scaling = dataclasses.replace(
+            axis.scaling, zero_counts=-axis.scaling.position_to_counts(axis.homing_offset))
+        low = scaling.position_to_counts(axis.lower_limit)
+        high = scaling.position_to_counts(axis.upper_limit)
+        for subindex, value in ((1, min(low, high)), (2, max(low, high))):
+            if (cia402.OD_SOFTWARE_POSITION_LIMIT, subindex) in drive.skipped_objects:
+                continue
+            try:
+                drive.sdo_write(cia402.OD_SOFTWARE_POSITION_LIMIT, subindex, value)
+            except ServoError as exc:
+                raise DriveError(f'{drive.label()}: homed, but the home offset the master '
+                                 f'applies (the drive has no 0x607C) needs the software limits '
+                                 f'0x607D in the drive\'s counts, and writing them failed: '
+                                 f'{exc}', node_id=drive.node_id, axis=drive.name) from exc
+        with self.core.lock:
+            drive.scaling = scaling
+        self.core.notice(logging.INFO, f'{drive.label()}: homed; home offset '
+                         f'{axis.homing_offset:g} m applied by the master (no 0x607C), software '
+                         f'limits 0x607D = {min(low, high)}..{max(low, high)} counts')
 
     def wait_following(self, drives: Sequence[AxisDrive], timeout: float) -> None:
         """Wait until each drive in mode 8 sets statusword bit 12 (it follows the target)."""

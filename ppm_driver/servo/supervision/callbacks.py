@@ -1,8 +1,9 @@
-"""The CAN callbacks of the drives: TPDOs, heartbeats, EMCY, error frames, receive failures.
+"""The CAN callbacks of the drives: TPDOs, heartbeats, guarding answers, EMCY, error frames.
 
-They run on python-can's receive thread (canopen's network): they record and latch, never
-block and never log (log lines go through the core's event dispatcher).  An exception inside
-one is latched as an internal fault instead of ending the thread (:func:`guarded`).
+They (and the handler of receive-thread failures) run on python-can's receive thread
+(canopen's network): they record and latch, never block and never log (log lines go through
+the core's event dispatcher).  An exception inside one is latched as an internal fault instead
+of ending the thread (:func:`guarded`).
 """
 
 import functools
@@ -26,6 +27,7 @@ from ppm_driver.servo.errors import BusError
 from ppm_driver.servo.status import FaultCause
 from ppm_driver.servo.supervision.checks import (FEEDBACK_LAG_CYCLES, EmcyClass,
                                                  FeedbackSample, check_feedback, classify_emcy)
+from ppm_driver.servo.supervision.guarding import COB_NODE_GUARDING
 
 #: Longest lag [s] of this process's receive thread behind the bus that the silence checks
 #: allow for (see ReceiveCallbacks.note_frame); beyond it, silence counts from now minus this.
@@ -63,6 +65,9 @@ class ReceiveCallbacks:
         node.emcy.add_callback(functools.partial(self.on_emcy, drive))
         node.tpdo[1].add_callback(functools.partial(self.on_tpdo1, drive))
         node.tpdo[2].add_callback(functools.partial(self.on_tpdo2, drive))
+        # canopen's NMT handler masks the toggle bit of a guarding answer: see it raw too.
+        node.network.subscribe(COB_NODE_GUARDING + drive.node_id,
+                               functools.partial(self.on_guarding_answer, drive))
 
     @guarded('TPDO1 handler')
     def on_tpdo1(self, drive: AxisDrive, pdo_map: canopen.pdo.PdoMap) -> None:
@@ -128,6 +133,28 @@ class ReceiveCallbacks:
                                      'nmt', FaultCause.NMT_STATE)
             core.changed.notify_all()
 
+    @guarded('node guarding handler')
+    def on_guarding_answer(self, drive: AxisDrive, can_id: int, data: bytearray,
+                           timestamp: float) -> None:
+        """Check the toggle bit of a guarded drive's answer (its state: :meth:`on_heartbeat`).
+
+        A toggle that does not alternate means an answer was lost (or another node answers
+        with this node ID): the same fault as a lost heartbeat, once the drive exchanges PDOs.
+        """
+        core = self.core
+        with core.lock:
+            guard = core.guards.get(drive.node_id)
+            if guard is None or not guard.active or not data:
+                return
+            if data[0] == 0:
+                guard.restart()          # boot-up message: the next answer has toggle 0
+                return
+            if guard.take_answer(data[0]) or drive.phase not in EXCHANGING:
+                return
+            core.drive_fault(drive, 'node guarding: the toggle bit of its answer did not '
+                             'alternate (an answer was lost, or another node answers with '
+                             'this node ID)', 'guarding', FaultCause.HEARTBEAT_LOST)
+
     def _on_boot_up(self, drive: AxisDrive) -> None:
         core = self.core
         if drive.phase is Phase.BOOTING:
@@ -136,11 +163,12 @@ class ReceiveCallbacks:
             core.drive_fault(drive, 'rebooted unexpectedly (boot-up message); it is '
                              'reconfigured to SWITCHED ON', 'reboot', FaultCause.REBOOT)
             drive.phase = Phase.ABSENT
-            drive.homed = False
+            drive.forget_home()
             core.jobs.put(drive)
         elif core.pickup_enabled:
             core.notice(logging.INFO, f'{drive.label()} booted late: configuring it')
             drive.phase = Phase.CONFIGURING
+            drive.forget_home()
             core.jobs.put(drive)
 
     @guarded('EMCY handler')

@@ -1,8 +1,9 @@
 """The supervisor thread of the drive system, and the listener that feeds the supervision.
 
-The supervisor thread sends the master heartbeat (from here on purpose: a hung driver stops
-its heartbeat, so the drives stop themselves, 0x1016), checks heartbeat and PDO timeouts,
-and reopens a bus whose receive thread died.  It never waits for a listener.
+The supervisor thread sends the master heartbeat and the node guarding requests of the drives
+that have no consumer heartbeat (from here on purpose: a hung driver stops both, so the drives
+stop themselves, by 0x1016 or by life guarding), checks heartbeat (or guarding answer) and PDO
+timeouts, and reopens a bus whose receive thread died.  It never waits for a listener.
 
 :class:`Monitor` puts the supervision of one drive system together: the receive-thread
 callbacks (:mod:`.callbacks`), the watch for another master (:mod:`.foreign_master`) and the
@@ -124,6 +125,7 @@ class Monitor:
             try:
                 now = time.monotonic()
                 self._send_master_heartbeat(now)
+                self._send_guarding_requests(now)
                 self._check_timeouts(now)
                 next_reconnect = self._watch_receiver(now, next_reconnect)
                 self._cycle.supervise()
@@ -143,6 +145,21 @@ class Monitor:
         except (can.CanError, OSError, RuntimeError) as exc:
             core.notice(logging.WARNING, f'master heartbeat not sent: {exc}')
 
+    def _send_guarding_requests(self, now: float) -> None:
+        """Send the node guarding requests (RTR on 0x700 + node ID) that are due."""
+        core = self.core
+        network = core.network
+        if network is None or not core.master_active:
+            return
+        with core.lock:
+            due = [guard.cob_id for guard in core.guards.values() if guard.request_due(now)]
+        for cob_id in due:
+            try:
+                network.send_message(cob_id, b'', remote=True)
+            except (can.CanError, OSError, RuntimeError) as exc:
+                core.notice(logging.WARNING, f'node guarding request 0x{cob_id:03X} not sent: '
+                            f'{exc}')
+
     def _check_timeouts(self, now: float) -> None:
         core = self.core
         config = core.config
@@ -158,7 +175,9 @@ class Monitor:
                 if drive.heartbeat_ok and silent_too_long(now, drive.last_heartbeat, timeout):
                     drive.heartbeat_ok = False
                     drive.state = cia402.State.UNKNOWN   # nothing heard: the state is unknown
-                    core.drive_fault(drive, f'heartbeat lost (none for {timeout:g} s = '
+                    what = ('node guarding answers lost' if drive.node_id in core.guards
+                            else 'heartbeat lost')
+                    core.drive_fault(drive, f'{what} (none for {timeout:g} s = '
                                      f'{config.heartbeat_loss_periods:g} periods)',
                                      'heartbeat', FaultCause.HEARTBEAT_LOST)
                 if not sync_running or drive.last_tpdo is None:

@@ -25,7 +25,7 @@ SHIPPED_EDS = pathlib.Path(__file__).resolve().parents[3] / 'config' / 'ppm_fake
 def eds_without(tmp_path: pathlib.Path, index: int, data_type: str = '') -> str:
     """Write a copy of the shipped EDS without object ``index`` (or with a new DataType)."""
     text = SHIPPED_EDS.read_text()
-    section = re.compile(rf'^\[{index:04X}(sub\d+)?\]\n(?:[^\[].*\n|\n)*', re.M)
+    section = re.compile(rf'^\[{index:04X}(sub\d+)?\]\n(?:[^\[\n].*\n|\n)*', re.M)
     if data_type:
         text = re.sub(rf'(\[{index:04X}\]\n(?:[^\[].*\n)*?)DataType=\S+',
                       rf'\1DataType={data_type}', text)
@@ -58,17 +58,19 @@ def threads_alive(system: DriveSystem) -> bool:
 
 def test_mandatory_object_missing_from_the_eds(tmp_path: pathlib.Path, channel: str,
                                                capture: Capture, config: ServoConfig) -> None:
-    """No 0x6060 in the EDS: configure raises naming the drive, the object and the EDS."""
+    """No 0x6060 in the EDS: refused before any frame, naming axis, key, object and EDS."""
     eds = eds_without(tmp_path, 0x6060)
     with FakeDriveSet(channel, NODE_IDS), \
             DriveSystem(dataclasses.replace(config, eds=eds)) as system:
-        with pytest.raises(DriveObjectError) as raised:
+        with pytest.raises(ServoConfigError) as raised:
             system.configure()
         message = str(raised.value)
-        assert raised.value.index == 0x6060 and raised.value.node_id in NODE_IDS
-        assert '0x6060' in message and eds in message and 'mandatory' in message
+        assert 'y1 (node 1)' in message and 'mode 8' in message
+        assert '0x6060:00 (modes of operation)' in message and eds in message
+        assert 'mandatory' in message and '\n' not in message
         assert all(a.phase == 'absent' for a in system.status().axes)
         assert threads_alive(system)
+    assert not [f for f in capture.frames() if f.can_id == 0]
 
 
 def test_optional_object_missing_from_the_eds_is_skipped(
@@ -86,17 +88,20 @@ def test_optional_object_missing_from_the_eds_is_skipped(
                                       r.getMessage() for r in caplog.records) == 3, 2.0)
 
 
-def test_value_that_does_not_fit_the_eds_type(tmp_path: pathlib.Path, channel: str,
-                                              config: ServoConfig) -> None:
-    """0x6066 typed UNSIGNED8 in the EDS, 300 ms wanted: DriveObjectError naming both."""
+def test_optional_value_outside_the_eds_type_is_skipped(
+        tmp_path: pathlib.Path, channel: str, capture: Capture, config: ServoConfig,
+        caplog: pytest.LogCaptureFixture) -> None:
+    """0x6066 typed UNSIGNED8 in the EDS, 300 ms wanted: skipped with a warning naming both."""
     eds = eds_without(tmp_path, 0x6066, data_type='0x0005')
     axes = tuple(dataclasses.replace(a, following_error_timeout=0.3) for a in config.axes)
-    with FakeDriveSet(channel, NODE_IDS), \
+    with caplog.at_level(logging.WARNING, logger='ppm_driver.servo'), \
+            FakeDriveSet(channel, NODE_IDS), \
             DriveSystem(dataclasses.replace(config, eds=eds, axes=axes)) as system:
-        with pytest.raises(DriveObjectError, match='does not fit 0x6066') as raised:
-            system.configure()
-        assert eds in str(raised.value) and '300' in str(raised.value)
-        assert threads_alive(system)
+        system.configure()
+        assert wait_until(lambda: sum('0x6066' in r.getMessage() and '0..255' in r.getMessage()
+                                      and eds in r.getMessage() for r in caplog.records) == 3,
+                          2.0)
+    assert all(downloads(capture.frames(), node, 0x6066) == [] for node in NODE_IDS)
 
 
 def test_value_beyond_its_object_type_refused_before_anything_is_sent(
@@ -164,8 +169,11 @@ def test_velocity_unit_checked_and_converted(channel: str, capture: Capture,
     """An rpm drive: a counts/s config is refused (0x60A9); an rpm config moves right."""
     with FakeDriveSet(channel, NODE_IDS, profile='rpm_units'):
         with DriveSystem(config) as system:
-            with pytest.raises(DriveObjectError, match=r'0x60A9 = 0x00B44700 \(rpm\)'):
+            with pytest.raises(DriveObjectError,
+                               match=r'0x60A9 \(SI unit velocity\) = 0x00B44700 \(rpm\)') \
+                    as raised:
                 system.configure()
+            assert 'write velocity_unit: rpm' in str(raised.value)
         rpm = profile_config(config, 'rpm_units')
         assert rpm.axes[0].velocity_unit == parse_drive_unit('rpm', False)
         capture.restart()
@@ -184,3 +192,81 @@ def test_velocity_unit_checked_and_converted(channel: str, capture: Capture,
     frames = capture.frames()
     # 0.5 m/s = 500000 counts/s = 500000 * 60 / 4096 rpm.
     assert downloads(frames, 1, 0x607F) == [round(500_000 * 60 / 4096)]
+
+
+def limited_eds(tmp_path: pathlib.Path, index: int, low: int, high: int) -> str:
+    """Write a copy of the shipped EDS whose object ``index`` accepts ``low..high`` only."""
+    text = SHIPPED_EDS.read_text()
+    text = re.sub(rf'(\[{index:04X}\]\n(?:[^\[\n].*\n)*)',
+                  rf'\1LowLimit={low}\nHighLimit={high}\n', text, count=1)
+    path = tmp_path / f'limited_{index:04X}.eds'
+    path.write_text(text)
+    return str(path)
+
+
+def test_optional_object_outside_its_range_is_skipped_the_master_keeps_its_value(
+        tmp_path: pathlib.Path, channel: str, capture: Capture, config: ServoConfig,
+        caplog: pytest.LogCaptureFixture) -> None:
+    """0x6066 accepting only 0 (EPOS4): not written, the master's own timeout is kept."""
+    eds = limited_eds(tmp_path, 0x6066, 0, 0)
+    with caplog.at_level(logging.WARNING, logger='ppm_driver.servo'), \
+            FakeDriveSet(channel, NODE_IDS), \
+            DriveSystem(dataclasses.replace(config, eds=eds)) as system:
+        system.configure()
+        system.enable()
+        assert [a.state for a in system.status().axes] == [State.OPERATION_ENABLED.value] * 3
+        assert wait_until(lambda: sum('0x6066' in r.getMessage() and 'range 0..0' in
+                                      r.getMessage() and 'following-error check keeps' in
+                                      r.getMessage() for r in caplog.records) == 3, 2.0)
+        assert [d.axis.following_error_timeout for d in system._core.drives] \
+            == [a.following_error_timeout for a in config.axes]
+        assert all(a.following_error_timeout > 0 for a in config.axes)
+        system.disable()
+    assert all(downloads(capture.frames(), node, 0x6066) == [] for node in NODE_IDS)
+
+
+def test_motion_limit_outside_its_range_is_clamped(
+        tmp_path: pathlib.Path, channel: str, capture: Capture, config: ServoConfig,
+        caplog: pytest.LogCaptureFixture) -> None:
+    """0x60C5 accepting 10..32767 only: the drive gets 32767, with a warning saying so."""
+    eds = limited_eds(tmp_path, 0x60C5, 10, 32767)
+    with caplog.at_level(logging.WARNING, logger='ppm_driver.servo'), \
+            FakeDriveSet(channel, NODE_IDS), \
+            DriveSystem(dataclasses.replace(config, eds=eds)) as system:
+        system.configure()
+        assert wait_until(lambda: any('0x60C5' in r.getMessage() and 'clamped' in
+                                      r.getMessage() for r in caplog.records), 2.0)
+    assert downloads(capture.frames(), 1, 0x60C5) == [32767]
+
+
+def test_probe_of_a_drive_without_0x603f(tmp_path: pathlib.Path, channel: str,
+                                         config: ServoConfig) -> None:
+    """No 0x603F in the EDS: the probe reads the rest, the error code is None, not a failure."""
+    eds = eds_without(tmp_path, 0x603F)
+    with FakeDriveSet(channel, NODE_IDS) as fakes, \
+            DriveSystem(dataclasses.replace(config, eds=eds)) as system:
+        assert fakes.wait_booted(2.0)
+        probes = system.probe()
+    assert [p.reachable for p in probes] == [True] * 3
+    assert all(p.error is None and p.error_code is None for p in probes)
+
+
+def test_a_drive_reporting_no_csp_is_refused_in_one_line(
+        channel: str, config: ServoConfig) -> None:
+    """The drive's 0x6502 lists modes 1 and 6 only (the EDS does not say): refused, one line."""
+    profile = dataclasses.replace(PROFILES['strict'], supported_modes=frozenset({1, 6}))
+    with FakeDriveSet(channel, NODE_IDS, profile=profile), DriveSystem(config) as system:
+        with pytest.raises(DriveObjectError) as raised:
+            system.configure()
+    message = str(raised.value)
+    assert raised.value.index == 0x6502 and '\n' not in message
+    assert '0x6502' in message and '0x6060' in message and '0x00000021' in message
+
+
+def test_probe_prints_the_units_the_drive_reports(channel: str, config: ServoConfig) -> None:
+    """An rpm drive: the probe (ppm-servo status) shows 0x60A9 decoded, whatever the config."""
+    with FakeDriveSet(channel, NODE_IDS, profile='rpm_units') as fakes, \
+            DriveSystem(config) as system:
+        assert fakes.wait_booted(2.0)
+        probes = system.probe()
+    assert all(p.reachable and '0x60A9=0x00B44700 (rpm)' in p.units for p in probes)

@@ -49,6 +49,7 @@ class StandInDrive:
         self.mode_display = int(self.mode)
         self.last_emcy: Optional[EmcyRecord] = None
         self.homed = False
+        self.skipped_objects: dict = {}     # optional objects not written (none here)
         self.expect_enabled = False
         self.held = 0
         self.transitions: List[int] = []
@@ -64,6 +65,10 @@ class StandInDrive:
         self._commanded: Optional[int] = None
         self._state = state
         self._statusword: Optional[int] = self._coded_statusword()
+
+    def forget_home(self) -> None:
+        """Not homed, as AxisDrive does (no scaling here)."""
+        self.homed = False
 
     def label(self) -> str:
         """Name the drive as AxisDrive does."""
