@@ -176,6 +176,20 @@ class CycleTable:
         return sync_time if struct.unpack_from('<Q', self.buffer, offset)[0] == number \
             else None
 
+    def newest_recorded(self) -> int:
+        """Return the number of the newest SYNC in the ring, counted or not yet.
+
+        The cycle records a SYNC in the ring before it sends it and publishes its counters
+        after, and a read of the counters that meets the cycle writing them returns the last
+        consistent one: a frame received in between answers a SYNC above that count.
+        """
+        newest = self.syncs_sent
+        for _ in range(RING_CYCLES):
+            if self.sync_time(newest + 1) is None:
+                break
+            newest += 1
+        return newest
+
     def sync_at(self, timestamp: Optional[float]) -> Optional[int]:
         """Return the number of the last SYNC sent at or before ``timestamp`` (time.time()).
 
@@ -184,7 +198,7 @@ class CycleTable:
         """
         if timestamp is None:
             return None
-        newest = self.syncs_sent
+        newest = self.newest_recorded()
         low, high = max(1, newest - RING_CYCLES + 1), newest
         found = None
         while low <= high:

@@ -90,3 +90,20 @@ def test_a_late_frame_while_the_oldest_entry_is_rewritten_is_ours(table: CycleTa
     newest = table.syncs_sent
     table.record_sync(newest + 1, START_S + (newest + 1) * PERIOD_S, [None])   # not counted
     assert own.is_ours(times[0] + 0.0001)
+
+
+def test_a_sync_recorded_but_not_yet_counted_is_ours(table: CycleTable) -> None:
+    """A frame received between the ring record and the counters' update is ours.
+
+    The cycle records a SYNC before it sends it and counts it after: a receive thread that
+    handles the frame in between sees the count of the SYNC before.
+    """
+    own = OwnSyncs(table)
+    times = send_syncs(table, 3)
+    assert all(own.is_ours(t + 0.0001) for t in times)
+    number = table.syncs_sent + 1
+    table.record_sync(number, START_S + number * PERIOD_S, [None])   # sent, not yet counted
+    assert table.syncs_sent == number - 1
+    assert table.sync_at(START_S + number * PERIOD_S + 0.0001) == number
+    assert own.is_ours(START_S + number * PERIOD_S + 0.0001), own.verdict
+    assert not own.is_ours(START_S + number * PERIOD_S + 0.0005)    # a second one: foreign
