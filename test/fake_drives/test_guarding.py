@@ -17,27 +17,11 @@ from ppm_driver.cia402.profile import State
 from ppm_driver.config_paths import find_config
 from ppm_driver.fake_drives import FakeDriveSet
 from support.can_capture import Capture, wait_until
+from support.eds_fragments import GUARDING_OBJECTS
 
 NODE_ID = 5
 GUARD_COB = 0x700 + NODE_ID
 WAIT_S = 5.0
-GUARDING_OBJECTS = """
-[100C]
-ParameterName=Guard time
-ObjectType=0x7
-DataType=0x0006
-AccessType=rw
-DefaultValue=0
-PDOMapping=0
-
-[100D]
-ParameterName=Life time factor
-ObjectType=0x7
-DataType=0x0005
-AccessType=rw
-DefaultValue=0
-PDOMapping=0
-"""
 
 
 @pytest.fixture

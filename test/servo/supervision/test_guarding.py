@@ -20,26 +20,10 @@ from ppm_driver.servo import DriveObjectError, DriveSystem, ServoConfig, ServoCo
 from ppm_driver.servo.status import FaultCause
 from ppm_driver.servo.supervision.guarding import NodeGuard, guarding_values
 from support.can_capture import Capture, wait_until
+from support.eds_fragments import GUARDING_OBJECTS
 from ..vcan_scenarios import NODE_IDS, TEST_TIME_SCALE
 
 WAIT_S = 3.0 * TEST_TIME_SCALE
-GUARDING_OBJECTS = """
-[100C]
-ParameterName=Guard time
-ObjectType=0x7
-DataType=0x0006
-AccessType=rw
-DefaultValue=0
-PDOMapping=0
-
-[100D]
-ParameterName=Life time factor
-ObjectType=0x7
-DataType=0x0005
-AccessType=rw
-DefaultValue=0
-PDOMapping=0
-"""
 
 
 def shipped_eds() -> str:
